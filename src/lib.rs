@@ -1,0 +1,5 @@
+//! The `hpps` command-line tool's library half: re-exports the workspace
+//! crates so tests, benchmarks and users can reach everything from one crate.
+pub use hpps;
+pub use hpps_models as models;
+pub use hpps_runtime as runtime;
