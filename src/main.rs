@@ -1,1 +1,31 @@
-fn main() {}
+//! `hpps`: the command-line front end. Each subcommand lives in `src/cmd/<name>.rs`
+//! and exposes `Args` (clap) and `run(args) -> Result<(), CliError>`.
+use clap::{Parser, Subcommand};
+use hpps_cli::cmd;
+
+#[derive(Parser)]
+#[command(name = "hpps", version, about = "HPPS luggage-trolley perception on any Vulkan device")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every Vulkan adapter with the features and limits that matter.
+    Devices(cmd::devices::Args),
+    // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => cmd::demo::run_default(),
+        Some(Command::Devices(a)) => cmd::devices::run(a),
+        // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
