@@ -2,3 +2,17 @@
 //! the Modified Moving Average Filter, the EPnP baseline, the planner and the
 //! simulators. This crate has no GPU dependency by design, so it can run and be
 //! tested on any robot computer.
+//!
+//! Frame conventions are documented in [`camera`] (pixels, camera frame, robot
+//! base frame) and [`trolley`] (trolley frame and yaw).
+pub mod camera;
+pub mod error;
+pub mod font;
+pub mod plot;
+pub mod pose;
+pub mod trolley;
+
+pub use camera::{Camera, CameraMount, CameraSetup};
+pub use error::{Error, Result};
+pub use pose::Pose2;
+pub use trolley::TrolleyModel;

@@ -1,0 +1,63 @@
+//! One error type for the CPU layer, so every failure names the file, field or
+//! keypoint at fault instead of panicking.
+use std::path::PathBuf;
+
+/// Errors raised by the HPPS CPU layer.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file could be read but not parsed (TOML/JSON syntax or a wrong type).
+    #[error("{path}: {msg}")]
+    Parse { path: PathBuf, msg: String },
+    /// A value is outside its valid range; `field` names it (e.g. `camera.fx`).
+    #[error("invalid {field}: {msg}")]
+    Invalid { field: String, msg: String },
+    /// A PNG could not be encoded.
+    #[error("{path}: cannot write image: {msg}")]
+    Image { path: PathBuf, msg: String },
+}
+
+/// Result alias used across the crate.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// Shorthand for an [`Error::Invalid`].
+    pub fn invalid(field: impl Into<String>, msg: impl Into<String>) -> Self {
+        Error::Invalid { field: field.into(), msg: msg.into() }
+    }
+}
+
+/// Reads a whole text file, naming it on failure.
+pub fn read_text(path: &std::path::Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// Writes a text file, naming it on failure. Refuses to replace an existing
+/// file unless `force` is set, so a user's file is never overwritten silently.
+pub fn write_text(path: &std::path::Path, text: &str, force: bool) -> Result<()> {
+    if path.exists() && !force {
+        return Err(Error::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::AlreadyExists,
+                "file exists; refusing to overwrite it (use --force)",
+            ),
+        });
+    }
+    std::fs::write(path, text).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// Fails unless `v` is finite, naming the field.
+pub(crate) fn check_finite(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, format!("must be a finite number, got {v}")))
+    }
+}
