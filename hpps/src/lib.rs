@@ -6,10 +6,20 @@
 //! Frame conventions are documented in [`camera`] (pixels, camera frame, robot
 //! base frame) and [`trolley`] (trolley frame and yaw).
 pub mod camera;
+pub mod epnp;
 pub mod error;
+pub mod filter;
 pub mod font;
+pub mod geometry;
+pub mod kpfile;
+pub mod linalg;
+pub mod orientation;
+pub mod planner;
 pub mod plot;
 pub mod pose;
+pub mod rng;
+pub mod synth;
+pub mod tracker;
 pub mod trolley;
 
 pub use camera::{Camera, CameraMount, CameraSetup};

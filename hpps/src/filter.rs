@@ -1,0 +1,144 @@
+//! The Modified Moving Average Filter (MMAF) of the paper, and its world-frame
+//! wrapper for progressive perception while the robot drives.
+//!
+//! MMAF with parameters 𝓕 = (Δ, Θz): keep the last Δ observations O_i = (x, y, θ);
+//! for each, z-scores Z = |O_i − μ_Δ|/σ_Δ per component (θ on the circle: circular
+//! mean and wrapped differences, so there is no jump at 0/360°); an observation is
+//! an inlier when all its components have Z ≤ Θz; the output is the mean of the
+//! inliers (circular mean for θ) or, if there are none, the latest observation.
+//! A component with σ_Δ ≈ 0 gives Z = 0. Note that with n samples no z-score can
+//! exceed (n − 1)/√n, so outliers are only rejected once the window holds enough
+//! samples (n ≥ 6 for Θz = 2).
+use crate::pose::{angle_diff, circular_mean, Pose2};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Filter parameters 𝓕 = (Δ, Θz).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MmafParams {
+    /// Δ: window size (number of observations), ≥ 1.
+    pub window: usize,
+    /// Θz: z-score threshold.
+    pub z_threshold: f64,
+}
+
+impl Default for MmafParams {
+    fn default() -> Self {
+        MmafParams { window: 10, z_threshold: 1.5 }
+    }
+}
+
+/// The MMAF over poses in one fixed frame.
+#[derive(Clone, Debug)]
+pub struct Mmaf {
+    params: MmafParams,
+    window: VecDeque<Pose2>,
+    last_inliers: usize,
+}
+
+impl Mmaf {
+    pub fn new(params: MmafParams) -> Self {
+        let params = MmafParams { window: params.window.max(1), ..params };
+        Mmaf { params, window: VecDeque::with_capacity(params.window), last_inliers: 0 }
+    }
+
+    pub fn params(&self) -> MmafParams {
+        self.params
+    }
+
+    /// Adds an observation and returns the filtered pose.
+    pub fn push(&mut self, obs: Pose2) -> Pose2 {
+        if self.window.len() == self.params.window {
+            self.window.pop_front();
+        }
+        self.window.push_back(obs.wrapped());
+        self.estimate().unwrap_or(obs)
+    }
+
+    /// Number of inliers in the last estimate.
+    pub fn last_inliers(&self) -> usize {
+        self.last_inliers
+    }
+
+    /// Number of observations in the window.
+    pub fn len(&self) -> usize {
+        self.window.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.window.is_empty()
+    }
+
+    /// The latest observation.
+    pub fn latest(&self) -> Option<Pose2> {
+        self.window.back().copied()
+    }
+
+    pub fn clear(&mut self) {
+        self.window.clear();
+    }
+
+    /// The filtered pose for the current window (`None` when empty).
+    pub fn estimate(&mut self) -> Option<Pose2> {
+        let latest = *self.window.back()?;
+        let n = self.window.len() as f64;
+        let mx = self.window.iter().map(|o| o.x).sum::<f64>() / n;
+        let my = self.window.iter().map(|o| o.y).sum::<f64>() / n;
+        let mt = circular_mean(self.window.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
+        let sx = (self.window.iter().map(|o| (o.x - mx).powi(2)).sum::<f64>() / n).sqrt();
+        let sy = (self.window.iter().map(|o| (o.y - my).powi(2)).sum::<f64>() / n).sqrt();
+        let st = (self.window.iter().map(|o| angle_diff(o.theta, mt).powi(2)).sum::<f64>() / n).sqrt();
+        let z = |d: f64, s: f64| if s > 1e-12 { d.abs() / s } else { 0.0 };
+        let th = self.params.z_threshold;
+        let inliers: Vec<&Pose2> = self
+            .window
+            .iter()
+            .filter(|o| z(o.x - mx, sx) <= th && z(o.y - my, sy) <= th && z(angle_diff(o.theta, mt), st) <= th)
+            .collect();
+        self.last_inliers = inliers.len();
+        if inliers.is_empty() {
+            return Some(latest);
+        }
+        let k = inliers.len() as f64;
+        let x = inliers.iter().map(|o| o.x).sum::<f64>() / k;
+        let y = inliers.iter().map(|o| o.y).sum::<f64>() / k;
+        let theta = circular_mean(inliers.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
+        Some(Pose2::new(x, y, theta))
+    }
+}
+
+/// MMAF in a fixed world (odometry) frame. Each observation, made in the robot
+/// base frame, is moved to the world frame with the robot's odometry pose at that
+/// moment: world←trolley = world←robot ∘ robot←trolley. The filtered world pose is
+/// then re-expressed in the current robot frame, so refinement keeps working while
+/// the robot drives toward the trolley.
+#[derive(Clone, Debug)]
+pub struct WorldFilter {
+    mmaf: Mmaf,
+}
+
+impl WorldFilter {
+    pub fn new(params: MmafParams) -> Self {
+        WorldFilter { mmaf: Mmaf::new(params) }
+    }
+
+    /// Adds an observation `obs_robot` (robot base frame) taken at odometry pose
+    /// `robot_world`; returns the filtered trolley pose in the world frame.
+    pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
+        self.mmaf.push(robot_world.compose(&obs_robot))
+    }
+
+    /// The filtered pose in the world frame.
+    pub fn world(&mut self) -> Option<Pose2> {
+        self.mmaf.estimate()
+    }
+
+    /// The filtered pose in the frame of a robot now at `robot_world`.
+    pub fn in_robot_frame(&mut self, robot_world: Pose2) -> Option<Pose2> {
+        self.mmaf.estimate().map(|w| robot_world.between(&w))
+    }
+
+    pub fn mmaf(&self) -> &Mmaf {
+        &self.mmaf
+    }
+}

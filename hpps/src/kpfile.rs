@@ -1,0 +1,183 @@
+//! The `kp.json` input of `hpps locate`, and its JSON output: the keypoint
+//! geometry alone, so anyone can check a pose by hand.
+//!
+//! Input format:
+//!
+//! ```json
+//! {
+//!   "keypoints": [
+//!     {"id": 0, "u": 301.5, "v": 322.0, "conf": 0.91},
+//!     {"id": 4, "u": 290.2, "v": 180.7, "conf": 0.85}
+//!   ],
+//!   "yaw_deg": 30.0,
+//!   "yaw_frame": "robot",
+//!   "yaw_sigma_deg": 3.0
+//! }
+//! ```
+//!
+//! - `keypoints`: `id` is the index into the trolley model's keypoints; `u`, `v`
+//!   are pixels (pixel centres at integer coordinates, u right, v down); `conf` in
+//!   [0, 1] weighs the keypoint (missing: 1).
+//! - Orientation: **either** `yaw_deg` (with `yaw_frame` one of `robot` (default),
+//!   `viewing_ray`, `optical_axis`, and optional `yaw_sigma_deg`, default 5) **or**
+//!   `orientation`: the network's B-bin distribution (array of B ≥ 2 numbers, bin j
+//!   centred on j·360/B degrees in the viewing-ray convention of
+//!   [`crate::orientation`]), decoded with the log-parabola refinement.
+//!
+//! Output: see [`LocateOutput`]; the pose is in the robot base frame (REP-103).
+use crate::camera::CameraSetup;
+use crate::error::{read_text, Error, Result};
+use crate::geometry::{locate, GeometryParams, KeypointObs, Located, Rejection, YawFrame, YawInput};
+use crate::orientation::{decode, Refine};
+use crate::trolley::TrolleyModel;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One keypoint entry of `kp.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KpEntry {
+    pub id: usize,
+    pub u: f64,
+    pub v: f64,
+    #[serde(default = "one")]
+    pub conf: f64,
+}
+
+/// The whole `kp.json` document.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KpFile {
+    pub keypoints: Vec<KpEntry>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_deg: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_frame: Option<YawFrame>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_sigma_deg: Option<f64>,
+}
+
+/// A rejected keypoint in the output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RejectedKp {
+    pub id: usize,
+    pub reason: String,
+    pub detail: Rejection,
+}
+
+/// What `hpps locate` prints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocateOutput {
+    /// Always `"robot_base"` (x forward, y left, z up; yaw CCW).
+    pub frame: String,
+    pub x: f64,
+    pub y: f64,
+    /// Yaw θ, radians, (−π, π].
+    pub theta: f64,
+    pub theta_deg: f64,
+    pub sigma_x: f64,
+    pub sigma_y: f64,
+    pub sigma_theta: f64,
+    /// Ids used for the position.
+    pub used: Vec<usize>,
+    pub rejected: Vec<RejectedKp>,
+    /// RMS disagreement between single-keypoint centre estimates, metres.
+    pub spread: f64,
+}
+
+impl KpFile {
+    /// Parses `kp.json` text; `path` is used in messages.
+    pub fn from_json_str(text: &str, path: &Path) -> Result<Self> {
+        let f: KpFile =
+            serde_json::from_str(text).map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
+        let err = |msg: String| Error::Parse { path: path.to_path_buf(), msg };
+        match (&f.orientation, f.yaw_deg) {
+            (Some(_), Some(_)) => return Err(err("give either \"orientation\" or \"yaw_deg\", not both".into())),
+            (None, None) => return Err(err("missing orientation: give \"orientation\" (bins) or \"yaw_deg\"".into())),
+            _ => {}
+        }
+        if f.orientation.is_some() && (f.yaw_frame.is_some() || f.yaw_sigma_deg.is_some()) {
+            return Err(err("\"yaw_frame\"/\"yaw_sigma_deg\" only go with \"yaw_deg\"".into()));
+        }
+        if let Some(y) = f.yaw_deg {
+            if !y.is_finite() {
+                return Err(err(format!("yaw_deg must be finite, got {y}")));
+            }
+        }
+        if let Some(s) = f.yaw_sigma_deg {
+            if !(s >= 0.0 && s.is_finite()) {
+                return Err(err(format!("yaw_sigma_deg must be ≥ 0, got {s}")));
+            }
+        }
+        if f.keypoints.is_empty() {
+            return Err(err("\"keypoints\" is empty: at least one keypoint is needed".into()));
+        }
+        for (i, k) in f.keypoints.iter().enumerate() {
+            if !(k.u.is_finite() && k.v.is_finite()) {
+                return Err(err(format!("keypoints[{i}]: u and v must be finite numbers")));
+            }
+            if !(0.0..=1.0).contains(&k.conf) {
+                return Err(err(format!("keypoints[{i}].conf must be in [0, 1], got {}", k.conf)));
+            }
+        }
+        Ok(f)
+    }
+
+    /// Loads `kp.json`.
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::from_json_str(&read_text(path)?, path)
+    }
+
+    /// The yaw input this file describes.
+    pub fn yaw_input(&self) -> Result<YawInput> {
+        if let Some(bins) = &self.orientation {
+            return Ok(decode(bins, Refine::LogParabola)?.yaw_input());
+        }
+        let yaw = self.yaw_deg.ok_or_else(|| Error::invalid("yaw_deg", "missing"))?;
+        Ok(YawInput {
+            yaw: yaw.to_radians(),
+            sigma: self.yaw_sigma_deg.unwrap_or(5.0).to_radians(),
+            frame: self.yaw_frame.unwrap_or(YawFrame::Robot),
+        })
+    }
+
+    /// The keypoints as observations.
+    pub fn observations(&self) -> Vec<KeypointObs> {
+        self.keypoints.iter().map(|k| KeypointObs::new(k.id, k.u, k.v, k.conf)).collect()
+    }
+}
+
+/// Runs the geometry on a parsed file. Errors when no keypoint is usable, listing
+/// every keypoint's reason.
+pub fn locate_file(setup: &CameraSetup, model: &TrolleyModel, kp: &KpFile, p: &GeometryParams) -> Result<LocateOutput> {
+    let yaw = kp.yaw_input()?;
+    let located: Located = locate(setup, model, &kp.observations(), &yaw, p);
+    let rejected: Vec<RejectedKp> = located
+        .rejections()
+        .into_iter()
+        .map(|(id, r)| RejectedKp { id, reason: r.to_string(), detail: r })
+        .collect();
+    let Some(est) = located.estimate else {
+        let why: Vec<String> = rejected.iter().map(|r| format!("keypoint {}: {}", r.id, r.reason)).collect();
+        return Err(Error::invalid("keypoints", format!("no usable keypoint ({})", why.join("; "))));
+    };
+    Ok(LocateOutput {
+        frame: "robot_base".into(),
+        x: est.pose.x,
+        y: est.pose.y,
+        theta: est.pose.theta,
+        theta_deg: est.pose.theta.to_degrees(),
+        sigma_x: est.sigma_x(),
+        sigma_y: est.sigma_y(),
+        sigma_theta: est.sigma_theta,
+        used: est.used.clone(),
+        rejected,
+        spread: est.spread,
+    })
+}

@@ -1,0 +1,166 @@
+//! Tracking several idle trolleys in the world frame: association between frames,
+//! track creation and loss, and the choice of the target trolley.
+//!
+//! Each detection (a trolley pose in the robot frame, e.g. from
+//! [`crate::geometry::locate`]) is moved to the world frame with odometry. Detections
+//! are matched to tracks greedily by increasing distance within a gate; with a gate
+//! below half the smallest spacing between idle trolleys this greedy matching is the
+//! optimal assignment. Each track runs its own MMAF ([`crate::filter::Mmaf`]). A track
+//! is *confirmed* after `min_hits` matches and dropped after `max_misses` consecutive
+//! frames in which it should have been seen but was not (frames where it is out of
+//! view do not count). The target is kept while it lives; when it is lost the nearest
+//! confirmed track to the robot becomes the target.
+use crate::filter::{Mmaf, MmafParams};
+use crate::pose::Pose2;
+use serde::{Deserialize, Serialize};
+
+/// Tracker settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrackerParams {
+    /// Association gate: maximum centre distance between a track and a detection, m.
+    pub gate: f64,
+    /// Matches needed before a track is confirmed (eligible as target).
+    pub min_hits: usize,
+    /// Consecutive in-view misses after which a track is dropped.
+    pub max_misses: usize,
+    /// Per-track filter.
+    pub mmaf: MmafParams,
+}
+
+impl Default for TrackerParams {
+    fn default() -> Self {
+        TrackerParams { gate: 0.6, min_hits: 3, max_misses: 8, mmaf: MmafParams::default() }
+    }
+}
+
+/// One tracked trolley.
+#[derive(Clone, Debug)]
+pub struct Track {
+    pub id: u32,
+    /// Filtered pose, world frame.
+    pub pose: Pose2,
+    /// Number of matched detections.
+    pub hits: usize,
+    /// Consecutive in-view frames without a match.
+    pub misses: usize,
+    filter: Mmaf,
+}
+
+impl Track {
+    /// Whether the track has enough hits to be a target.
+    pub fn confirmed(&self, p: &TrackerParams) -> bool {
+        self.hits >= p.min_hits
+    }
+}
+
+/// The multi-trolley tracker.
+#[derive(Clone, Debug)]
+pub struct Tracker {
+    params: TrackerParams,
+    tracks: Vec<Track>,
+    next_id: u32,
+    target: Option<u32>,
+}
+
+impl Tracker {
+    pub fn new(params: TrackerParams) -> Self {
+        Tracker { params, tracks: vec![], next_id: 1, target: None }
+    }
+
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    /// Updates with one frame's detections (robot frame) taken at odometry pose
+    /// `robot_world`; every track counts as in view.
+    pub fn update(&mut self, robot_world: Pose2, detections: &[Pose2]) {
+        self.update_with_visibility(robot_world, detections, |_| true)
+    }
+
+    /// As [`Tracker::update`], with `in_view(world_pose)` telling whether a track
+    /// could have been seen this frame (e.g. inside the camera's field of view);
+    /// unseen tracks are neither matched nor charged a miss.
+    pub fn update_with_visibility(
+        &mut self,
+        robot_world: Pose2,
+        detections: &[Pose2],
+        in_view: impl Fn(&Pose2) -> bool,
+    ) {
+        let dets: Vec<Pose2> = detections.iter().map(|d| robot_world.compose(d)).collect();
+        let mut pairs: Vec<(f64, usize, usize)> = vec![];
+        for (ti, t) in self.tracks.iter().enumerate() {
+            for (di, d) in dets.iter().enumerate() {
+                let dist = t.pose.distance(d);
+                if dist <= self.params.gate {
+                    pairs.push((dist, ti, di));
+                }
+            }
+        }
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut track_used = vec![false; self.tracks.len()];
+        let mut det_used = vec![false; dets.len()];
+        for (_, ti, di) in pairs {
+            if track_used[ti] || det_used[di] {
+                continue;
+            }
+            track_used[ti] = true;
+            det_used[di] = true;
+            let t = &mut self.tracks[ti];
+            t.pose = t.filter.push(dets[di]);
+            t.hits += 1;
+            t.misses = 0;
+        }
+        for (ti, t) in self.tracks.iter_mut().enumerate() {
+            if !track_used[ti] && in_view(&t.pose) {
+                t.misses += 1;
+            }
+        }
+        let (p, target) = (self.params, self.target);
+        self.tracks.retain(|t| {
+            let tentative_dead = !t.confirmed(&p) && t.misses > 1;
+            let dead = t.misses > p.max_misses || tentative_dead;
+            !dead || (Some(t.id) == target && t.misses <= p.max_misses)
+        });
+        for (di, d) in dets.iter().enumerate() {
+            if !det_used[di] {
+                let mut filter = Mmaf::new(self.params.mmaf);
+                let pose = filter.push(*d);
+                self.tracks.push(Track { id: self.next_id, pose, hits: 1, misses: 0, filter });
+                self.next_id += 1;
+            }
+        }
+        if self.target.is_some_and(|id| !self.tracks.iter().any(|t| t.id == id)) {
+            self.target = None;
+        }
+        if self.target.is_none() {
+            self.target = self
+                .tracks
+                .iter()
+                .filter(|t| t.confirmed(&self.params))
+                .min_by(|a, b| {
+                    let da = a.pose.distance(&robot_world);
+                    let db = b.pose.distance(&robot_world);
+                    da.total_cmp(&db)
+                })
+                .map(|t| t.id);
+        }
+    }
+
+    /// The current target track.
+    pub fn target(&self) -> Option<&Track> {
+        self.target.and_then(|id| self.tracks.iter().find(|t| t.id == id))
+    }
+
+    /// The target's filtered pose in the frame of a robot at `robot_world`.
+    pub fn target_in_robot_frame(&self, robot_world: Pose2) -> Option<Pose2> {
+        self.target().map(|t| robot_world.between(&t.pose))
+    }
+
+    /// Drops the current target (e.g. after it was collected); the next update
+    /// picks the nearest remaining confirmed track.
+    pub fn release_target(&mut self) {
+        if let Some(id) = self.target.take() {
+            self.tracks.retain(|t| t.id != id);
+        }
+    }
+}
