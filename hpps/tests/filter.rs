@@ -1,0 +1,139 @@
+//! MMAF: wrap-around of θ, outlier rejection, fallback, and the world-frame filter
+//! with odometry; the multi-trolley tracker.
+use hpps::filter::{Mmaf, MmafParams, WorldFilter};
+use hpps::pose::{angle_diff, Pose2};
+use hpps::rng::Rng;
+use hpps::tracker::{Tracker, TrackerParams};
+use std::f64::consts::PI;
+
+#[test]
+fn theta_wraps_without_jump() {
+    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0 });
+    let mut out = Pose2::default();
+    // Angles straddling ±π: naive averaging would give ~0.
+    for i in 0..8 {
+        let th = if i % 2 == 0 { PI - 0.02 } else { -PI + 0.02 };
+        out = f.push(Pose2::new(1.0, 2.0, th));
+    }
+    assert!(angle_diff(out.theta, PI).abs() < 1e-9, "got {}", out.theta);
+    // And around 0/2π.
+    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0 });
+    for th in [0.03, 2.0 * PI - 0.03, 0.01, -0.01] {
+        out = f.push(Pose2::new(0.0, 0.0, th));
+    }
+    assert!(angle_diff(out.theta, 0.0).abs() < 1e-9, "got {}", out.theta);
+    assert_eq!(f.last_inliers(), 4);
+}
+
+#[test]
+fn rejects_outliers_in_every_component() {
+    for comp in 0..3 {
+        let mut f = Mmaf::new(MmafParams { window: 10, z_threshold: 2.0 });
+        let mut rng = Rng::new(comp as u64);
+        for _ in 0..9 {
+            f.push(Pose2::new(3.0 + 0.01 * rng.normal(), -1.0 + 0.01 * rng.normal(), 0.5 + 0.01 * rng.normal()));
+        }
+        let mut bad = Pose2::new(3.0, -1.0, 0.5);
+        match comp {
+            0 => bad.x += 2.0,
+            1 => bad.y -= 2.0,
+            _ => bad.theta += PI, // a front/back flip
+        }
+        let out = f.push(bad);
+        // The outlier is out; a few good samples beyond 2σ may be dropped too.
+        assert!((6..=9).contains(&f.last_inliers()), "component {comp}: {}", f.last_inliers());
+        assert!((out.x - 3.0).abs() < 0.02 && (out.y + 1.0).abs() < 0.02, "{out:?}");
+        assert!(angle_diff(out.theta, 0.5).abs() < 0.02, "{out:?}");
+    }
+}
+
+#[test]
+fn window_slides_and_single_sample_is_returned() {
+    let mut f = Mmaf::new(MmafParams { window: 3, z_threshold: 1.0 });
+    let first = f.push(Pose2::new(5.0, 5.0, 1.0));
+    assert_eq!(first, Pose2::new(5.0, 5.0, 1.0));
+    for _ in 0..3 {
+        f.push(Pose2::new(1.0, 1.0, 0.0));
+    }
+    assert_eq!(f.len(), 3);
+    assert_eq!(f.estimate().unwrap(), Pose2::new(1.0, 1.0, 0.0), "old sample left the window");
+}
+
+#[test]
+fn falls_back_to_latest_when_no_inlier() {
+    // With Θz below every |z| (two distinct points: both z = 1), nothing is an inlier.
+    let mut f = Mmaf::new(MmafParams { window: 2, z_threshold: 0.5 });
+    f.push(Pose2::new(0.0, 0.0, 0.0));
+    let out = f.push(Pose2::new(1.0, 1.0, 0.2));
+    assert_eq!(f.last_inliers(), 0);
+    assert_eq!(out, Pose2::new(1.0, 1.0, 0.2));
+}
+
+#[test]
+fn world_frame_filter_follows_odometry() {
+    // A static trolley; the robot drives toward it while turning. Observations in
+    // the robot frame change every step, the world estimate must not.
+    let trolley_world = Pose2::new(6.0, 1.0, 2.5);
+    let mut wf = WorldFilter::new(MmafParams { window: 6, z_threshold: 2.0 });
+    let mut robot = Pose2::new(0.0, 0.0, 0.1);
+    let mut rng = Rng::new(9);
+    let mut last_robot_frame = None;
+    for step in 0..40 {
+        robot = robot.compose(&Pose2::new(0.1, 0.0, 0.01));
+        let mut obs = robot.between(&trolley_world);
+        obs.x += 0.02 * rng.normal();
+        obs.y += 0.02 * rng.normal();
+        obs.theta += 0.02 * rng.normal();
+        let w = wf.push(obs, robot);
+        if step > 5 {
+            assert!(w.distance(&trolley_world) < 0.05, "step {step}: {w:?}");
+            assert!(angle_diff(w.theta, trolley_world.theta).abs() < 0.05);
+        }
+        last_robot_frame = wf.in_robot_frame(robot);
+    }
+    let rf = last_robot_frame.unwrap();
+    let truth = robot.between(&trolley_world);
+    assert!(rf.distance(&truth) < 0.05 && angle_diff(rf.theta, truth.theta).abs() < 0.05);
+}
+
+#[test]
+fn tracker_associates_creates_loses_and_picks_target() {
+    let params = TrackerParams { gate: 0.6, min_hits: 3, max_misses: 4, ..Default::default() };
+    let mut tr = Tracker::new(params);
+    let near = Pose2::new(3.0, 0.5, 0.0);
+    let far = Pose2::new(6.0, -1.0, 1.0);
+    let robot = Pose2::IDENTITY;
+    let mut rng = Rng::new(1);
+    let jitter = |p: &Pose2, rng: &mut Rng| Pose2::new(p.x + 0.03 * rng.normal(), p.y + 0.03 * rng.normal(), p.theta);
+    for _ in 0..5 {
+        let dets = [jitter(&far, &mut rng), jitter(&near, &mut rng)];
+        tr.update(robot, &dets);
+    }
+    assert_eq!(tr.tracks().len(), 2, "one track per trolley");
+    let target = tr.target().expect("a confirmed target");
+    assert!(target.pose.distance(&near) < 0.1, "the nearest trolley is the target");
+    let target_id = target.id;
+    // A single false detection makes a tentative track that dies on its first misses.
+    tr.update(robot, &[near, far, Pose2::new(4.5, 2.0, 0.0)]);
+    assert_eq!(tr.tracks().len(), 3);
+    tr.update(robot, &[near, far]);
+    tr.update(robot, &[near, far]);
+    assert_eq!(tr.tracks().len(), 2);
+    assert_eq!(tr.target().unwrap().id, target_id, "target is kept");
+    // The near trolley leaves (collected by someone): after max_misses it is lost
+    // and the far one becomes the target.
+    for _ in 0..6 {
+        tr.update(robot, &[far]);
+    }
+    assert_eq!(tr.tracks().len(), 1);
+    assert!(tr.target().unwrap().pose.distance(&far) < 0.1);
+    // Out-of-view tracks are not charged misses.
+    for _ in 0..10 {
+        tr.update_with_visibility(robot, &[], |_| false);
+    }
+    assert_eq!(tr.tracks().len(), 1);
+    // Robot frame output.
+    let robot2 = Pose2::new(1.0, 0.0, PI / 2.0);
+    let rel = tr.target_in_robot_frame(robot2).unwrap();
+    assert!(rel.distance(&robot2.between(&far)) < 0.1);
+}

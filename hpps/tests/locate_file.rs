@@ -1,0 +1,65 @@
+//! `hpps locate` input: kp.json round-trips a projected pose; bad files name the problem.
+use hpps::camera::CameraSetup;
+use hpps::geometry::{project_trolley, yaw_from_robot, GeometryParams, YawFrame};
+use hpps::kpfile::{locate_file, KpEntry, KpFile};
+use hpps::orientation::circular_gaussian_target;
+use hpps::pose::angle_diff;
+use hpps::{Pose2, TrolleyModel};
+use std::path::Path;
+
+fn projected(setup: &CameraSetup, model: &TrolleyModel, pose: &Pose2) -> Vec<KpEntry> {
+    project_trolley(setup, model, pose)
+        .into_iter()
+        .enumerate()
+        .filter_map(|(id, p)| p.filter(|p| setup.camera.contains(*p)).map(|p| KpEntry { id, u: p.x, v: p.y, conf: 0.9 }))
+        .collect()
+}
+
+#[test]
+fn roundtrip_through_json_with_yaw_and_with_bins() {
+    let setup = CameraSetup::example();
+    let model = TrolleyModel::default();
+    let pose = Pose2::new(4.2, -0.6, 2.2);
+    let kps = projected(&setup, &model, &pose);
+    assert!(kps.len() >= 4);
+    let p = Path::new("kp.json");
+    // Robot-frame yaw given in degrees.
+    let f = KpFile { keypoints: kps.clone(), yaw_deg: Some(pose.theta.to_degrees()), ..Default::default() };
+    let text = serde_json::to_string_pretty(&f).unwrap();
+    let out = locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
+    assert!((out.x - pose.x).abs() < 1e-9 && (out.y - pose.y).abs() < 1e-9);
+    assert!(angle_diff(out.theta, pose.theta).abs() < 1e-9);
+    // Orientation bins in the viewing-ray convention (network output).
+    let alpha = yaw_from_robot(&setup, pose.theta, YawFrame::ViewingRay, [pose.x, pose.y]).to_degrees();
+    let bins = circular_gaussian_target(360, alpha, 3.0).unwrap();
+    let f = KpFile { keypoints: kps, orientation: Some(bins), ..Default::default() };
+    let text = serde_json::to_string(&f).unwrap();
+    let out = locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
+    assert!((out.x - pose.x).abs() < 1e-6 && (out.y - pose.y).abs() < 1e-6, "{out:?}");
+    assert!(angle_diff(out.theta, pose.theta).abs() < 1e-6);
+    let json = serde_json::to_value(&out).unwrap();
+    assert_eq!(json["frame"], "robot_base");
+}
+
+#[test]
+fn bad_files_name_the_problem() {
+    let p = Path::new("kp.json");
+    let cases = [
+        (r#"{"keypoints": [{"id": 0, "u": 1, "v": 2}]}"#, "missing orientation"),
+        (r#"{"keypoints": [{"id": 0, "u": 1, "v": 2}], "yaw_deg": 1, "orientation": [1, 0]}"#, "not both"),
+        (r#"{"keypoints": [], "yaw_deg": 1}"#, "empty"),
+        (r#"{"keypoints": [{"id": 0, "u": 1, "v": 2, "conf": 1.5}], "yaw_deg": 1}"#, "keypoints[0].conf"),
+        (r#"{"keypoints": [{"id": 0, "u": 1, "w": 2}], "yaw_deg": 1}"#, "unknown field"),
+        (r#"{"keypoints": [{"id": 0, "u": 1, "v": 2}], "yaw_deg": 1, "yaw_frame": "camera"}"#, "unknown variant"),
+        (r#"{"keypoints": [{"id": 0, "u": 1, "v": 2}], "yaw_deg": 1,}"#, "line 1"),
+    ];
+    for (text, want) in cases {
+        let e = KpFile::from_json_str(text, p).unwrap_err().to_string();
+        assert!(e.contains("kp.json") && e.contains(want), "{text}: {e}");
+    }
+    // Parses, but every keypoint is unusable: the error lists why.
+    let setup = CameraSetup::example();
+    let f = KpFile::from_json_str(r#"{"keypoints": [{"id": 7, "u": 1, "v": 2}], "yaw_deg": 0}"#, p).unwrap();
+    let e = locate_file(&setup, &TrolleyModel::default(), &f, &GeometryParams::default()).unwrap_err().to_string();
+    assert!(e.contains("keypoint 7") && e.contains("not a keypoint"), "{e}");
+}
