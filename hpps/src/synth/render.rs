@@ -1,0 +1,73 @@
+//! Draws a scene from a robot pose: room, then every object through the z-buffer,
+//! then labels from the buffers, then sensor noise into an 8-bit RGB image.
+use super::labels::{trolley_label, ImageLabels};
+use super::raster::Frame;
+use super::rng::Rng;
+use super::scene::{ObjectKind, Scene, SynthConfig};
+use super::view::View;
+use crate::pose::Pose2;
+use image::RgbImage;
+
+/// One rendered image with its buffers and ground truth.
+pub struct Rendered {
+    pub image: RgbImage,
+    /// Object id per pixel (row-major); trolley `i` is `scene::trolley_id(i)`, 0 the room.
+    pub ids: Vec<u16>,
+    /// Optical-axis depth per pixel, metres.
+    pub depth: Vec<f32>,
+    pub labels: ImageLabels,
+    pub view: View,
+}
+
+/// Renders `scene` from the camera of a robot at `robot` (world frame).
+pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
+    let view = cfg.view(robot);
+    let fast = view.fast();
+    let (objects, blobs) = scene.build(&cfg.model);
+    let mut room = scene.room.clone();
+    room.blobs = blobs;
+    let mut frame = Frame::new(0, 0, view.width, view.height);
+    room.render(&view, &mut frame, &scene.light);
+    for o in &objects {
+        frame.draw(&fast, &o.mesh, o.id, &scene.light);
+    }
+    let mut trolleys = Vec::new();
+    for o in &objects {
+        if let ObjectKind::Trolley(i) = o.kind {
+            let t = &scene.trolleys[i];
+            trolleys.push(trolley_label(cfg, &view, robot, &frame, o, i, t.pose, t.occupied));
+        }
+    }
+    let labelled = trolleys.iter().filter(|t| t.labelled);
+    let occupied_count = labelled.clone().filter(|t| t.occupied).count();
+    let trolley_count = labelled.count();
+    let labels = ImageLabels {
+        width: view.width,
+        height: view.height,
+        robot_pose: *robot,
+        trolleys,
+        trolley_count,
+        idle_count: trolley_count - occupied_count,
+        occupied_count,
+    };
+    let image = to_image(&frame, cfg.noise, scene.noise_seed);
+    Rendered { image, ids: frame.id, depth: frame.depth, labels, view }
+}
+
+/// Adds Gaussian sensor noise and a slight vignette, and quantises to 8 bits.
+fn to_image(frame: &Frame, noise: f32, seed: u64) -> RgbImage {
+    let mut rng = Rng::new(seed);
+    let (w, h) = (frame.w, frame.h);
+    let (cx, cy) = (w as f32 * 0.5, h as f32 * 0.5);
+    let r2max = cx * cx + cy * cy;
+    let mut img = RgbImage::new(w, h);
+    for (x, y, px) in img.enumerate_pixels_mut() {
+        let c = frame.color[(y * w + x) as usize];
+        let (dx, dy) = (x as f32 - cx, y as f32 - cy);
+        let vig = 1.0 - 0.18 * (dx * dx + dy * dy) / r2max;
+        let n = if noise > 0.0 { noise * rng.normal() } else { 0.0 };
+        let q = |v: f32| ((v * vig + n) * 255.0).round().clamp(0.0, 255.0) as u8;
+        *px = image::Rgb([q(c.x), q(c.y), q(c.z)]);
+    }
+    img
+}
