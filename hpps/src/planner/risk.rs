@@ -1,0 +1,183 @@
+//! Collision risk of the robot disc at a place and time, from the static map
+//! (plus box obstacles such as the trolley itself) and from pedestrians
+//! predicted at constant velocity: P = P_s + (1 − P_s)·(1 − ∏(1 − P_i(t))).
+use super::map::OccupancyMap;
+use crate::pose::Pose2;
+use serde::{Deserialize, Serialize};
+
+/// What the planner needs to know about the world; a grid stack, an analytic
+/// field or a test fixture can all implement it.
+pub trait RiskField {
+    /// Risk in [0, 1] of the robot disc centred at (x, y) at absolute time `t`.
+    fn risk(&self, x: f64, y: f64, t: f64) -> f64;
+    /// Risk from static obstacles only (used by the geometric sub-trees).
+    fn static_risk(&self, x: f64, y: f64) -> f64;
+    /// Whether the disc can move straight from `a` to `b` past static obstacles.
+    fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool;
+    /// Sampling region `[x_min, y_min, x_max, y_max]`.
+    fn bounds(&self) -> [f64; 4];
+    /// Whether `b` can be reached from `a` at all past static obstacles.
+    fn reachable(&self, _a: [f64; 2], _b: [f64; 2]) -> bool {
+        true
+    }
+}
+
+/// Tunables of the risk model. The paper gives the combination rule only; the
+/// shapes and numbers here are project choices.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RiskParams {
+    /// Static risk falls linearly from 1 at contact to 0 at this extra clearance (m).
+    pub inflation: f64,
+    /// Pedestrian risk is exp(−g²/2σ²) for a gap g (m) between the discs, σ = sigma0 + sigma_rate·Δt.
+    pub sigma0: f64,
+    /// Growth of the prediction uncertainty with look-ahead time, m/s.
+    pub sigma_rate: f64,
+    /// Look-ahead (s) after which the constant-velocity prediction stops moving.
+    pub horizon: f64,
+}
+
+impl Default for RiskParams {
+    fn default() -> Self {
+        RiskParams { inflation: 0.3, sigma0: 0.25, sigma_rate: 0.1, horizon: 6.0 }
+    }
+}
+
+/// A tracked pedestrian: position and velocity at the observation time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PedestrianTrack {
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub radius: f64,
+}
+
+/// A rectangular static obstacle (e.g. the target trolley at its estimated pose).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BoxObstacle {
+    pub pose: Pose2,
+    pub half_length: f64,
+    pub half_width: f64,
+}
+
+impl BoxObstacle {
+    /// Distance from a point to the box (0 inside).
+    pub fn distance(&self, x: f64, y: f64) -> f64 {
+        let [lx, ly] = self.pose.inverse_transform_point([x, y]);
+        let dx = (lx.abs() - self.half_length).max(0.0);
+        let dy = (ly.abs() - self.half_width).max(0.0);
+        dx.hypot(dy)
+    }
+}
+
+/// The concrete risk field used by the simulator and the CLI.
+#[derive(Clone, Debug)]
+pub struct SceneRisk<'a> {
+    pub map: &'a OccupancyMap,
+    pub boxes: Vec<BoxObstacle>,
+    pub pedestrians: Vec<PedestrianTrack>,
+    /// Time at which the pedestrian tracks were observed.
+    pub now: f64,
+    pub robot_radius: f64,
+    pub params: RiskParams,
+}
+
+impl<'a> SceneRisk<'a> {
+    /// Clearance (m) from the robot centre to the nearest static obstacle.
+    pub fn clearance(&self, x: f64, y: f64) -> f64 {
+        let mut c = self.map.clearance(x, y);
+        for b in &self.boxes {
+            c = c.min(b.distance(x, y));
+        }
+        c
+    }
+
+    fn static_from_clearance(&self, c: f64) -> f64 {
+        let gap = c - self.robot_radius;
+        if gap <= 0.0 {
+            1.0
+        } else {
+            (1.0 - gap / self.params.inflation).clamp(0.0, 1.0)
+        }
+    }
+
+    /// Risk from pedestrians alone at (x, y, t).
+    pub fn dynamic_risk(&self, x: f64, y: f64, t: f64) -> f64 {
+        // Past the horizon the prediction is frozen at its last position, so
+        // standing groups stay obstacles for the whole tree depth.
+        let dt = (t - self.now).clamp(0.0, self.params.horizon);
+        let sigma = self.params.sigma0 + self.params.sigma_rate * dt;
+        let inv = 1.0 / (2.0 * sigma * sigma);
+        let mut free = 1.0;
+        for p in &self.pedestrians {
+            let px = p.x + p.vx * dt;
+            let py = p.y + p.vy * dt;
+            let reach = self.robot_radius + p.radius;
+            let d2 = (x - px).powi(2) + (y - py).powi(2);
+            // Cheap reject: beyond 4σ past contact the risk is < 3e-4.
+            let far = reach + 4.0 * sigma;
+            if d2 > far * far {
+                continue;
+            }
+            let g = d2.sqrt() - reach;
+            let pi = if g <= 0.0 { 1.0 } else { (-g * g * inv).exp() };
+            free *= 1.0 - pi;
+        }
+        1.0 - free
+    }
+}
+
+impl RiskField for SceneRisk<'_> {
+    fn risk(&self, x: f64, y: f64, t: f64) -> f64 {
+        let ps = self.static_risk(x, y);
+        if ps >= 1.0 {
+            return 1.0;
+        }
+        ps + (1.0 - ps) * self.dynamic_risk(x, y, t)
+    }
+
+    fn static_risk(&self, x: f64, y: f64) -> f64 {
+        self.static_from_clearance(self.clearance(x, y))
+    }
+
+    fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let step = 0.5 * self.map.resolution;
+        let n = (len / step).ceil().max(1.0) as usize;
+        let need = self.robot_radius + 0.1 * self.params.inflation;
+        (0..=n).all(|k| {
+            let s = k as f64 / n as f64;
+            self.clearance(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])) > need
+        })
+    }
+
+    fn bounds(&self) -> [f64; 4] {
+        self.map.bounds()
+    }
+
+    fn reachable(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        // Box obstacles are small and convex; the grid connectivity decides.
+        self.map.connected(a, b, self.robot_radius)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn combines_static_and_predicted_pedestrians() {
+        let map = OccupancyMap::from_fn(100, 100, 0.1, [0.0, 0.0], |_, _| false);
+        let ped = PedestrianTrack { x: 2.0, y: 5.0, vx: 1.0, vy: 0.0, radius: 0.25 };
+        let r = SceneRisk { map: &map, boxes: vec![], pedestrians: vec![ped], now: 10.0, robot_radius: 0.3, params: RiskParams::default() };
+        // Where the pedestrian will be in 3 s.
+        assert!(r.risk(5.0, 5.0, 13.0) > 0.99);
+        assert!(r.risk(5.0, 5.0, 10.0) < 1e-3);
+        // Next to the map border (a wall): static risk 1.
+        assert_eq!(r.risk(0.2, 5.0, 10.0), 1.0);
+        let b = BoxObstacle { pose: Pose2::new(5.0, 2.0, 0.5), half_length: 0.4, half_width: 0.25 };
+        assert_eq!(b.distance(5.0, 2.0), 0.0);
+        assert!((b.distance(5.0 + 1.4 * 0.5f64.cos(), 2.0 + 1.4 * 0.5f64.sin()) - 1.0).abs() < 1e-9);
+    }
+}

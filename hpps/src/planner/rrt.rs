@@ -1,0 +1,538 @@
+//! The planner: one time-indexed risk-aware RRT over unicycle controls, with
+//! either Risk-RRT's window sampling or Multi-Risk-RRT's sub-trees and
+//! Gaussian-mixture sampling. One call to [`Planner::plan`] is one cycle:
+//! re-root (or re-initialise), refresh every node's risk, grow a fixed number
+//! of iterations, and return the best trajectory toward the goal.
+use super::kinematics::{control_window, propagate, RobotLimits};
+use super::params::{PlannerKind, PlannerParams};
+use super::risk::RiskField;
+use crate::rng::Rng;
+use super::subtrees::{Forest, Heuristic};
+use super::tree::{full_mask, motion_dir, Node, Tree};
+use crate::error::Result;
+use crate::pose::{angle_diff, Pose2};
+
+/// The robot's measured state at the start of a cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotState {
+    pub pose: Pose2,
+    pub v: f64,
+    pub w: f64,
+    pub t: f64,
+}
+
+/// One step of a planned trajectory: the state at time `t`, reached with twist `(v, w)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajPoint {
+    pub t: f64,
+    pub pose: Pose2,
+    pub v: f64,
+    pub w: f64,
+}
+
+/// Outcome of one planning cycle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlanStatus {
+    /// The robot is at the goal (within the position and heading tolerances).
+    Reached,
+    /// A safe trajectory of at least one step is available.
+    Following,
+    /// No node beats standing still safely: the robot must brake and wait.
+    NoSafeTrajectory,
+    /// The goal lies inside an obstacle or is cut off from the robot by static obstacles.
+    Unreachable,
+    /// No goal was set.
+    NoGoal,
+}
+
+/// Result of one cycle.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub status: PlanStatus,
+    /// Root first; empty unless `status` is `Following`.
+    pub trajectory: Vec<TrajPoint>,
+    /// Nodes in the rooted tree after growing.
+    pub tree_size: usize,
+    /// Whether this cycle kept the previous tree (re-rooted) rather than starting afresh.
+    pub rerooted: bool,
+}
+
+#[derive(Clone, Copy)]
+enum Target {
+    Goal,
+    Point([f64; 2]),
+}
+
+/// Risk-RRT / Multi-Risk-RRT planner. Deterministic for a given seed and input sequence.
+pub struct Planner {
+    kind: PlannerKind,
+    params: PlannerParams,
+    limits: RobotLimits,
+    rng: Rng,
+    tree: Tree,
+    goal: Option<Pose2>,
+    path: Vec<u32>,
+    best_pos: Option<[f64; 2]>,
+    forest: Forest,
+    heuristic: Option<Heuristic>,
+    forest_goal: Option<[f64; 2]>,
+    reachable: Option<bool>,
+    norm: f64,
+}
+
+fn xy(p: &Pose2) -> [f64; 2] {
+    [p.x, p.y]
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// Angle (rad) between the unit vector `dir` and the vector `d` of length `len`.
+fn angle_to(dir: [f64; 2], d: [f64; 2], len: f64) -> f64 {
+    if len < 1e-9 {
+        return 0.0;
+    }
+    ((dir[0] * d[0] + dir[1] * d[1]) / len).clamp(-1.0, 1.0).acos()
+}
+
+impl Planner {
+    /// A planner with validated parameters; `seed` fixes all its random draws.
+    pub fn new(kind: PlannerKind, params: PlannerParams, limits: RobotLimits, seed: u64) -> Result<Self> {
+        params.validate()?;
+        limits.validate()?;
+        Ok(Planner {
+            kind,
+            params,
+            limits,
+            rng: Rng::new(seed),
+            tree: Tree::default(),
+            goal: None,
+            path: vec![],
+            best_pos: None,
+            forest: Forest::default(),
+            heuristic: None,
+            forest_goal: None,
+            reachable: None,
+            norm: 1.0,
+        })
+    }
+
+    pub fn kind(&self) -> PlannerKind {
+        self.kind
+    }
+    pub fn params(&self) -> &PlannerParams {
+        &self.params
+    }
+    pub fn limits(&self) -> &RobotLimits {
+        &self.limits
+    }
+    /// The rooted tree (index 0 is the root).
+    pub fn tree(&self) -> &Tree {
+        &self.tree
+    }
+    /// Multi-Risk-RRT's sub-trees.
+    pub fn forest(&self) -> &Forest {
+        &self.forest
+    }
+    /// The current heuristic path, if the goal tree has met the rooted tree.
+    pub fn heuristic(&self) -> Option<&Heuristic> {
+        self.heuristic.as_ref()
+    }
+    pub fn goal(&self) -> Option<Pose2> {
+        self.goal
+    }
+
+    /// Sets or refines the goal (e.g. a new grasp pose from a refined trolley
+    /// pose). The tree is kept: its nodes are time-indexed states that do not
+    /// depend on the goal. Multi-Risk-RRT's goal tree restarts when the goal has
+    /// moved by more than `multi.goal_moved`.
+    pub fn set_goal(&mut self, goal: Pose2) {
+        let moved = self.goal.is_none_or(|g| g.distance(&goal) > 1e-6 || angle_diff(g.theta, goal.theta).abs() > 1e-6);
+        if !moved {
+            return;
+        }
+        self.goal = Some(goal);
+        self.reachable = None;
+        let far = self.forest_goal.is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
+        if self.kind == PlannerKind::MultiRiskRrt && far {
+            self.forest = Forest::default();
+            self.forest.reset_goal(xy(&goal));
+            self.forest_goal = Some(xy(&goal));
+            self.heuristic = None;
+        }
+    }
+
+    /// Whether `pose` is within the goal tolerances.
+    pub fn at_goal(&self, pose: &Pose2) -> bool {
+        self.goal.is_some_and(|g| {
+            g.distance(pose) <= self.params.goal_tol && angle_diff(g.theta, pose.theta).abs() <= self.params.goal_tol_theta
+        })
+    }
+
+    /// One planning cycle from the measured robot state.
+    pub fn plan(&mut self, state: &RobotState, risk: &dyn RiskField) -> Plan {
+        let done = |status, tree_size| Plan { status, trajectory: vec![], tree_size, rerooted: false };
+        let Some(goal) = self.goal else {
+            return done(PlanStatus::NoGoal, 0);
+        };
+        if self.at_goal(&state.pose) {
+            return done(PlanStatus::Reached, self.tree.len());
+        }
+        if self.reachable.is_none() {
+            let ok = risk.static_risk(goal.x, goal.y) <= self.params.threshold && risk.reachable(xy(&state.pose), xy(&goal));
+            self.reachable = Some(ok);
+        }
+        if self.reachable == Some(false) {
+            self.tree = Tree::default();
+            self.path.clear();
+            return done(PlanStatus::Unreachable, 0);
+        }
+        let rerooted = self.update(state, risk);
+        self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
+        for _ in 0..self.params.iterations {
+            if self.tree.len() >= self.params.max_nodes {
+                break;
+            }
+            match self.kind {
+                PlannerKind::RiskRrt => self.grow_risk_rrt(risk),
+                PlannerKind::MultiRiskRrt => self.grow_multi(risk),
+            }
+        }
+        let mut plan = self.find_path();
+        plan.rerooted = rerooted;
+        plan
+    }
+
+    /// Re-roots on the trajectory node matching the current time when the robot
+    /// is on track; otherwise starts a new tree at the measured state. Then
+    /// refreshes every node's risk with the newest predictions.
+    fn update(&mut self, state: &RobotState, risk: &dyn RiskField) -> bool {
+        let nc = self.params.nv * self.params.nw;
+        let mut keep = false;
+        let half = 0.5 * self.params.dt;
+        if let Some(&id) = self.path.iter().find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half) {
+            let n = &self.tree.nodes[id as usize];
+            let on_track = n.pose.distance(&state.pose) < self.params.on_track_tol
+                && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5;
+            if on_track {
+                if id != 0 {
+                    self.tree.reroot(id);
+                }
+                keep = true;
+            }
+        }
+        if !keep {
+            self.tree = Tree::with_root(Node::root(state.pose, state.v, state.w, state.t, nc));
+        }
+        self.path.clear();
+        self.refresh_risk(risk);
+        keep
+    }
+
+    /// Recomputes own and propagated risk of every node (parents come first).
+    pub fn refresh_risk(&mut self, risk: &dyn RiskField) {
+        let half = 0.5 * self.params.dt;
+        for i in 0..self.tree.nodes.len() {
+            let n = &self.tree.nodes[i];
+            if i == 0 {
+                let r = risk.risk(n.pose.x, n.pose.y, n.t);
+                let n = &mut self.tree.nodes[0];
+                n.own_risk = r;
+                n.risk = 0.0;
+                continue;
+            }
+            let p = &self.tree.nodes[n.parent as usize];
+            let mid = propagate(&p.pose, n.v, n.w, half);
+            let own = risk.risk(n.pose.x, n.pose.y, n.t).max(risk.risk(mid.x, mid.y, n.t - half));
+            let inherited = if n.parent == 0 { 0.0 } else { p.risk };
+            let n = &mut self.tree.nodes[i];
+            n.own_risk = own;
+            n.risk = own.max(inherited);
+        }
+    }
+
+    fn goal_cost(&self, pose: &Pose2, dir: [f64; 2]) -> f64 {
+        let Some(g) = self.goal else { return 0.0 };
+        let p = xy(pose);
+        let gd = [g.x - p[0], g.y - p[1]];
+        let d = gd[0].hypot(gd[1]);
+        let togo = match &self.heuristic {
+            Some(h) => h.to_go(p),
+            None => d,
+        };
+        let a = (d / self.params.align_radius).clamp(0.0, 1.0);
+        let heading = a * angle_to(dir, gd, d) + (1.0 - a) * angle_diff(g.theta, pose.theta).abs();
+        togo / self.norm + self.params.rot_weight * heading
+    }
+
+    fn point_cost(&self, pose: &Pose2, dir: [f64; 2], target: [f64; 2], bound: f64) -> f64 {
+        let d = [target[0] - pose.x, target[1] - pose.y];
+        let len = d[0].hypot(d[1]);
+        let c = len / self.norm;
+        if c >= bound {
+            return c;
+        }
+        c + self.params.rot_weight * angle_to(dir, d, len)
+    }
+
+    fn cost(&self, pose: &Pose2, dir: [f64; 2], target: Target, bound: f64) -> f64 {
+        match target {
+            Target::Goal => self.goal_cost(pose, dir),
+            Target::Point(p) => self.point_cost(pose, dir, p, bound),
+        }
+    }
+
+    /// Extends the best candidate node toward `target` with its best open
+    /// control; returns the new node's index.
+    fn extend(&mut self, target: Target, risk: &dyn RiskField) -> Option<u32> {
+        let p = &self.params;
+        let mut best: Option<usize> = None;
+        let mut best_c = f64::INFINITY;
+        for (i, n) in self.tree.nodes.iter().enumerate() {
+            if n.open == 0 || n.depth >= p.max_depth || (i > 0 && n.risk > p.threshold) {
+                continue;
+            }
+            let rc = p.risk_weight * if i == 0 { n.own_risk } else { n.risk };
+            if rc >= best_c {
+                continue;
+            }
+            let c = rc + self.cost(&n.pose, n.dir, target, best_c - rc);
+            if c < best_c {
+                best_c = c;
+                best = Some(i);
+            }
+        }
+        let bi = best?;
+        let node = self.tree.nodes[bi].clone();
+        let ctrls = control_window(&self.limits, node.v, node.w, p.dt, p.nv, p.nw);
+        let open = node.open & full_mask(ctrls.len());
+        let mut bk = None;
+        let mut bc = f64::INFINITY;
+        let mut bpose = node.pose;
+        for (k, &(v, w)) in ctrls.iter().enumerate() {
+            if open & (1u64 << k) == 0 {
+                continue;
+            }
+            let q = propagate(&node.pose, v, w, p.dt);
+            let c = self.cost(&q, motion_dir(&q, v), target, bc);
+            if c < bc {
+                bc = c;
+                bk = Some(k);
+                bpose = q;
+            }
+        }
+        let Some(k) = bk else {
+            self.tree.nodes[bi].open = 0;
+            return None;
+        };
+        self.tree.nodes[bi].open = open & !(1u64 << k);
+        let (v, w) = ctrls[k];
+        let t = node.t + p.dt;
+        let mid = propagate(&node.pose, v, w, 0.5 * p.dt);
+        let own = risk.risk(bpose.x, bpose.y, t).max(risk.risk(mid.x, mid.y, t - 0.5 * p.dt));
+        let inherited = if bi == 0 { 0.0 } else { node.risk };
+        let child = Node {
+            pose: bpose,
+            v,
+            w,
+            t,
+            parent: bi as u32,
+            depth: node.depth + 1,
+            own_risk: own,
+            risk: own.max(inherited),
+            open: full_mask(p.nv * p.nw),
+            dir: motion_dir(&bpose, v),
+        };
+        Some(self.tree.push(child))
+    }
+
+    fn uniform_in(&mut self, b: [f64; 4]) -> [f64; 2] {
+        [self.rng.range(b[0], b[2]), self.rng.range(b[1], b[3])]
+    }
+
+    /// Risk-RRT: goal with probability `goal_bias`, else uniform in a window
+    /// around the current best node, clipped to the map.
+    fn grow_risk_rrt(&mut self, risk: &dyn RiskField) {
+        if self.rng.uniform() < self.params.goal_bias {
+            self.extend(Target::Goal, risk);
+            return;
+        }
+        let c = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
+        let b = risk.bounds();
+        let w = self.params.window;
+        let win = [(c[0] - w).max(b[0]), (c[1] - w).max(b[1]), (c[0] + w).min(b[2]), (c[1] + w).min(b[3])];
+        let x = self.uniform_in(win);
+        self.extend(Target::Point(x), risk);
+    }
+
+    /// Nearest free node of the rooted tree: (index, distance).
+    fn nearest_in_tree(&self, p: [f64; 2]) -> Option<(u32, f64)> {
+        let th = self.params.threshold;
+        let mut best: Option<(u32, f64)> = None;
+        for (i, n) in self.tree.nodes.iter().enumerate() {
+            if i > 0 && n.risk > th {
+                continue;
+            }
+            let d2 = (n.pose.x - p[0]).powi(2) + (n.pose.y - p[1]).powi(2);
+            if best.is_none_or(|(_, b)| d2 < b) {
+                best = Some((i as u32, d2));
+            }
+        }
+        best.map(|(i, d2)| (i, d2.sqrt()))
+    }
+
+    /// Multi-Risk-RRT's multiGrow: mixture/goal samples extend the rooted tree;
+    /// uniform samples extend it when within λ, else grow or seed sub-trees.
+    fn grow_multi(&mut self, risk: &dyn RiskField) {
+        let m = self.params.multi.clone();
+        let u = self.rng.uniform();
+        let hr = if self.heuristic.is_some() { m.heuristic_prob } else { 0.0 };
+        if u < hr {
+            let from = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
+            let x = match &self.heuristic {
+                Some(h) => h.sample(from, m.sigma, &mut self.rng),
+                None => from,
+            };
+            if let Some(n) = self.extend(Target::Point(x), risk) {
+                self.after_tree_extend(n, risk);
+            }
+            return;
+        }
+        if u < hr + self.params.goal_bias {
+            if let Some(n) = self.extend(Target::Goal, risk) {
+                self.after_tree_extend(n, risk);
+            }
+            return;
+        }
+        let x = self.uniform_in(risk.bounds());
+        if self.nearest_in_tree(x).is_some_and(|(_, d)| d < m.lambda) {
+            if let Some(n) = self.extend(Target::Point(x), risk) {
+                self.after_tree_extend(n, risk);
+            }
+            return;
+        }
+        if self.forest.live_nodes() >= m.max_subtree_nodes || risk.static_risk(x[0], x[1]) > self.params.threshold {
+            return;
+        }
+        let added = match self.forest.nearest(x, None) {
+            Some((q, d)) if d < m.lambda => {
+                let qp = self.forest.nodes[q as usize].p;
+                risk.segment_free(qp, x).then(|| self.forest.add_node(x, q))
+            }
+            _ => (self.forest.random_trees() < m.max_subtrees).then(|| self.forest.seed(x)),
+        };
+        if let Some(n) = added {
+            self.after_subtree_add(n, risk);
+        }
+    }
+
+    /// A new rooted-tree node may meet a sub-tree.
+    fn after_tree_extend(&mut self, n: u32, risk: &dyn RiskField) {
+        let node = &self.tree.nodes[n as usize];
+        if node.risk > self.params.threshold {
+            return;
+        }
+        let p = xy(&node.pose);
+        if let Some((s, d)) = self.forest.nearest(p, None) {
+            if d < self.params.multi.lambda && risk.segment_free(p, self.forest.nodes[s as usize].p) {
+                self.meet_rooted(n, s, risk);
+            }
+        }
+    }
+
+    /// A new sub-tree node may meet the rooted tree or another sub-tree.
+    fn after_subtree_add(&mut self, s: u32, risk: &dyn RiskField) {
+        let lambda = self.params.multi.lambda;
+        let p = self.forest.nodes[s as usize].p;
+        if let Some((n, d)) = self.nearest_in_tree(p) {
+            if d < lambda && risk.segment_free(xy(&self.tree.nodes[n as usize].pose), p) {
+                self.meet_rooted(n, s, risk);
+                return;
+            }
+        }
+        let ts = self.forest.nodes[s as usize].tree;
+        if let Some((o, d)) = self.forest.nearest(p, Some(ts)) {
+            if d < lambda && risk.segment_free(self.forest.nodes[o as usize].p, p) {
+                let to = self.forest.nodes[o as usize].tree;
+                let (gs, go) = (self.forest.trees[ts as usize].is_goal, self.forest.trees[to as usize].is_goal);
+                let bigger_o = self.forest.trees[to as usize].size >= self.forest.trees[ts as usize].size;
+                if go || (!gs && bigger_o) {
+                    self.forest.merge(o, s);
+                } else {
+                    self.forest.merge(s, o);
+                }
+            }
+        }
+    }
+
+    /// The rooted tree (node `n`) met sub-tree node `s`. The goal tree yields a
+    /// heuristic path (kept if shorter than the current one) and is refreshed or
+    /// pruned; a random sub-tree lends one heuristic sample and is deleted.
+    fn meet_rooted(&mut self, n: u32, s: u32, risk: &dyn RiskField) {
+        let tree = self.forest.nodes[s as usize].tree;
+        let m = self.params.multi.clone();
+        if self.forest.trees[tree as usize].is_goal {
+            let start = xy(&self.tree.nodes[n as usize].pose);
+            let mut pts = vec![start];
+            pts.extend(self.forest.chain_to_root(s));
+            let h = Heuristic::new(pts, m.mean_spacing, m.shortcut, risk);
+            let root = xy(&self.tree.nodes[0].pose);
+            let better = self.heuristic.as_ref().is_none_or(|old| h.to_go(root) < old.to_go(root) - 1e-6);
+            let chain = self.forest.chain_to_root(s);
+            if better {
+                self.heuristic = Some(h);
+            }
+            let Some(goal) = self.forest_goal else { return };
+            self.forest.reset_goal(goal);
+            if !m.refresh_goal_tree {
+                // Keep only the used chain (goal → meeting node).
+                let mut parent = self.forest.nodes.len() as u32 - 1;
+                for p in chain.iter().rev().skip(1) {
+                    parent = self.forest.add_node(*p, parent);
+                }
+            }
+        } else {
+            let x = self.forest.sample_node(tree, &mut self.rng);
+            self.forest.delete(tree);
+            self.extend(Target::Point(x), risk);
+        }
+    }
+
+    /// Best free node for the final goal, backtracked to the root.
+    fn find_path(&mut self) -> Plan {
+        let p = &self.params;
+        let root = &self.tree.nodes[0];
+        let mut best = 0usize;
+        let mut best_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
+        for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
+            if n.risk > p.threshold {
+                continue;
+            }
+            let c = if self.at_goal(&n.pose) {
+                -1.0 + 1e-3 * (n.t - root.t)
+            } else {
+                p.risk_weight * n.risk + self.goal_cost(&n.pose, n.dir)
+            };
+            if c < best_c {
+                best_c = c;
+                best = i;
+            }
+        }
+        self.path = self.tree.path_to(best as u32);
+        self.best_pos = Some(xy(&self.tree.nodes[best].pose));
+        let tree_size = self.tree.len();
+        if best == 0 {
+            return Plan { status: PlanStatus::NoSafeTrajectory, trajectory: vec![], tree_size, rerooted: false };
+        }
+        let trajectory = self
+            .path
+            .iter()
+            .map(|&i| {
+                let n = &self.tree.nodes[i as usize];
+                TrajPoint { t: n.t, pose: n.pose, v: n.v, w: n.w }
+            })
+            .collect();
+        Plan { status: PlanStatus::Following, trajectory, tree_size, rerooted: false }
+    }
+}
