@@ -246,3 +246,65 @@ def hrnet_w32(num_joints=17):
 
 def mebow_w32(num_joints=17, bins=72):
     return PoseHighResolutionNet(num_joints=num_joints, hoe_planes=(128, 256, 512), hoe_bins=bins)
+
+
+class ConfigError(ValueError):
+    """A state_dict that is not an HRNet/MEBOW of the supported layout; the message names the key."""
+
+
+def config_from_state_dict(sd):
+    """Infer the PoseHighResolutionNet arguments from tensor names and shapes alone."""
+    def need(key):
+        if key not in sd:
+            raise ConfigError(f"missing tensor '{key}' (not an HRNet pose state_dict?)")
+        return sd[key]
+
+    def count(fmt):
+        n = 0
+        while any(k.startswith(fmt.format(n) + ".") for k in sd):
+            n += 1
+        return n
+
+    cfg = {"stem_channels": need("conv1.weight").shape[0]}
+    cfg["layer1_planes"] = need("layer1.0.conv1.weight").shape[0]
+    cfg["layer1_blocks"] = count("layer1.{}")
+    stages = []
+    s = 2
+    while f"stage{s}.0.branches.0.0.conv1.weight" in sd:
+        nb = count(f"stage{s}.0.branches.{{}}")
+        bottleneck = f"stage{s}.0.branches.0.0.conv3.weight" in sd
+        stages.append(dict(
+            num_modules=count(f"stage{s}.{{}}"), num_branches=nb,
+            block="BOTTLENECK" if bottleneck else "BASIC",
+            num_blocks=[count(f"stage{s}.0.branches.{k}.{{}}") for k in range(nb)],
+            num_channels=[sd[f"stage{s}.0.branches.{k}.0.conv1.weight"].shape[0] for k in range(nb)],
+        ))
+        s += 1
+    if not stages:
+        raise ConfigError("missing tensor 'stage2.0.branches.0.0.conv1.weight' (no HRNet stages)")
+    w = need("final_layer.weight")
+    cfg.update(stages=stages, num_joints=w.shape[0], final_conv_kernel=w.shape[-1])
+    if any(k.startswith("hoe_") for k in sd):
+        cfg["hoe_planes"] = tuple(need(f"hoe_layer{L}.0.conv1.weight").shape[0] for L in (2, 3, 4))
+        cfg["hoe_bins"] = need("hoe_fc.weight").shape[0]
+    return cfg
+
+
+def load_checked(sd):
+    """Build the model the state_dict describes and load it with strict=True.
+
+    Missing ``num_batches_tracked`` counters (unused by the forward pass) are filled in first;
+    any other missing, unexpected or wrongly shaped tensor raises ConfigError naming it.
+    """
+    cfg = config_from_state_dict(sd)
+    model = PoseHighResolutionNet(**cfg)
+    full = dict(sd)
+    for k, v in model.state_dict().items():
+        if k.endswith("num_batches_tracked") and k not in full:
+            full[k] = v
+    try:
+        model.load_state_dict(full, strict=True)
+    except RuntimeError as e:
+        msg = " ".join(str(e).split())
+        raise ConfigError(msg if len(msg) < 400 else msg[:400] + " ...") from None
+    return model, cfg
