@@ -33,13 +33,41 @@ impl Default for MmafParams {
 pub struct Mmaf {
     params: MmafParams,
     window: VecDeque<Pose2>,
+    times: VecDeque<f64>,
+    max_age: Option<f64>,
     last_inliers: usize,
 }
 
 impl Mmaf {
     pub fn new(params: MmafParams) -> Self {
         let params = MmafParams { window: params.window.max(1), ..params };
-        Mmaf { params, window: VecDeque::with_capacity(params.window), last_inliers: 0 }
+        Mmaf {
+            params,
+            window: VecDeque::with_capacity(params.window),
+            times: VecDeque::with_capacity(params.window),
+            max_age: None,
+            last_inliers: 0,
+        }
+    }
+
+    /// Also drops observations older than `seconds` when [`Mmaf::push_at`] is
+    /// used, so a moving target seen again after a gap is not averaged with stale
+    /// poses. (The paper's window counts observations only.)
+    pub fn with_max_age(mut self, seconds: f64) -> Self {
+        self.max_age = Some(seconds);
+        self
+    }
+
+    /// Adds an observation made at time `t` (seconds, non-decreasing) and returns
+    /// the filtered pose; with a max age set, older observations leave the window.
+    pub fn push_at(&mut self, t: f64, obs: Pose2) -> Pose2 {
+        if let Some(age) = self.max_age {
+            while self.times.front().is_some_and(|&t0| t - t0 > age) {
+                self.times.pop_front();
+                self.window.pop_front();
+            }
+        }
+        self.push_inner(t, obs)
     }
 
     pub fn params(&self) -> MmafParams {
@@ -48,10 +76,16 @@ impl Mmaf {
 
     /// Adds an observation and returns the filtered pose.
     pub fn push(&mut self, obs: Pose2) -> Pose2 {
+        self.push_inner(f64::NAN, obs)
+    }
+
+    fn push_inner(&mut self, t: f64, obs: Pose2) -> Pose2 {
         if self.window.len() == self.params.window {
             self.window.pop_front();
+            self.times.pop_front();
         }
         self.window.push_back(obs.wrapped());
+        self.times.push_back(t);
         self.estimate().unwrap_or(obs)
     }
 
@@ -76,6 +110,7 @@ impl Mmaf {
 
     pub fn clear(&mut self) {
         self.window.clear();
+        self.times.clear();
     }
 
     /// The filtered pose for the current window (`None` when empty).

@@ -8,6 +8,7 @@
 pub mod camera;
 pub mod epnp;
 pub mod error;
+pub mod eval;
 pub mod filter;
 pub mod font;
 pub mod geometry;
@@ -18,6 +19,7 @@ pub mod planner;
 pub mod plot;
 pub mod pose;
 pub mod rng;
+pub mod sim;
 pub mod synth;
 pub mod tracker;
 pub mod trolley;

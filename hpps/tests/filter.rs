@@ -137,3 +137,15 @@ fn tracker_associates_creates_loses_and_picks_target() {
     let rel = tr.target_in_robot_frame(robot2).unwrap();
     assert!(rel.distance(&robot2.between(&far)) < 0.1);
 }
+
+#[test]
+fn max_age_drops_stale_observations() {
+    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0 }).with_max_age(0.5);
+    for i in 0..5 {
+        f.push_at(i as f64 * 0.1, Pose2::new(1.0, 0.0, 0.0));
+    }
+    // Seen again 2 s later, 3 m away: the old samples are gone, not averaged in.
+    let out = f.push_at(2.5, Pose2::new(4.0, 0.0, 0.0));
+    assert_eq!(f.len(), 1);
+    assert_eq!(out, Pose2::new(4.0, 0.0, 0.0));
+}
