@@ -1,0 +1,187 @@
+//! Approach sequences for the demo: the robot drives from its start pose towards an
+//! idle trolley that two chatting people partly hide, with an occupied trolley next
+//! to it and a pedestrian crossing. Every frame comes with its ground truth.
+use super::background::Room;
+use super::dataset::{check_output_dir, mkdir, save_png, write, write_setup};
+use super::props::PersonStyle;
+use super::render::{render, Rendered};
+use super::rng::Rng;
+use super::scene::{random_light, PersonPlacement, PropKind, PropPlacement, Scene, SynthConfig};
+use crate::error::Result;
+use crate::pose::{wrap_angle, Pose2};
+use serde_json::json;
+use std::path::Path;
+
+/// A scripted approach. Frame `k` is taken at time `k * dt` from `robot_poses[k]`.
+#[derive(Clone, Debug)]
+pub struct ApproachSequence {
+    /// The static scene (people at their frame-0 positions).
+    pub scene: Scene,
+    /// Index in `scene.trolleys` of the idle trolley the robot goes for.
+    pub target: usize,
+    /// Index in `scene.trolleys` of the occupied trolley beside it.
+    pub distractor: usize,
+    /// Robot base pose in the world frame for every frame.
+    pub robot_poses: Vec<Pose2>,
+    /// Seconds between frames.
+    pub dt: f64,
+    /// The crossing pedestrian: index in `scene.people`, and its velocity (m/s, world).
+    pub walker: Option<(usize, [f32; 2])>,
+}
+
+impl ApproachSequence {
+    /// Builds the scenario for `frames` frames (≥ 2) from `seed`. The robot starts at
+    /// the world origin facing +x and stops 1.5 m behind the target's handle, facing it.
+    pub fn new(cfg: &SynthConfig, frames: usize, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        if frames < 2 {
+            return Err(crate::Error::invalid("--approach", format!("a sequence needs at least 2 frames, got {frames}")));
+        }
+        let mut rng = Rng::new(seed);
+        let mut room = Room::random(&mut rng);
+        room.x_range = [-4.0, rng.range(16.0, 24.0)];
+        room.y_range = [rng.range(-10.0, -6.0), rng.range(6.0, 10.0)];
+        let light = random_light(&mut rng);
+        let mut scene = Scene { room, light, trolleys: Vec::new(), people: Vec::new(), props: Vec::new(), noise_seed: rng.next_u64() };
+        let hx = cfg.model.body.length / 2.0;
+        let tx = rng.range(6.5, 8.0) as f64;
+        let ty = rng.range(-0.6, 0.6) as f64;
+        let tyaw = rng.range(-0.5, 0.5) as f64;
+        let target_pose = Pose2::new(tx, ty, tyaw);
+        let s = rng.next_u64();
+        let target = scene.add_trolley(target_pose, false, s);
+        let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
+        let d_pose = target_pose.compose(&Pose2::new(rng.range(-0.2, 0.2) as f64, side * rng.range(0.85, 1.1) as f64, rng.range(-0.3, 0.3) as f64));
+        let s = rng.next_u64();
+        let distractor = scene.add_trolley(d_pose, true, s);
+        // Two people chatting on the line of sight, partly hiding the target.
+        let f = rng.range(0.5, 0.65) as f64;
+        let (cx, cy) = (tx * f, ty * f - side * 0.1);
+        for (dy, face) in [(0.28f64, -1.0f32), (-0.28, 1.0)] {
+            let mut st = PersonStyle::random(&mut rng);
+            st.stride = 0.0;
+            let yaw = face * std::f32::consts::FRAC_PI_2 + rng.range(-0.3, 0.3);
+            scene.people.push(PersonPlacement { x: cx as f32 + rng.range(-0.1, 0.1), y: (cy + dy) as f32, yaw, style: st });
+        }
+        // A pedestrian crossing in front of the trolleys.
+        let mut st = PersonStyle::random(&mut rng);
+        st.stride = 0.35;
+        let wx = rng.range(3.0, 5.0);
+        let dir = if rng.chance(0.5) { 1.0f32 } else { -1.0 };
+        scene.people.push(PersonPlacement { x: wx, y: -dir * 4.0, yaw: dir * std::f32::consts::FRAC_PI_2, style: st });
+        let walker = Some((scene.people.len() - 1, [0.0, dir * 1.1]));
+        // Pillars and a barrier away from the path.
+        for k in 0..2 {
+            let y = if k == 0 { rng.range(2.5, 4.0) } else { rng.range(-4.0, -2.5) };
+            scene.props.push(PropPlacement { x: rng.range(5.0, 11.0), y, yaw: 0.0, kind: PropKind::Pillar, seed: rng.next_u64() });
+        }
+        scene.props.push(PropPlacement { x: rng.range(10.0, 13.0), y: rng.range(-3.0, 1.0), yaw: 1.57, kind: PropKind::Barrier { belt: 1.5 }, seed: rng.next_u64() });
+
+        // Robot path: a cubic Bézier from the start to 1.5 m behind the handle, tangent
+        // to both headings, sampled at equal parameter steps with a smooth stop.
+        let goal = target_pose.compose(&Pose2::new(-hx - 1.5, 0.0, 0.0));
+        let start = Pose2::IDENTITY;
+        let dist = ((goal.x - start.x).powi(2) + (goal.y - start.y).powi(2)).sqrt();
+        let l = dist / 3.0;
+        let p = [
+            [start.x, start.y],
+            [start.x + l * start.theta.cos(), start.y + l * start.theta.sin()],
+            [goal.x - l * goal.theta.cos(), goal.y - l * goal.theta.sin()],
+            [goal.x, goal.y],
+        ];
+        let bez = |t: f64| {
+            let u = 1.0 - t;
+            let w = [u * u * u, 3.0 * u * u * t, 3.0 * u * t * t, t * t * t];
+            let x = (0..4).map(|k| w[k] * p[k][0]).sum::<f64>();
+            let y = (0..4).map(|k| w[k] * p[k][1]).sum::<f64>();
+            let dw = [-3.0 * u * u, 3.0 * u * u - 6.0 * u * t, 6.0 * u * t - 3.0 * t * t, 3.0 * t * t];
+            let dx = (0..4).map(|k| dw[k] * p[k][0]).sum::<f64>();
+            let dy = (0..4).map(|k| dw[k] * p[k][1]).sum::<f64>();
+            (x, y, dy.atan2(dx))
+        };
+        let mut robot_poses = Vec::with_capacity(frames);
+        for k in 0..frames {
+            let s = k as f64 / (frames - 1) as f64;
+            // Ease out: constant speed, slowing over the last fifth.
+            let t = if s < 0.8 { s / 0.9 } else { 0.8 / 0.9 + (1.0 - 0.8 / 0.9) * (1.0 - (1.0 - (s - 0.8) / 0.2).powi(2)) };
+            let (x, y, th) = bez(t.min(1.0));
+            let th = if k == frames - 1 { goal.theta } else { th };
+            robot_poses.push(Pose2::new(x, y, wrap_angle(th)));
+        }
+        // About 0.5 m/s on the straight part.
+        let dt = (dist / 0.5) / (frames - 1) as f64 * 0.9;
+        Ok(ApproachSequence { scene, target, distractor, robot_poses, dt, walker })
+    }
+
+    pub fn len(&self) -> usize {
+        self.robot_poses.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.robot_poses.is_empty()
+    }
+
+    /// The scene at frame `k`: the walker moved, the sensor noise re-drawn.
+    pub fn scene_at(&self, k: usize) -> Scene {
+        let mut s = self.scene.clone();
+        if let Some((i, v)) = self.walker {
+            let t = (k as f64 * self.dt) as f32;
+            let p = &mut s.people[i];
+            p.x += v[0] * t;
+            p.y += v[1] * t;
+            p.style.phase += t * 5.5;
+        }
+        s.noise_seed = Rng::derive(self.scene.noise_seed, k as u64).next_u64();
+        s
+    }
+
+    /// Renders frame `k` (clamped to the last frame).
+    pub fn render(&self, cfg: &SynthConfig, k: usize) -> Rendered {
+        let k = k.min(self.len().saturating_sub(1));
+        render(cfg, &self.scene_at(k), &self.robot_poses[k])
+    }
+}
+
+/// Writes an approach sequence: `frames/NNNNNN.png`, `truth.jsonl` (one line per frame:
+/// `frame`, `time`, then the [`super::ImageLabels`] fields, project pixel-centre
+/// coordinates), `sequence.json`, `camera.toml`, `trolley.toml`.
+pub fn write_sequence(
+    cfg: &SynthConfig,
+    out: &Path,
+    frames: usize,
+    seed: u64,
+    force: bool,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<ApproachSequence> {
+    let seq = ApproachSequence::new(cfg, frames, seed)?;
+    check_output_dir(out, force)?;
+    let dir = out.join("frames");
+    mkdir(&dir)?;
+    write_setup(cfg, out)?;
+    let mut lines = String::new();
+    for k in 0..seq.len() {
+        let r = seq.render(cfg, k);
+        save_png(&r.image, &dir.join(format!("{k:06}.png")))?;
+        let mut v = serde_json::to_value(&r.labels).unwrap_or_default();
+        if let Some(o) = v.as_object_mut() {
+            o.insert("frame".into(), json!(k));
+            o.insert("time".into(), json!(k as f64 * seq.dt));
+            o.insert("file_name".into(), json!(format!("frames/{k:06}.png")));
+        }
+        lines.push_str(&serde_json::to_string(&v).unwrap_or_default());
+        lines.push('\n');
+        progress(k + 1, seq.len());
+    }
+    write(&out.join("truth.jsonl"), &lines)?;
+    let meta = json!({
+        "generator": "hpps synth --approach",
+        "seed": seed,
+        "frames": seq.len(),
+        "dt": seq.dt,
+        "target_trolley": seq.target,
+        "occupied_trolley": seq.distractor,
+        "coordinates": "pixel-centre: integer coordinates are pixel centres (the project's Camera convention)",
+    });
+    write(&out.join("sequence.json"), &serde_json::to_string_pretty(&meta).unwrap_or_default())?;
+    Ok(seq)
+}

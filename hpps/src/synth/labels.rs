@@ -118,7 +118,7 @@ fn pixel_box(frame: &Frame, id: u16) -> (u64, Option<[f64; 4]>) {
 
 /// Depth tolerance for "nothing in front of this keypoint": the keypoint sits on a
 /// tube or wheel surface a few centimetres behind the first surface hit.
-fn depth_tolerance(depth: f64) -> f64 {
+pub fn depth_tolerance(depth: f64) -> f64 {
     0.08 + 0.01 * depth
 }
 

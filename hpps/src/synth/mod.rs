@@ -15,6 +15,7 @@ pub mod background;
 pub mod dataset;
 pub mod labels;
 pub mod mesh;
+pub mod progress;
 pub mod props;
 pub mod raster;
 pub mod render;
