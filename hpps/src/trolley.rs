@@ -77,18 +77,17 @@ impl TrolleyModel {
 
     /// The default 6-keypoint model (see the module docs for the layout).
     pub fn airport_default() -> Self {
-        let b = Self::PAPER_BODY;
-        let hx = b.length / 2.0;
-        let hy = b.width / 2.0;
+        // Castor contacts 6–8 cm inside the footprint corners; push-bar ends at the
+        // top rear corners of the body (x = −length/2, y = ±width/2, ζ = height).
         TrolleyModel {
-            body: b,
+            body: Self::PAPER_BODY,
             keypoints: vec![
-                ModelKeypoint::new("front_left_wheel", hx - 0.06, hy - 0.05, 0.0),
-                ModelKeypoint::new("front_right_wheel", hx - 0.06, -(hy - 0.05), 0.0),
-                ModelKeypoint::new("rear_left_wheel", -(hx - 0.08), hy - 0.03, 0.0),
-                ModelKeypoint::new("rear_right_wheel", -(hx - 0.08), -(hy - 0.03), 0.0),
-                ModelKeypoint::new("handle_left", -hx, hy, b.height),
-                ModelKeypoint::new("handle_right", -hx, -hy, b.height),
+                ModelKeypoint::new("front_left_wheel", 0.335, 0.2125, 0.0),
+                ModelKeypoint::new("front_right_wheel", 0.335, -0.2125, 0.0),
+                ModelKeypoint::new("rear_left_wheel", -0.315, 0.2325, 0.0),
+                ModelKeypoint::new("rear_right_wheel", -0.315, -0.2325, 0.0),
+                ModelKeypoint::new("handle_left", -0.395, 0.2625, 1.01),
+                ModelKeypoint::new("handle_right", -0.395, -0.2625, 1.01),
             ],
         }
     }

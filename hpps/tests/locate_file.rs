@@ -63,3 +63,20 @@ fn bad_files_name_the_problem() {
     let e = locate_file(&setup, &TrolleyModel::default(), &f, &GeometryParams::default()).unwrap_err().to_string();
     assert!(e.contains("keypoint 7") && e.contains("not a keypoint"), "{e}");
 }
+
+/// The shipped examples load and give the pose they were made from,
+/// (x, y, θ) = (4.2, −0.6, 2.2 rad) in the robot frame.
+#[test]
+fn shipped_configs_roundtrip() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("configs");
+    let setup = CameraSetup::load(&root.join("camera.toml")).unwrap();
+    let model = TrolleyModel::load(&root.join("trolley.toml")).unwrap();
+    assert_eq!(model, TrolleyModel::default());
+    assert_eq!(setup, CameraSetup::example());
+    for (file, tol_xy, tol_th) in [("kp_example.json", 0.01, 0.001), ("kp_example_bins.json", 0.01, 0.01)] {
+        let kp = KpFile::load(&root.join(file)).unwrap();
+        let out = locate_file(&setup, &model, &kp, &GeometryParams::default()).unwrap();
+        assert!((out.x - 4.2).abs() < tol_xy && (out.y + 0.6).abs() < tol_xy, "{file}: {out:?}");
+        assert!(angle_diff(out.theta, 2.2).abs() < tol_th, "{file}: {out:?}");
+    }
+}
