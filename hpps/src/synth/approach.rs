@@ -31,7 +31,7 @@ pub struct ApproachSequence {
 
 impl ApproachSequence {
     /// Builds the scenario for `frames` frames (≥ 2) from `seed`. The robot starts at
-    /// the world origin facing +x and stops 1.5 m behind the target's handle, facing it.
+    /// the world origin facing the target and stops 2.0 m behind the target's handle, facing it.
     pub fn new(cfg: &SynthConfig, frames: usize, seed: u64) -> Result<Self> {
         cfg.validate()?;
         if frames < 2 {
@@ -46,7 +46,7 @@ impl ApproachSequence {
         let hx = cfg.model.body.length / 2.0;
         let tx = rng.range(6.5, 8.0) as f64;
         let ty = rng.range(-0.6, 0.6) as f64;
-        let tyaw = rng.range(-0.5, 0.5) as f64;
+        let tyaw = rng.range(-0.35, 0.35) as f64;
         let target_pose = Pose2::new(tx, ty, tyaw);
         let s = rng.next_u64();
         let target = scene.add_trolley(target_pose, false, s);
@@ -77,16 +77,18 @@ impl ApproachSequence {
         }
         scene.props.push(PropPlacement { x: rng.range(10.0, 13.0), y: rng.range(-3.0, 1.0), yaw: 1.57, kind: PropKind::Barrier { belt: 1.5 }, seed: rng.next_u64() });
 
-        // Robot path: a cubic Bézier from the start to 1.5 m behind the handle, tangent
+        // Robot path: a cubic Bézier from the start to 2 m behind the handle (where the
+        // handle is still in view; docking itself is done by other sensors), tangent
         // to both headings, sampled at equal parameter steps with a smooth stop.
-        let goal = target_pose.compose(&Pose2::new(-hx - 1.5, 0.0, 0.0));
-        let start = Pose2::IDENTITY;
+        let goal = target_pose.compose(&Pose2::new(-hx - 2.0, 0.0, 0.0));
+        // The robot starts at the origin already turned towards the target.
+        let start = Pose2::new(0.0, 0.0, ty.atan2(tx));
         let dist = ((goal.x - start.x).powi(2) + (goal.y - start.y).powi(2)).sqrt();
-        let l = dist / 3.0;
+        let (l1, l2) = (dist / 2.5, (dist / 3.0).min(1.5));
         let p = [
             [start.x, start.y],
-            [start.x + l * start.theta.cos(), start.y + l * start.theta.sin()],
-            [goal.x - l * goal.theta.cos(), goal.y - l * goal.theta.sin()],
+            [start.x + l1 * start.theta.cos(), start.y + l1 * start.theta.sin()],
+            [goal.x - l2 * goal.theta.cos(), goal.y - l2 * goal.theta.sin()],
             [goal.x, goal.y],
         ];
         let bez = |t: f64| {
