@@ -1,9 +1,54 @@
-//! `hpps devices`
+//! `hpps devices`: every Vulkan adapter, with what decides how this runtime uses it.
 use super::CliResult;
+use hpps_runtime::{list_adapters, Error};
 
 #[derive(clap::Args, Default)]
-pub struct Args {}
+pub struct Args {
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: Args) -> CliResult {
+pub fn run(args: Args) -> CliResult {
+    let adapters = list_adapters();
+    if adapters.is_empty() {
+        return Err(Error::NoAdapter.into());
+    }
+    if args.json {
+        let list: Vec<serde_json::Value> = adapters
+            .iter()
+            .map(|a| {
+                serde_json::json!({
+                    "name": a.name, "backend": a.backend, "type": a.device_type,
+                    "driver": a.driver, "driver_info": a.driver_info, "features": a.features,
+                    "subgroup_size": [a.subgroup_size.0, a.subgroup_size.1],
+                    "max_storage_buffer_binding_size": a.max_storage_binding,
+                    "max_buffer_size": a.max_buffer,
+                    "max_compute_workgroups_per_dimension": a.max_workgroups_per_dim,
+                    "max_compute_invocations_per_workgroup": a.max_invocations,
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&list)?);
+        return Ok(());
+    }
+    for (i, a) in adapters.iter().enumerate() {
+        let pick = if i == 0 { "  (default)" } else { "" };
+        println!("[{i}] {}{pick}", a.name);
+        println!("    backend {}, type {}, driver {} ({})", a.backend, a.device_type, a.driver, a.driver_info);
+        let feats = if a.features.is_empty() { "none".to_string() } else { a.features.join(", ") };
+        println!("    features: {feats}; subgroup size {}..{}", a.subgroup_size.0, a.subgroup_size.1);
+        println!(
+            "    limits: storage binding {} MiB, buffer {} MiB, {} workgroups per dimension, {} invocations per workgroup",
+            a.max_storage_binding >> 20,
+            a.max_buffer >> 20,
+            a.max_workgroups_per_dim,
+            a.max_invocations
+        );
+        if a.is_software() {
+            println!("    note: software adapter (runs on the CPU)");
+        }
+    }
+    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING.");
     Ok(())
 }

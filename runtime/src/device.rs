@@ -1,0 +1,210 @@
+//! Adapter discovery and selection, and the opened device.
+//!
+//! Order of preference: discrete GPU, integrated GPU, virtual GPU, CPU (lavapipe). A
+//! substring of the adapter name (`--adapter` or `HPPS_ADAPTER`) overrides the order.
+use crate::error::{Error, Result};
+use crate::pipelines::PipelineCache;
+
+/// The device features this runtime asks for when the adapter has them.
+const WANTED_FEATURES: &[(wgpu::Features, &str)] = &[
+    (wgpu::Features::SHADER_F16, "f16"),
+    (wgpu::Features::SUBGROUP, "subgroups"),
+    (wgpu::Features::TIMESTAMP_QUERY, "timestamps"),
+];
+
+/// What `hpps devices` prints for one adapter.
+#[derive(Clone, Debug)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+    pub features: Vec<&'static str>,
+    pub subgroup_size: (u32, u32),
+    pub max_storage_binding: u64,
+    pub max_buffer: u64,
+    pub max_workgroups_per_dim: u32,
+    pub max_invocations: u32,
+}
+
+impl AdapterSummary {
+    fn of(adapter: &wgpu::Adapter) -> Self {
+        let info = adapter.get_info();
+        let feats = adapter.features();
+        let limits = adapter.limits();
+        AdapterSummary {
+            name: info.name.clone(),
+            backend: format!("{:?}", info.backend),
+            device_type: device_type_name(info.device_type).to_string(),
+            driver: info.driver.clone(),
+            driver_info: info.driver_info.clone(),
+            features: WANTED_FEATURES.iter().filter(|(f, _)| feats.contains(*f)).map(|(_, n)| *n).collect(),
+            subgroup_size: (info.subgroup_min_size, info.subgroup_max_size),
+            max_storage_binding: limits.max_storage_buffer_binding_size,
+            max_buffer: limits.max_buffer_size,
+            max_workgroups_per_dim: limits.max_compute_workgroups_per_dimension,
+            max_invocations: limits.max_compute_invocations_per_workgroup,
+        }
+    }
+
+    pub fn is_software(&self) -> bool {
+        self.device_type == "cpu"
+    }
+}
+
+fn device_type_name(t: wgpu::DeviceType) -> &'static str {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => "discrete",
+        wgpu::DeviceType::IntegratedGpu => "integrated",
+        wgpu::DeviceType::VirtualGpu => "virtual",
+        wgpu::DeviceType::Cpu => "cpu",
+        wgpu::DeviceType::Other => "other",
+    }
+}
+
+fn rank(t: wgpu::DeviceType) -> u32 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+fn instance() -> wgpu::Instance {
+    // Mesa's WSI prints "XDG_RUNTIME_DIR is invalid or not set" on headless machines even for
+    // compute-only use; point it at a private directory so our output stays readable.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join(format!("hpps-xdg-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            #[cfg(unix)]
+            {
+                use std::os::unix::fs::PermissionsExt;
+                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            }
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    // Only Vulkan is built in; an inherited WGPU_BACKEND=gl would otherwise find nothing.
+    desc.backends = wgpu::Backends::VULKAN;
+    wgpu::Instance::new(desc)
+}
+
+fn adapters() -> Vec<wgpu::Adapter> {
+    let mut all = pollster::block_on(instance().enumerate_adapters(wgpu::Backends::VULKAN));
+    all.sort_by_key(|a| rank(a.get_info().device_type));
+    all
+}
+
+/// Every adapter the Vulkan loader reports, best first.
+pub fn list_adapters() -> Vec<AdapterSummary> {
+    adapters().iter().map(AdapterSummary::of).collect()
+}
+
+/// The opened device plus what the kernels need to know about it.
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub summary: AdapterSummary,
+    pub features: wgpu::Features,
+    pub limits: wgpu::Limits,
+    /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
+    pub subgroup8: bool,
+    pub(crate) pipelines: PipelineCache,
+}
+
+impl Gpu {
+    /// Open the adapter picked by `wanted` (a case-insensitive name substring), else by
+    /// `HPPS_ADAPTER`, else the best by device type.
+    pub fn new(wanted: Option<&str>) -> Result<Gpu> {
+        let env = std::env::var("HPPS_ADAPTER").ok().filter(|s| !s.is_empty());
+        let wanted = wanted.map(str::to_string).or(env);
+        let all = adapters();
+        if all.is_empty() {
+            return Err(Error::NoAdapter);
+        }
+        let adapter = match &wanted {
+            Some(w) => {
+                let lw = w.to_lowercase();
+                let found = all.iter().find(|a| a.get_info().name.to_lowercase().contains(&lw));
+                match found {
+                    Some(a) => a.clone(),
+                    None => {
+                        let available =
+                            all.iter().map(|a| format!("{:?}", a.get_info().name)).collect::<Vec<_>>().join(", ");
+                        return Err(Error::NoMatchingAdapter { wanted: w.clone(), available });
+                    }
+                }
+            }
+            None => all[0].clone(),
+        };
+        Self::open(&adapter)
+    }
+
+    fn open(adapter: &wgpu::Adapter) -> Result<Gpu> {
+        let summary = AdapterSummary::of(adapter);
+        let available = adapter.features();
+        let mut features = wgpu::Features::empty();
+        for (f, _) in WANTED_FEATURES {
+            if available.contains(*f) {
+                features |= *f;
+            }
+        }
+        let limits = adapter.limits();
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("hpps"),
+            required_features: features,
+            required_limits: limits.clone(),
+            ..Default::default()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&desc))
+            .map_err(|e| Error::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
+        device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
+            eprintln!("hpps: uncaptured GPU error: {e}");
+        }));
+        let subgroup8 = features.contains(wgpu::Features::SUBGROUP) && summary.subgroup_size.0 >= 8;
+        Ok(Gpu { device, queue, summary, features, limits, subgroup8, pipelines: PipelineCache::default() })
+    }
+
+    /// Compiled pipelines so far (one per kernel entry point, shared by all layers).
+    pub fn pipeline_count(&self) -> usize {
+        self.pipelines.count()
+    }
+
+    /// The conv kernel for this adapter: subgroup broadcast where an 8-lane workgroup is one
+    /// subgroup, the portable direct kernel elsewhere. `HPPS_CONV=direct|subgroup` overrides.
+    pub fn conv_variant(&self) -> crate::graph::ConvVariant {
+        use crate::graph::ConvVariant;
+        match std::env::var("HPPS_CONV").as_deref() {
+            Ok("direct") => ConvVariant::Direct,
+            Ok("subgroup") if self.subgroup8 => ConvVariant::Subgroup,
+            _ if self.subgroup8 => ConvVariant::Subgroup,
+            _ => ConvVariant::Direct,
+        }
+    }
+
+    pub fn has_timestamps(&self) -> bool {
+        self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    /// One line naming the adapter, for every command to print before it runs.
+    pub fn describe(&self) -> String {
+        let s = &self.summary;
+        let mut line = format!("adapter: {} ({}, {}, {})", s.name, s.device_type, s.backend, s.driver_info);
+        if s.is_software() {
+            line.push_str(
+                "\nwarning: this is a software (CPU) Vulkan adapter; expect seconds per frame, not milliseconds",
+            );
+        }
+        line
+    }
+
+    /// Wait for all submitted work.
+    pub fn wait(&self) -> Result<()> {
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(e.to_string()))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,181 @@
+//! Safetensors weights, memory-mapped. Tensors are converted to f32 on request
+//! (f32, f16, bf16 and f64 are accepted) and every request is recorded, so a loader
+//! can report tensors that the file holds but the model never used.
+use crate::error::{Error, Result};
+use safetensors::{Dtype, SafeTensors};
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// An opened `.safetensors` file.
+pub struct Weights {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    names: Vec<String>,
+    metadata: BTreeMap<String, String>,
+    used: RefCell<BTreeSet<String>>,
+}
+
+/// A tensor converted to f32, row-major.
+#[derive(Clone, Debug)]
+pub struct HostTensor {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+impl HostTensor {
+    pub fn new(shape: Vec<usize>, data: Vec<f32>) -> Self {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        HostTensor { shape, data }
+    }
+    pub fn zeros(shape: Vec<usize>) -> Self {
+        let n = shape.iter().product();
+        HostTensor { shape, data: vec![0.0; n] }
+    }
+    pub fn numel(&self) -> usize {
+        self.data.len()
+    }
+}
+
+impl Weights {
+    pub fn open(path: impl AsRef<Path>) -> Result<Weights> {
+        let path = path.as_ref().to_path_buf();
+        let file = std::fs::File::open(&path)
+            .map_err(|e| Error::File { path: path.clone(), reason: format!("cannot open: {e}") })?;
+        // SAFETY: the file is only read; a concurrent writer could change bytes under us, which
+        // at worst gives wrong numbers, the same as reading a file that is being rewritten.
+        let map = unsafe { memmap2::Mmap::map(&file) }
+            .map_err(|e| Error::File { path: path.clone(), reason: format!("cannot map: {e}") })?;
+        let (names, metadata) = {
+            let st = SafeTensors::deserialize(&map).map_err(|e| Error::File {
+                path: path.clone(),
+                reason: format!("not a valid safetensors file ({e}); is it truncated or corrupt?"),
+            })?;
+            let mut names: Vec<String> = st.names().into_iter().cloned().collect();
+            names.sort();
+            let (_, meta) = SafeTensors::read_metadata(&map).map_err(|e| Error::File {
+                path: path.clone(),
+                reason: format!("bad safetensors header: {e}"),
+            })?;
+            let metadata: BTreeMap<String, String> =
+                meta.metadata().clone().map(|m| m.into_iter().collect()).unwrap_or_default();
+            (names, metadata)
+        };
+        Ok(Weights { path, map, names, metadata, used: RefCell::new(BTreeSet::new()) })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+    pub fn names(&self) -> &[String] {
+        &self.names
+    }
+    pub fn metadata(&self) -> &BTreeMap<String, String> {
+        &self.metadata
+    }
+    pub fn contains(&self, name: &str) -> bool {
+        self.names.binary_search_by(|n| n.as_str().cmp(name)).is_ok()
+    }
+
+    fn st(&self) -> SafeTensors<'_> {
+        // Validated in `open`.
+        SafeTensors::deserialize(&self.map).expect("validated at open")
+    }
+
+    /// The shape of `name`, or a missing-tensor error.
+    pub fn shape(&self, name: &str) -> Result<Vec<usize>> {
+        let st = self.st();
+        let view = st.tensor(name).map_err(|_| self.missing(name))?;
+        Ok(view.shape().to_vec())
+    }
+
+    pub fn missing(&self, name: &str) -> Error {
+        Error::MissingTensor { path: self.path.clone(), name: name.to_string() }
+    }
+
+    /// Read `name` as f32, any supported dtype.
+    pub fn get(&self, name: &str) -> Result<HostTensor> {
+        let st = self.st();
+        let view = st.tensor(name).map_err(|_| self.missing(name))?;
+        let bytes = view.data();
+        let data: Vec<f32> = match view.dtype() {
+            Dtype::F32 => bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+            Dtype::F16 => {
+                bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
+            }
+            Dtype::BF16 => {
+                bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
+            }
+            Dtype::F64 => bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
+                .collect(),
+            other => {
+                return Err(Error::UnsupportedDtype {
+                    path: self.path.clone(),
+                    name: name.to_string(),
+                    dtype: format!("{other:?}"),
+                })
+            }
+        };
+        self.used.borrow_mut().insert(name.to_string());
+        Ok(HostTensor { shape: view.shape().to_vec(), data })
+    }
+
+    /// Read `name` and check its shape.
+    pub fn get_shaped(&self, name: &str, expected: &[usize]) -> Result<HostTensor> {
+        let t = self.get(name)?;
+        if t.shape != expected {
+            return Err(Error::ShapeMismatch {
+                path: self.path.clone(),
+                name: name.to_string(),
+                expected: expected.to_vec(),
+                actual: t.shape,
+            });
+        }
+        Ok(t)
+    }
+
+    /// A shape error for `name`, for loaders that check relations between tensors.
+    pub fn shape_error(&self, name: &str, expected: &[usize], actual: &[usize]) -> Error {
+        Error::ShapeMismatch {
+            path: self.path.clone(),
+            name: name.to_string(),
+            expected: expected.to_vec(),
+            actual: actual.to_vec(),
+        }
+    }
+
+    /// Tensors present in the file that nobody read.
+    pub fn unused(&self) -> Vec<String> {
+        let used = self.used.borrow();
+        self.names.iter().filter(|n| !used.contains(*n)).cloned().collect()
+    }
+}
+
+/// Write named f32 tensors to a safetensors file, refusing to overwrite unless `overwrite`.
+pub fn save(
+    path: &Path,
+    tensors: &[(String, HostTensor)],
+    metadata: Option<std::collections::HashMap<String, String>>,
+    overwrite: bool,
+) -> Result<()> {
+    if path.exists() && !overwrite {
+        return Err(Error::File {
+            path: path.to_path_buf(),
+            reason: "already exists; pass --force to overwrite".into(),
+        });
+    }
+    let bytes: Vec<Vec<u8>> = tensors.iter().map(|(_, t)| bytemuck::cast_slice(&t.data).to_vec()).collect();
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .zip(&bytes)
+        .map(|((n, t), b)| {
+            let v = safetensors::tensor::TensorView::new(Dtype::F32, t.shape.clone(), b)
+                .map_err(|e| Error::invalid(format!("tensor `{n}`: {e}")))?;
+            Ok((n.clone(), v))
+        })
+        .collect::<Result<_>>()?;
+    safetensors::serialize_to_file(views, &metadata, path)
+        .map_err(|e| Error::File { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
+}
