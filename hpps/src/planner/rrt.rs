@@ -283,10 +283,17 @@ impl Planner {
         }
     }
 
-    /// Extends the best candidate node toward `target` with its best open
-    /// control; returns the new node's index.
+    /// Extends the best candidate node with its best open control toward
+    /// `target`; returns the new node's index. Risk-RRT (as in the reference
+    /// implementation) picks the node by its cost to the *final goal*, a
+    /// best-first search; Multi-Risk-RRT scores nodes against the sample
+    /// (C_node = 1/(Cost(x_k, x_rand) + β·risk_k)).
     fn extend(&mut self, target: Target, risk: &dyn RiskField) -> Option<u32> {
         let p = &self.params;
+        let node_target = match self.kind {
+            PlannerKind::RiskRrt => Target::Goal,
+            PlannerKind::MultiRiskRrt => target,
+        };
         let mut best: Option<usize> = None;
         let mut best_c = f64::INFINITY;
         for (i, n) in self.tree.nodes.iter().enumerate() {
@@ -297,7 +304,7 @@ impl Planner {
             if rc >= best_c {
                 continue;
             }
-            let c = rc + self.cost(&n.pose, n.dir, target, best_c - rc);
+            let c = rc + self.cost(&n.pose, n.dir, node_target, best_c - rc);
             if c < best_c {
                 best_c = c;
                 best = Some(i);
