@@ -14,6 +14,10 @@ struct Cli {
 enum Command {
     /// List every Vulkan adapter with the features and limits that matter.
     Devices(cmd::devices::Args),
+    /// Reproduce the paper's localisation table (HPPS vs EPnP) on synthetic occlusion sequences.
+    EvalLocalization(cmd::eval_localization::Args),
+    /// Trolley pose from keypoints (kp.json) and a camera file: the geometry alone, as JSON.
+    Locate(cmd::locate::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -22,6 +26,8 @@ fn main() {
     let result = match cli.command {
         None => cmd::demo::run_default(),
         Some(Command::Devices(a)) => cmd::devices::run(a),
+        Some(Command::EvalLocalization(a)) => cmd::eval_localization::run(a),
+        Some(Command::Locate(a)) => cmd::locate::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

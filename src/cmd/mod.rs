@@ -1,6 +1,8 @@
 //! One module per subcommand. Each exposes `Args` and `run(Args) -> CliResult`.
 pub mod demo;
 pub mod devices;
+pub mod eval_localization;
+pub mod locate;
 
 /// Every subcommand returns this; the message is printed as `error: ...`.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
