@@ -78,7 +78,8 @@ for mod in m.modules():  # give every module its official class, as the real bui
         mod.__class__ = cls
 m.__class__ = yolo.DetectionModel
 m.names = {0: "trolley", 1: "person", 2: "bag"}
-m.yaml = {"yaml_file": "yolov5n.yaml", "nc": 3, "depth_multiple": 0.33, "width_multiple": 0.25}
+m.yaml_file = "yolov5n.yaml"  # DetectionModel(cfg=path) keeps the file name here
+m.yaml = {"nc": 3, "depth_multiple": 0.33, "width_multiple": 0.25, "anchors": 3}
 m.stride = torch.tensor([8.0, 16.0, 32.0])
 ckpt = {"epoch": -1, "best_fitness": None, "model": m.half(), "ema": None, "updates": None,
         "optimizer": None, "opt": {"imgsz": 640}, "git": None, "date": "2022-11-22T00:00:00"}

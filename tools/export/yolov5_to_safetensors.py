@@ -79,7 +79,11 @@ def load_checkpoint(path, repo):
             if not os.path.isfile(os.path.join(repo, "models", "yolo.py")):
                 raise ExportError(f"--yolov5-repo {repo}: models/yolo.py not found (not a yolov5 clone)")
             sys.path.insert(0, os.path.abspath(repo))
-            return torch.load(path, map_location="cpu", weights_only=False)
+            try:
+                return torch.load(path, map_location="cpu", weights_only=False)
+            except ImportError as e:
+                raise ExportError(f"--yolov5-repo {repo}: its code needs '{e.name}' ({e}); install the repo's "
+                                  "requirements.txt, or leave out --yolov5-repo to use stand-in classes") from None
         return torch.load(path, map_location="cpu", weights_only=False, pickle_module=stand_in_pickle)
     except ExportError:
         raise
@@ -95,7 +99,7 @@ def extract(ckpt, path):
     """Return (state_dict, names or None, model name or None) from a loaded checkpoint."""
     model = None
     if isinstance(ckpt, dict):
-        model = ckpt.get("ema") or ckpt.get("model")
+        model = ckpt.get("ema") if ckpt.get("ema") is not None else ckpt.get("model")
     elif isinstance(ckpt, nn.Module):
         model = ckpt
     if model is None:
@@ -110,11 +114,24 @@ def extract(ckpt, path):
     names = getattr(model, "names", None)
     if isinstance(names, dict):
         names = [names[k] for k in sorted(names)]
+    return model.float().state_dict(), (list(names) if names is not None else None), model_name(model)
+
+
+VARIANTS = {(0.33, 0.25): "yolov5n", (0.33, 0.5): "yolov5s", (0.67, 0.75): "yolov5m", (1.0, 1.0): "yolov5l",
+            (1.33, 1.25): "yolov5x"}
+
+
+def model_name(model):
+    """yolov5s etc.: from the yaml file name the model was built from, else from its multiples."""
+    yaml_file = getattr(model, "yaml_file", None)
     yaml = getattr(model, "yaml", None)
-    stem = None
-    if isinstance(yaml, dict) and yaml.get("yaml_file"):
-        stem = os.path.splitext(os.path.basename(str(yaml["yaml_file"])))[0]
-    return model.float().state_dict(), (list(names) if names is not None else None), stem
+    if not yaml_file and isinstance(yaml, dict):
+        yaml_file = yaml.get("yaml_file")
+    if yaml_file:
+        return os.path.splitext(os.path.basename(str(yaml_file)))[0]
+    if isinstance(yaml, dict):
+        return VARIANTS.get((yaml.get("depth_multiple"), yaml.get("width_multiple")))
+    return None
 
 
 def check_layout(sd, path):

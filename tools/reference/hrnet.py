@@ -220,10 +220,9 @@ class PoseHighResolutionNet(nn.Module):
             trans = getattr(self, f"transition{s - 1}")
             x_list = []
             for i, t in enumerate(trans):
-                if t is None:
-                    x_list.append(y_list[i])
-                else:
-                    x_list.append(t(y_list[i] if i < len(y_list) else y_list[-1]))
+                # As upstream: every non-None transition reads the LAST branch of the previous
+                # stage (only new branches have one in any released config).
+                x_list.append(y_list[i] if t is None else t(y_list[-1]))
             y_list = getattr(self, f"stage{s}")(x_list)
             for b, y in enumerate(y_list):
                 taps[f"stage{s}.{b}"] = y
