@@ -83,6 +83,13 @@ def main():
                     close("orientation", ori, r["orientation"], failures)
                     if not torch.equal(ori.argmax(1), r["orientation"].argmax(1)):
                         failures.append("orientation argmax")
+                    ori32 = m.float()(x.float())[1].double()
+                    m.double()
+                    e32 = (ori32 - ori).abs().max().item()
+                    print(f"  f32 forward  orientation max abs error {e32:.1e}, argmax "
+                          f"{'same' if torch.equal(ori32.argmax(1), ori.argmax(1)) else 'DIFFERENT'}")
+                    if e32 > 1e-6 or not torch.equal(ori32.argmax(1), ori.argmax(1)):
+                        failures.append("orientation from f32 forward")
                 for k, v in taps.items():
                     if k in r:
                         close(k, v, r[k], failures)
