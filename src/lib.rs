@@ -1,5 +1,6 @@
 //! The `hpps` command-line tool's library half: the subcommands, plus re-exports of
 //! the workspace crates so tests, benchmarks and users can reach everything from one crate.
+pub mod annotate;
 pub mod cmd;
 pub use hpps;
 pub use hpps_models as models;
