@@ -18,6 +18,8 @@ enum Command {
     EvalLocalization(cmd::eval_localization::Args),
     /// Trolley pose from keypoints (kp.json) and a camera file: the geometry alone, as JSON.
     Locate(cmd::locate::Args),
+    /// Render a labelled synthetic airport dataset (YOLO + COCO keypoints) or an approach sequence.
+    Synth(cmd::synth::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -28,6 +30,7 @@ fn main() {
         Some(Command::Devices(a)) => cmd::devices::run(a),
         Some(Command::EvalLocalization(a)) => cmd::eval_localization::run(a),
         Some(Command::Locate(a)) => cmd::locate::run(a),
+        Some(Command::Synth(a)) => cmd::synth::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {
