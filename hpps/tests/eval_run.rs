@@ -68,3 +68,20 @@ fn plots_are_written_and_not_overwritten() {
     assert!(write_plots(&results, &dir, true).is_ok());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn world_frame_mmaf_beats_robot_frame_mmaf_while_driving() {
+    use hpps::eval::progressive::{format_approach, run_approach, APPROACH_MMAF};
+    let cfg = EvalConfig::default();
+    let mmaf = APPROACH_MMAF;
+    let rows = run_approach(&cfg.sequence, &cfg.geometry, mmaf);
+    println!("{}", format_approach(&rows, mmaf));
+    assert_eq!(rows.len(), 3);
+    for b in 0..rows[0].buckets.len() {
+        assert!(rows[0].buckets[b].2 > 5, "frames in every range bucket");
+        // The world-frame filter is better than filtering robot-frame poses, which lag.
+        assert!(rows[2].buckets[b].0 < rows[1].buckets[b].0, "bucket {b}: {rows:?}");
+    }
+    // Close range is more accurate than far range for the filtered estimate.
+    assert!(rows[2].buckets[2].0 < rows[2].buckets[0].0);
+}

@@ -2,6 +2,7 @@
 //! geometry + orientation bins, raw and with the MMAF) and Xiao's EPnP baseline on
 //! the synthetic sequences of [`scene`], and reports the paper's table (mean ± std
 //! of |x|, |y|, |θ| errors) plus the share of frames with a pose, and plots.
+pub mod progressive;
 pub mod scene;
 
 use crate::epnp::solve_epnp;

@@ -284,7 +284,7 @@ fn obstacles_for(c: Condition) -> (Vec<Obstacle>, Option<Pose2>) {
 }
 
 /// Visible keypoints (ids and exact pixels) of a trolley at `pose`.
-fn visible_keypoints(
+pub(crate) fn visible_keypoints(
     cfg: &SequenceConfig,
     pose: &Pose2,
     obstacles: &[Obstacle],
@@ -318,7 +318,7 @@ fn visible_keypoints(
 }
 
 /// Applies detector noise: pixel noise, dropout, false keypoints, confidences.
-fn detect(cfg: &SequenceConfig, vis: &[(usize, DVec2)], rng: &mut Rng) -> Vec<KeypointObs> {
+pub(crate) fn detect(cfg: &SequenceConfig, vis: &[(usize, DVec2)], rng: &mut Rng) -> Vec<KeypointObs> {
     let nm = &cfg.noise;
     let mut out = vec![];
     for &(id, px) in vis {
