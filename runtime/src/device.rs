@@ -53,6 +53,18 @@ impl AdapterSummary {
     }
 }
 
+/// An error with its sources, one per line: wgpu's top-level message alone is just
+/// "Validation Error".
+pub fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cur = e.source();
+    while let Some(c) = cur {
+        s.push_str(&format!("\n  caused by: {c}"));
+        cur = c.source();
+    }
+    s
+}
+
 fn device_type_name(t: wgpu::DeviceType) -> &'static str {
     match t {
         wgpu::DeviceType::DiscreteGpu => "discrete",
@@ -163,7 +175,7 @@ impl Gpu {
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
         device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
-            eprintln!("hpps: uncaptured GPU error: {e}");
+            eprintln!("hpps: uncaptured GPU error: {}", error_chain(&e));
         }));
         let subgroup8 = features.contains(wgpu::Features::SUBGROUP) && summary.subgroup_size.0 >= 8;
         Ok(Gpu { device, queue, summary, features, limits, subgroup8, pipelines: PipelineCache::default() })
@@ -200,6 +212,19 @@ impl Gpu {
             );
         }
         line
+    }
+
+    /// Run `f` inside a validation error scope, so that a GPU validation error becomes an
+    /// `Err` naming `what` instead of a message printed later.
+    pub fn checked<T>(&self, what: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let out = f();
+        let err = pollster::block_on(scope.pop());
+        match (out, err) {
+            (Err(e), _) => Err(e),
+            (Ok(_), Some(e)) => Err(Error::Gpu(format!("{what}: {}", error_chain(&e)))),
+            (Ok(v), None) => Ok(v),
+        }
     }
 
     /// Wait for all submitted work.

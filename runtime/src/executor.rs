@@ -74,6 +74,10 @@ fn storage_buffer(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffe
 
 impl Executable {
     pub fn compile(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
+        gpu.checked("compiling the graph", || Self::compile_unchecked(gpu, graph))
+    }
+
+    fn compile_unchecked(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
         let device = &gpu.device;
         let limit = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
         let nops = graph.ops.len();
@@ -373,7 +377,7 @@ impl Executable {
     /// Run with a prelude recorded first into the same encoder (GPU pre-processing that
     /// fills the inputs), then read the outputs.
     pub fn run_with(&self, prelude: impl FnOnce(&mut wgpu::CommandEncoder)) -> Result<Vec<(String, HostTensor)>> {
-        self.submit(prelude, true)?;
+        self.gpu.checked("running the graph", || self.submit(prelude, true))?;
         self.read_staging()
     }
 

@@ -181,8 +181,10 @@ impl Preprocessor {
         Ok(offsets)
     }
 
+    /// Bytes per uniform slot: the 80-byte parameter block rounded up to the alignment.
     fn param_slot(&self) -> u64 {
-        self.gpu.limits.min_uniform_buffer_offset_alignment.max(16) as u64
+        let a = self.gpu.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
+        80u64.div_ceil(a) * a
     }
 
     /// Letterbox `images` (one per batch slot) into `dst` [N, 3, out_h, out_w].
@@ -205,7 +207,8 @@ impl Preprocessor {
             ]);
             params.push(p);
         }
-        self.record_all("letterbox", &params, dst, [gx, 1, gz], None)?;
+        let gpu = self.gpu.clone();
+        gpu.checked("letterbox", || self.record_all("letterbox", &params, dst, [gx, 1, gz], None))?;
         Ok(boxes)
     }
 
@@ -246,11 +249,12 @@ impl Preprocessor {
             p[12 + i] = mean[i].to_bits();
             p[16 + i] = (1.0 / std[i]).to_bits();
         }
-        self.record_all("affine_crop", &[p], dst, [gx, 1, gz], Some(()))
+        let gpu = self.gpu.clone();
+        gpu.checked("crops", || self.record_all("affine_crop", &[p], dst, [gx, 1, gz], Some(())))
     }
 
     fn record_all(&mut self, entry: &'static str, params: &[[u32; 20]], dst: &wgpu::Buffer, groups: [u32; 3], mats: Option<()>) -> Result<()> {
-        let slot = self.param_slot().max(80);
+        let slot = self.param_slot();
         ensure(&self.gpu, &mut self.params, slot * params.len() as u64, wgpu::BufferUsages::UNIFORM, "pre params");
         for (i, p) in params.iter().enumerate() {
             self.gpu.queue.write_buffer(self.params.as_ref().expect("ensured"), slot * i as u64, bytemuck::cast_slice(p));
