@@ -18,8 +18,14 @@ enum Command {
     EvalLocalization(cmd::eval_localization::Args),
     /// Trolley pose from keypoints (kp.json) and a camera file: the geometry alone, as JSON.
     Locate(cmd::locate::Args),
+    /// Closed-loop planner benchmark: Multi-Risk-RRT vs Risk-RRT on scenario files.
+    SimPlan(cmd::sim_plan::Args),
     /// Render a labelled synthetic airport dataset (YOLO + COCO keypoints) or an approach sequence.
     Synth(cmd::synth::Args),
+    /// Run a network on a raw tensor file: `images` in, its outputs out (safetensors).
+    Forward(cmd::forward::Args),
+    /// Per-layer error of a network against a reference file of named activations.
+    Parity(cmd::parity::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -30,7 +36,10 @@ fn main() {
         Some(Command::Devices(a)) => cmd::devices::run(a),
         Some(Command::EvalLocalization(a)) => cmd::eval_localization::run(a),
         Some(Command::Locate(a)) => cmd::locate::run(a),
+        Some(Command::SimPlan(a)) => cmd::sim_plan::run(a),
         Some(Command::Synth(a)) => cmd::synth::run(a),
+        Some(Command::Forward(a)) => cmd::forward::run(a),
+        Some(Command::Parity(a)) => cmd::parity::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

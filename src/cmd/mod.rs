@@ -2,8 +2,28 @@
 pub mod demo;
 pub mod devices;
 pub mod eval_localization;
+pub mod forward;
 pub mod locate;
+pub mod parity;
+pub mod sim_plan;
 pub mod synth;
 
 /// Every subcommand returns this; the message is printed as `error: ...`.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
+
+/// `--adapter`, shared by every command that runs on the GPU.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct DeviceArgs {
+    /// Adapter to use: a case-insensitive substring of its name (see `hpps devices`).
+    #[arg(long, env = "HPPS_ADAPTER")]
+    pub adapter: Option<String>,
+}
+
+impl DeviceArgs {
+    /// Open the adapter and say on stderr which one runs (and whether it is software).
+    pub fn open(&self) -> Result<std::sync::Arc<hpps_runtime::Gpu>, hpps_runtime::Error> {
+        let gpu = hpps_runtime::Gpu::new(self.adapter.as_deref())?;
+        eprintln!("{}", gpu.describe());
+        Ok(std::sync::Arc::new(gpu))
+    }
+}

@@ -1,0 +1,44 @@
+//! `hpps forward MODEL --weights W --input IN --output OUT`: the raw-tensor interface.
+//! IN holds `images` f32 [N, 3, H, W] (as the model expects it: YOLOv5 letterboxed RGB in
+//! 0..1, HRNet/MEBOW normalised crops); OUT gets the model's outputs by name.
+use super::{CliResult, DeviceArgs};
+use hpps_runtime::{weights, Weights};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// yolov5, hrnet or mebow.
+    pub model: String,
+    #[arg(long)]
+    pub weights: PathBuf,
+    #[arg(long)]
+    pub input: PathBuf,
+    #[arg(long)]
+    pub output: PathBuf,
+    /// Overwrite OUT if it exists.
+    #[arg(long)]
+    pub force: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+pub fn run(a: Args) -> CliResult {
+    if a.output.exists() && !a.force {
+        return Err(format!("{} already exists; pass --force to overwrite", a.output.display()).into());
+    }
+    let input = Weights::open(&a.input)?;
+    let images = input.get("images")?;
+    let gpu = a.device.open()?;
+    let w = Weights::open(&a.weights)?;
+    let mut net = hpps_models::load(&a.model, &gpu, &w)?;
+    eprintln!("{}", net.describe());
+    let t = std::time::Instant::now();
+    let outputs = net.forward(&images, false)?;
+    eprintln!("forward of {:?} in {:.3} s", images.shape, t.elapsed().as_secs_f64());
+    for (name, t) in &outputs {
+        println!("{name}: {:?}", t.shape);
+    }
+    weights::save(&a.output, &outputs, None, a.force)?;
+    println!("wrote {}", a.output.display());
+    Ok(())
+}
