@@ -30,6 +30,13 @@ fn robot_approaches_the_idle_target_and_ends_behind_its_handle() {
     assert!(t.labelled && t.keypoints[4].visibility == 2 && t.keypoints[5].visibility == 2, "{:?}", t.keypoints);
     assert!(min_fraction < 0.8, "the chatting people should hide part of the target ({min_fraction})");
     assert!(walker.windows(2).all(|w| w[0] != w[1]), "the pedestrian walks");
+    // The scripted path passes the chatting people without running into them.
+    for p in &seq.robot_poses {
+        for q in &seq.scene.people[..2] {
+            let d = (p.x - q.x as f64).hypot(p.y - q.y as f64);
+            assert!(d > 0.45, "robot at {p:?} within {d:.2} m of a person");
+        }
+    }
 }
 
 #[test]

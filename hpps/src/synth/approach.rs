@@ -31,7 +31,7 @@ pub struct ApproachSequence {
 
 impl ApproachSequence {
     /// Builds the scenario for `frames` frames (≥ 2) from `seed`. The robot starts at
-    /// the world origin facing the target and stops 2.0 m behind the target's handle, facing it.
+    /// the world origin, drives past the chatting people and stops 2.0 m behind the target's handle, facing it.
     pub fn new(cfg: &SynthConfig, frames: usize, seed: u64) -> Result<Self> {
         cfg.validate()?;
         if frames < 2 {
@@ -46,22 +46,30 @@ impl ApproachSequence {
         let hx = cfg.model.body.length / 2.0;
         let tx = rng.range(6.5, 8.0) as f64;
         let ty = rng.range(-0.6, 0.6) as f64;
-        let tyaw = rng.range(-0.35, 0.35) as f64;
+        
+        // The occupied trolley stands on `side`; the target is turned so that the spot
+        // behind its handle lies on the other side of the line of sight.
+        let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
+        let tyaw = side * rng.range(0.25, 0.4) as f64;
         let target_pose = Pose2::new(tx, ty, tyaw);
         let s = rng.next_u64();
         let target = scene.add_trolley(target_pose, false, s);
-        let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
         let d_pose = target_pose.compose(&Pose2::new(rng.range(-0.2, 0.2) as f64, side * rng.range(0.85, 1.1) as f64, rng.range(-0.3, 0.3) as f64));
         let s = rng.next_u64();
         let distractor = scene.add_trolley(d_pose, true, s);
-        // Two people chatting on the line of sight, partly hiding the target.
-        let f = rng.range(0.5, 0.65) as f64;
-        let (cx, cy) = (tx * f, ty * f - side * 0.1);
-        for (dy, face) in [(0.28f64, -1.0f32), (-0.28, 1.0)] {
+        // Two people chatting half way there, the nearer one on the line of
+        // sight so that it hides part of the target from the start, the other beside it.
+        let f = rng.range(0.45, 0.55) as f64;
+        let los = [tx / (tx * tx + ty * ty).sqrt(), ty / (tx * tx + ty * ty).sqrt()];
+        let perp = [-los[1], los[0]];
+        let (px, py) = (tx * f, ty * f);
+        for (off, face) in [(side * rng.range(-0.05, 0.1) as f64, 1.0f32), (side * 0.75, -1.0)] {
             let mut st = PersonStyle::random(&mut rng);
             st.stride = 0.0;
-            let yaw = face * std::f32::consts::FRAC_PI_2 + rng.range(-0.3, 0.3);
-            scene.people.push(PersonPlacement { x: cx as f32 + rng.range(-0.1, 0.1), y: (cy + dy) as f32, yaw, style: st });
+            // Facing each other: the first looks along +perp·side, the second back.
+            let yaw = (perp[1] * side).atan2(perp[0] * side) as f32 + if face < 0.0 { std::f32::consts::PI } else { 0.0 };
+            let (x, y) = (px + perp[0] * off, py + perp[1] * off);
+            scene.people.push(PersonPlacement { x: x as f32, y: y as f32, yaw: yaw + rng.range(-0.3, 0.3), style: st });
         }
         // A pedestrian crossing in front of the trolleys.
         let mut st = PersonStyle::random(&mut rng);
@@ -77,41 +85,41 @@ impl ApproachSequence {
         }
         scene.props.push(PropPlacement { x: rng.range(10.0, 13.0), y: rng.range(-3.0, 1.0), yaw: 1.57, kind: PropKind::Barrier { belt: 1.5 }, seed: rng.next_u64() });
 
-        // Robot path: a cubic Bézier from the start to 2 m behind the handle (where the
-        // handle is still in view; docking itself is done by other sensors), tangent
-        // to both headings, sampled at equal parameter steps with a smooth stop.
+        // Robot path: a cubic Hermite curve from the start (facing the spot) to 2 m
+        // behind the handle (where the handle is still in view; docking itself is done
+        // by other sensors), passing the people on their open side, sampled at
+        // constant speed with a smooth stop.
         let goal = target_pose.compose(&Pose2::new(-hx - 2.0, 0.0, 0.0));
-        // The robot starts at the origin already turned towards the target.
-        let start = Pose2::new(0.0, 0.0, ty.atan2(tx));
-        let dist = ((goal.x - start.x).powi(2) + (goal.y - start.y).powi(2)).sqrt();
-        let (l1, l2) = (dist / 2.5, (dist / 3.0).min(1.5));
-        let p = [
-            [start.x, start.y],
-            [start.x + l1 * start.theta.cos(), start.y + l1 * start.theta.sin()],
-            [goal.x - l2 * goal.theta.cos(), goal.y - l2 * goal.theta.sin()],
-            [goal.x, goal.y],
-        ];
-        let bez = |t: f64| {
-            let u = 1.0 - t;
-            let w = [u * u * u, 3.0 * u * u * t, 3.0 * u * t * t, t * t * t];
-            let x = (0..4).map(|k| w[k] * p[k][0]).sum::<f64>();
-            let y = (0..4).map(|k| w[k] * p[k][1]).sum::<f64>();
-            let dw = [-3.0 * u * u, 3.0 * u * u - 6.0 * u * t, 6.0 * u * t - 3.0 * t * t, 3.0 * t * t];
-            let dx = (0..4).map(|k| dw[k] * p[k][0]).sum::<f64>();
-            let dy = (0..4).map(|k| dw[k] * p[k][1]).sum::<f64>();
-            (x, y, dy.atan2(dx))
+        let h0 = goal.y.atan2(goal.x);
+        let l = goal.x.hypot(goal.y) * 0.6;
+        let curve = |t: f64| {
+            let (t2, t3) = (t * t, t * t * t);
+            let (b, c, d) = (t3 - 2.0 * t2 + t, -2.0 * t3 + 3.0 * t2, t3 - t2);
+            [b * l * h0.cos() + c * goal.x + d * l * goal.theta.cos(), b * l * h0.sin() + c * goal.y + d * l * goal.theta.sin()]
         };
+        let pts: Vec<[f64; 2]> = (0..=2000).map(|i| curve(i as f64 / 2000.0)).collect();
+        let mut cum = vec![0.0f64; pts.len()];
+        for i in 1..pts.len() {
+            cum[i] = cum[i - 1] + ((pts[i][0] - pts[i - 1][0]).powi(2) + (pts[i][1] - pts[i - 1][1]).powi(2)).sqrt();
+        }
+        let total = cum[cum.len() - 1];
         let mut robot_poses = Vec::with_capacity(frames);
+        let mut j = 0usize;
         for k in 0..frames {
             let s = k as f64 / (frames - 1) as f64;
-            // Ease out: constant speed, slowing over the last fifth.
-            let t = if s < 0.8 { s / 0.9 } else { 0.8 / 0.9 + (1.0 - 0.8 / 0.9) * (1.0 - (1.0 - (s - 0.8) / 0.2).powi(2)) };
-            let (x, y, th) = bez(t.min(1.0));
-            let th = if k == frames - 1 { goal.theta } else { th };
+            // Constant speed, then slowing over the last fifth (continuous speed).
+            let e = if s < 0.8 { s / 0.9 } else { 0.8 / 0.9 + (1.0 - 0.8 / 0.9) * (1.0 - (1.0 - (s - 0.8) / 0.2).powi(2)) };
+            let want = e.min(1.0) * total;
+            while j + 1 < pts.len() - 1 && cum[j + 1] < want {
+                j += 1;
+            }
+            let (a, b) = (pts[j], pts[(j + 1).min(pts.len() - 1)]);
+            let th = if k == 0 { h0 } else if k == frames - 1 { goal.theta } else { (b[1] - a[1]).atan2(b[0] - a[0]) };
+            let (x, y) = if k == frames - 1 { (goal.x, goal.y) } else { (a[0], a[1]) };
             robot_poses.push(Pose2::new(x, y, wrap_angle(th)));
         }
-        // About 0.5 m/s on the straight part.
-        let dt = (dist / 0.5) / (frames - 1) as f64 * 0.9;
+        // About 0.5 m/s on the constant-speed part.
+        let dt = (total / 0.5) / (frames - 1) as f64 / 0.9;
         Ok(ApproachSequence { scene, target, distractor, robot_poses, dt, walker })
     }
 
