@@ -54,20 +54,33 @@ pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
     Rendered { image, ids: frame.id, depth: frame.depth, labels, view }
 }
 
-/// Adds Gaussian sensor noise and a slight vignette, and quantises to 8 bits.
+/// Softens edges like a real lens (a [1 2 1] blur mixed in at 60 %, which also tames
+/// the aliasing of thin grille wires), adds Gaussian sensor noise and a slight
+/// vignette, and quantises to 8 bits.
 fn to_image(frame: &Frame, noise: f32, seed: u64) -> RgbImage {
     let mut rng = Rng::new(seed);
-    let (w, h) = (frame.w, frame.h);
+    let (w, h) = (frame.w as usize, frame.h as usize);
+    let c = &frame.color;
+    let mut tmp = vec![glam::Vec3::ZERO; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            tmp[y * w + x] = (c[y * w + l] + c[y * w + x] * 2.0 + c[y * w + r]) * 0.25;
+        }
+    }
     let (cx, cy) = (w as f32 * 0.5, h as f32 * 0.5);
     let r2max = cx * cx + cy * cy;
-    let mut img = RgbImage::new(w, h);
+    let mut img = RgbImage::new(w as u32, h as u32);
     for (x, y, px) in img.enumerate_pixels_mut() {
-        let c = frame.color[(y * w + x) as usize];
+        let (x, y) = (x as usize, y as usize);
+        let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        let blur = (tmp[u * w + x] + tmp[y * w + x] * 2.0 + tmp[d * w + x]) * 0.25;
+        let col = c[y * w + x].lerp(blur, 0.6);
         let (dx, dy) = (x as f32 - cx, y as f32 - cy);
         let vig = 1.0 - 0.18 * (dx * dx + dy * dy) / r2max;
         let n = if noise > 0.0 { noise * rng.normal() } else { 0.0 };
         let q = |v: f32| ((v * vig + n) * 255.0).round().clamp(0.0, 255.0) as u8;
-        *px = image::Rgb([q(c.x), q(c.y), q(c.z)]);
+        *px = image::Rgb([q(col.x), q(col.y), q(col.z)]);
     }
     img
 }
