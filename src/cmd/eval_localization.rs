@@ -4,6 +4,7 @@
 //! EPnP baseline, and writes the four-panel plots. The generator lives in
 //! `hpps::eval`.
 use super::CliResult;
+use hpps::eval::progressive::{format_approach, run_approach, APPROACH_MMAF};
 use hpps::eval::{format_report, prepare_out_dir, run_all, write_plots, EvalConfig};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -47,6 +48,9 @@ pub fn run(args: Args) -> CliResult {
     cfg.sequence.noise.pixel_sigma = args.pixel_sigma;
     let results = run_all(&cfg);
     print!("{}", format_report(&results, &cfg));
+    println!();
+    let approach = run_approach(&cfg.sequence, &cfg.geometry, APPROACH_MMAF);
+    print!("{}", format_approach(&approach, APPROACH_MMAF));
     if !args.no_plots {
         for p in write_plots(&results, &args.out, args.force)? {
             println!("wrote {}", p.display());
