@@ -2,7 +2,12 @@
 //! [`yolov5`] (detector), [`hrnet`] (keypoints) and [`mebow`] (orientation, HRNet
 //! backbone plus a ResNet head). All implement [`Network`], the raw-tensor interface used by
 //! `hpps forward` and `hpps parity`.
+pub mod nms;
+pub mod hrnet;
+pub mod keypoints;
+pub mod mebow;
 pub mod runner;
+pub mod yolov5;
 
 pub use runner::Runner;
 
@@ -27,6 +32,9 @@ pub const KINDS: &[&str] = &["yolov5", "hrnet", "mebow"];
 pub fn load(kind: &str, gpu: &Arc<Gpu>, weights: &Weights) -> Result<Box<dyn Network>> {
     let _ = (gpu, weights);
     match kind {
+        "yolov5" => Ok(Box::new(yolov5::Yolov5::new(gpu, weights)?)),
+        "hrnet" => Ok(Box::new(hrnet::Hrnet::load(gpu, weights)?)),
+        "mebow" => Ok(Box::new(mebow::Mebow::load(gpu, weights)?)),
         // Each model module adds its arm here.
         _ => Err(Error::invalid(format!("unknown model kind `{kind}`; expected one of {}", KINDS.join(", ")))),
     }
