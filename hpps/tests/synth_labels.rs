@@ -175,3 +175,17 @@ fn same_seed_same_image_and_labels() {
     assert_eq!(a.labels, b.labels);
     assert_ne!(a.image.as_raw(), c.image.as_raw());
 }
+
+#[test]
+fn relative_yaw_label_converts_back_to_the_robot_frame_yaw() {
+    use hpps::geometry::{yaw_to_robot, YawFrame, YawInput};
+    let mut cfg = SynthConfig::default();
+    cfg.setup.mount.x = 0.25;
+    cfg.setup.mount.y = -0.1;
+    let r = render(&cfg, &one_trolley(4.0, 1.0, 2.0), &Pose2::new(0.5, -0.3, 0.2));
+    let t = &r.labels.trolleys[0];
+    let back = yaw_to_robot(&cfg.setup, &YawInput { yaw: t.yaw_relative, sigma: 0.1, frame: YawFrame::ViewingRay }, [t.pose_base.x, t.pose_base.y]);
+    assert!(hpps::pose::angle_diff(back, t.pose_base.theta).abs() < 1e-9);
+    // The world pose seen from the robot: 2.0 − 0.2 rad.
+    assert!((t.pose_base.theta - 1.8).abs() < 1e-9);
+}

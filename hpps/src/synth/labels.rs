@@ -5,7 +5,8 @@
 use super::raster::Frame;
 use super::scene::{trolley_id, Object, SynthConfig};
 use super::view::View;
-use crate::pose::{wrap_angle, Pose2};
+use crate::geometry::{yaw_from_robot, YawFrame};
+use crate::pose::Pose2;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -59,8 +60,9 @@ pub struct TrolleyLabel {
     pub pose_base: Pose2,
     /// Pose in the world frame.
     pub pose_world: Pose2,
-    /// Yaw relative to the line of sight from the robot, wrap(θ − atan2(y, x)): the
-    /// appearance angle an image-only orientation network can see.
+    /// Yaw relative to the horizontal viewing ray from the camera to the trolley centre
+    /// (`geometry::YawFrame::ViewingRay`): the appearance angle an image-only
+    /// orientation network can see.
     pub yaw_relative: f64,
     /// Trolley centre (on the ground) in the camera optical frame, metres.
     pub centre_cam: [f64; 3],
@@ -179,7 +181,7 @@ pub fn trolley_label(
         occupied,
         pose_base,
         pose_world,
-        yaw_relative: wrap_angle(pose_base.theta - pose_base.y.atan2(pose_base.x)),
+        yaw_relative: yaw_from_robot(&cfg.setup, pose_base.theta, YawFrame::ViewingRay, [pose_base.x, pose_base.y]),
         centre_cam: [c.x, c.y, c.z],
         keypoints,
         bbox_visible,

@@ -194,7 +194,7 @@ impl Scene {
         let cam = &cfg.setup.camera;
         let half_fov = ((cam.width as f64 * 0.5) / cam.fx).atan() as f32;
         let (hx, _) = (cfg.model.body.length as f32 / 2.0, cfg.model.body.width as f32 / 2.0);
-        let weights = [0.08f32, 0.40, 0.27, 0.25];
+        let weights = [0.08f32, 0.32, 0.27, 0.33];
         let mut u = rng.f32();
         let mut n = 3;
         for (k, w) in weights.iter().enumerate() {
