@@ -67,7 +67,7 @@ pub fn run(args: Args) -> CliResult {
                 t0.elapsed().as_secs_f64(),
                 s.mean_render_s * 1e3
             );
-            println!("trolleys: {} labelled ({} idle, {} occupied)", s.trolleys, s.idle, s.occupied);
+            println!("trolleys: {} labelled ({} idle, {} occupied); {} outdoor images", s.trolleys, s.idle, s.occupied, s.outdoor_images);
             println!(
                 "images with 0/1/2/3 trolleys: {}/{}/{}/{}",
                 s.images_by_count[0], s.images_by_count[1], s.images_by_count[2], s.images_by_count[3]

@@ -33,6 +33,9 @@ pub struct Room {
     pub window_sill: f32,
     pub panel: f32,
     pub ceiling_col: Vec3,
+    /// Outdoors (kerbside, apron): asphalt with lane markings, building facades
+    /// `ceiling` metres tall around, sky above, instead of a hall.
+    pub outdoor: bool,
     pub blobs: Vec<Blob>,
 }
 
@@ -64,8 +67,25 @@ impl Room {
             window_sill: rng.range(0.9, 2.8),
             panel: rng.range(1.0, 2.5),
             ceiling_col: Vec3::splat(rng.range(0.75, 0.92)),
+            outdoor: false,
             blobs: Vec::new(),
         }
+    }
+
+    /// A random outdoor scene (the paper's dataset has indoor and outdoor images).
+    pub fn random_outdoor(rng: &mut Rng) -> Room {
+        let mut r = Room::random(rng);
+        r.outdoor = true;
+        r.x_range = [rng.range(-25.0, -10.0), rng.range(25.0, 45.0)];
+        r.y_range = [rng.range(-30.0, -12.0), rng.range(12.0, 30.0)];
+        r.ceiling = rng.range(8.0, 20.0);
+        r.floor_a = Vec3::splat(rng.range(0.30, 0.45)) * Vec3::new(1.0, 1.0, 1.03);
+        r.floor_b = r.floor_a * rng.range(0.85, 1.0);
+        r.tile = rng.range(3.0, 4.0); // lane width
+        r.window_sill = rng.range(0.8, 1.5);
+        r.glass = Vec3::new(0.22, 0.27, 0.33) * rng.range(0.8, 1.3);
+        r.ceiling_col = Vec3::new(0.55, 0.70, 0.92) * rng.range(0.85, 1.1); // zenith sky
+        r
     }
 
     /// Fills every pixel of `frame` with the room surface seen through it.
@@ -111,7 +131,14 @@ impl Room {
         // Size of one pixel on the surface, for fading fine detail instead of aliasing.
         let foot = (t * d.length() / fx) as f32;
         let (p, foot) = (p.as_vec3(), foot.max(1e-4));
+        if k == 1 && self.outdoor {
+            // Sky: brighter towards the horizon; far away.
+            let el = (d.z / d.length()).max(0.0) as f32;
+            let sky = Vec3::new(0.86, 0.90, 0.95).lerp(self.ceiling_col, el.powf(0.6));
+            return (1e4, sky * light.tint);
+        }
         let col = match k {
+            0 if self.outdoor => self.asphalt(p, foot, light),
             0 => self.floor(p, foot, light),
             1 => self.ceiling_at(p, foot),
             2 => self.wall_at(Vec2::new(p.y, p.z), foot, light),
@@ -134,7 +161,22 @@ impl Room {
         let dist = f.x.min(1.0 - f.x).min(f.y.min(1.0 - f.y)) * self.tile;
         let g = line_cover(dist, 0.006, foot);
         col = col.lerp(self.grout, g);
-        // Soft ceiling-light reflection band and contact shadows.
+        // Contact shadows under the objects.
+        self.shadowed(col, p) * (light.ambient + light.diffuse * light.dir.z.max(0.0))
+    }
+
+    fn asphalt(&self, p: Vec3, foot: f32, light: &Light) -> Vec3 {
+        let grain = hash2((p.x * 150.0) as i32, (p.y * 150.0) as i32) - 0.5;
+        let patch = hash2((p.x * 0.5).floor() as i32, (p.y * 0.5).floor() as i32);
+        let mut col = self.floor_a.lerp(self.floor_b, patch) * (1.0 + grain * 0.15 * (0.008 / foot).min(1.0));
+        // Dashed lane markings along x every `tile` metres, 12 cm wide.
+        let line = line_cover(dist_grid(p.y + self.tile * 0.5, self.tile), 0.06, foot);
+        let dash = if (p.x / 3.0).rem_euclid(2.0) < 1.0 { 1.0 } else { 0.0 };
+        col = col.lerp(Vec3::new(0.85, 0.83, 0.75), line * dash * 0.8);
+        self.shadowed(col, p) * (light.ambient + light.diffuse * light.dir.z.max(0.0))
+    }
+
+    fn shadowed(&self, col: Vec3, p: Vec3) -> Vec3 {
         let mut shadow = 1.0f32;
         for b in &self.blobs {
             let (bs, bc) = b.yaw.sin_cos();
@@ -145,7 +187,7 @@ impl Room {
                 shadow *= 1.0 - b.strength * smoothstep(1.6, 0.6, e);
             }
         }
-        col * (light.ambient + light.diffuse * light.dir.z.max(0.0)) * shadow
+        col * shadow
     }
 
     fn wall_at(&self, w: Vec2, foot: f32, light: &Light) -> Vec3 {

@@ -52,6 +52,8 @@ pub struct DatasetSummary {
     pub by_visibility: [usize; 3],
     /// Keypoints of labelled trolleys outside / occluded / visible.
     pub keypoints_by_visibility: [usize; 3],
+    /// Images of outdoor scenes (the rest are indoor halls).
+    pub outdoor_images: usize,
     /// Mean render time per image (rasterising and labelling, not PNG encoding), s.
     pub mean_render_s: f64,
 }
@@ -240,6 +242,7 @@ pub fn write_dataset(
             "height": r.labels.height,
             "split": split,
             "scene_seed": image_seed(seed, i),
+            "environment": if scene.room.outdoor { "outdoor" } else { "indoor" },
             "trolley_count": r.labels.trolley_count,
             "idle_count": r.labels.idle_count,
             "occupied_count": r.labels.occupied_count,
@@ -247,6 +250,7 @@ pub fn write_dataset(
         }));
         annotations.extend(coco_annotations(&r.labels, i, &mut next_id));
         tally(&mut sum, &r.labels);
+        sum.outdoor_images += usize::from(scene.room.outdoor);
         progress(i + 1, count);
     }
     sum.mean_render_s = if count > 0 { render_s / count as f64 } else { 0.0 };

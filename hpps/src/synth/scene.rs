@@ -188,8 +188,12 @@ impl Scene {
     /// between camera and trolleys so every visibility level occurs, plus clutter.
     pub fn random(cfg: &SynthConfig, seed: u64) -> Scene {
         let mut rng = Rng::new(seed);
-        let room = Room::random(&mut rng);
-        let light = random_light(&mut rng);
+        let outdoor = rng.chance(0.25);
+        let room = if outdoor { Room::random_outdoor(&mut rng) } else { Room::random(&mut rng) };
+        let mut light = random_light(&mut rng);
+        if outdoor {
+            light.diffuse *= 1.4;
+        }
         let mut scene = Scene { room, light, trolleys: Vec::new(), people: Vec::new(), props: Vec::new(), noise_seed: rng.next_u64() };
         let cam = &cfg.setup.camera;
         let half_fov = ((cam.width as f64 * 0.5) / cam.fx).atan() as f32;
