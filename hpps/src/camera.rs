@@ -61,7 +61,7 @@ impl Camera {
     /// Projects a camera-frame point to pixels; `None` when it is not in front of
     /// the camera (z ≤ 1e-9). The pixel may lie outside the image: see [`Camera::contains`].
     pub fn project(&self, p: DVec3) -> Option<DVec2> {
-        if !(p.z > 1e-9) {
+        if p.z.is_nan() || p.z <= 1e-9 {
             return None;
         }
         Some(DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy))

@@ -66,7 +66,7 @@ pub fn solve_epnp(world: &[DVec3], pixels: &[DVec2], cam: &Camera) -> Option<Pnp
     }
     let (vals, vecs) = sym_eigen(&cov, 3); // ascending
     let l1 = vals[2];
-    if !(l1 > 1e-12) || vals[1] / l1 < 1e-8 {
+    if l1.is_nan() || l1 <= 1e-12 || vals[1] / l1 < 1e-8 {
         return None; // all points (nearly) on a line or at one point
     }
     let planar = vals[0] / l1 < 1e-8;

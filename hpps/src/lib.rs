@@ -5,6 +5,13 @@
 //!
 //! Frame conventions are documented in [`camera`] (pixels, camera frame, robot
 //! base frame) and [`trolley`] (trolley frame and yaw).
+//!
+//! Perception path: keypoints ([`geometry::KeypointObs`]) and the orientation bins
+//! ([`orientation::decode`]) give a pose in the robot frame ([`geometry::locate`]);
+//! [`filter::WorldFilter`] / [`tracker::Tracker`] refine it over time in the odometry
+//! frame. [`epnp::solve_epnp`] is Xiao's baseline. [`eval`] reproduces the paper's
+//! localisation table; [`kpfile`] is the `hpps locate` input. [`plot`] writes PNG
+//! figures, [`rng`] is a small seeded PRNG.
 pub mod camera;
 pub mod epnp;
 pub mod error;

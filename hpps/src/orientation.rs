@@ -84,7 +84,7 @@ pub fn decode(probs: &[f64], refine: Refine) -> Result<OrientationEstimate> {
             }
             let (ll, lc, lr) = (l.ln(), c.ln(), r.ln());
             let curv = ll - 2.0 * lc + lr; // < 0 at a strict peak
-            if !(curv < -1e-12) {
+            if curv.is_nan() || curv >= -1e-12 {
                 return Ok(argmax);
             }
             let delta = (0.5 * (ll - lr) / curv).clamp(-0.5, 0.5);

@@ -277,7 +277,7 @@ fn save_image(img: &RgbImage, path: &Path, force: bool) -> Result<()> {
 /// "Nice" tick positions (1, 2, 5 × 10^k steps) with labels.
 fn ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     let span = hi - lo;
-    if !(span > 0.0) || !span.is_finite() {
+    if !span.is_finite() || span <= 0.0 {
         return vec![];
     }
     let raw = span / 5.0;
@@ -295,10 +295,9 @@ fn ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
 }
 
 fn put(img: &mut RgbImage, x: i64, y: i64, c: Rgb<u8>, clip: (i64, i64, i64, i64)) {
-    if x >= clip.0 && y >= clip.1 && x <= clip.2 && y <= clip.3 && x >= 0 && y >= 0 {
-        if (x as u32) < img.width() && (y as u32) < img.height() {
-            img.put_pixel(x as u32, y as u32, c);
-        }
+    let inside_clip = x >= clip.0 && y >= clip.1 && x <= clip.2 && y <= clip.3;
+    if inside_clip && x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
+        img.put_pixel(x as u32, y as u32, c);
     }
 }
 
