@@ -1,8 +1,10 @@
 //! One module per subcommand. Each exposes `Args` and `run(Args) -> CliResult`.
 pub mod demo;
+pub mod detect;
 pub mod devices;
 pub mod eval_localization;
 pub mod forward;
+pub mod keypoints;
 pub mod locate;
 pub mod parity;
 pub mod sim_plan;
