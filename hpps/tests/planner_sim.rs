@@ -69,7 +69,7 @@ fn scenario_dir() -> PathBuf {
 
 #[test]
 fn shipped_scenarios_load_and_bad_files_name_the_problem() {
-    for (name, peds) in [("static-hall", 0), ("crossing-crowd", 8), ("crowd-trolley", 6)] {
+    for (name, peds) in [("static-hall", 0), ("crossing-crowd", 12), ("crowd-trolley", 6)] {
         let s = Scenario::load(&scenario_dir().join(format!("{name}.toml"))).unwrap();
         assert_eq!(s.name, name);
         assert_eq!(s.pedestrians.len(), peds);

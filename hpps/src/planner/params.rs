@@ -58,6 +58,12 @@ pub struct PlannerParams {
     pub max_nodes: usize,
     /// The robot counts as on its trajectory within this distance (m); else the tree is re-initialised.
     pub on_track_tol: f64,
+    /// A trajectory may only end where the robot can brake to a stop and then
+    /// stand this long (s) below the threshold (an inevitable-collision guard
+    /// the papers do not have).
+    pub hold: f64,
+    /// How many of the best end nodes are tried for that guard per cycle.
+    pub brake_checks: usize,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
 }
@@ -80,6 +86,8 @@ impl Default for PlannerParams {
             iterations: 150,
             max_nodes: 3000,
             on_track_tol: 0.3,
+            hold: 2.0,
+            brake_checks: 200,
             multi: MultiParams::default(),
         }
     }

@@ -33,13 +33,16 @@ pub struct RiskParams {
     pub sigma0: f64,
     /// Growth of the prediction uncertainty with look-ahead time, m/s.
     pub sigma_rate: f64,
+    /// Extra distance (m) kept from pedestrians: the risk is 1 within
+    /// robot radius + pedestrian radius + this margin.
+    pub ped_margin: f64,
     /// Look-ahead (s) after which the constant-velocity prediction stops moving.
     pub horizon: f64,
 }
 
 impl Default for RiskParams {
     fn default() -> Self {
-        RiskParams { inflation: 0.3, sigma0: 0.25, sigma_rate: 0.1, horizon: 6.0 }
+        RiskParams { inflation: 0.3, sigma0: 0.25, sigma_rate: 0.1, ped_margin: 0.15, horizon: 6.0 }
     }
 }
 
@@ -113,7 +116,7 @@ impl<'a> SceneRisk<'a> {
         for p in &self.pedestrians {
             let px = p.x + p.vx * dt;
             let py = p.y + p.vy * dt;
-            let reach = self.robot_radius + p.radius;
+            let reach = self.robot_radius + p.radius + self.params.ped_margin;
             let d2 = (x - px).powi(2) + (y - py).powi(2);
             // Cheap reject: beyond 4σ past contact the risk is < 3e-4.
             let far = reach + 4.0 * sigma;

@@ -77,6 +77,10 @@ pub struct Planner {
     heuristic: Option<Heuristic>,
     forest_goal: Option<[f64; 2]>,
     reachable: Option<bool>,
+    /// Goal position the reachability answer is for.
+    reach_goal: [f64; 2],
+    /// Heuristic segment the root is on; nodes are scored on it and the next one.
+    h_seg: usize,
     norm: f64,
 }
 
@@ -114,6 +118,8 @@ impl Planner {
             heuristic: None,
             forest_goal: None,
             reachable: None,
+            reach_goal: [f64::NAN, f64::NAN],
+            h_seg: 0,
             norm: 1.0,
         })
     }
@@ -153,7 +159,10 @@ impl Planner {
             return;
         }
         self.goal = Some(goal);
-        self.reachable = None;
+        // Re-check reachability (a flood fill) only when the goal moved noticeably.
+        if !(dist(self.reach_goal, xy(&goal)) <= 0.5 * self.params.goal_tol) {
+            self.reachable = None;
+        }
         let far = self.forest_goal.is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
         if self.kind == PlannerKind::MultiRiskRrt && far {
             self.forest = Forest::default();
@@ -182,6 +191,7 @@ impl Planner {
         if self.reachable.is_none() {
             let ok = risk.static_risk(goal.x, goal.y) <= self.params.threshold && risk.reachable(xy(&state.pose), xy(&goal));
             self.reachable = Some(ok);
+            self.reach_goal = xy(&goal);
         }
         if self.reachable == Some(false) {
             self.tree = Tree::default();
@@ -189,6 +199,7 @@ impl Planner {
             return done(PlanStatus::Unreachable, 0);
         }
         let rerooted = self.update(state, risk);
+        self.update_progress(risk);
         self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
         for _ in 0..self.params.iterations {
             if self.tree.len() >= self.params.max_nodes {
@@ -199,7 +210,7 @@ impl Planner {
                 PlannerKind::MultiRiskRrt => self.grow_multi(risk),
             }
         }
-        let mut plan = self.find_path();
+        let mut plan = self.find_path(risk);
         plan.rerooted = rerooted;
         plan
     }
@@ -230,6 +241,19 @@ impl Planner {
         keep
     }
 
+    /// The free-node threshold, relaxed to the root's own risk (capped below
+    /// contact) so that a robot already inside an obstacle's margin may move
+    /// along or out of it instead of freezing.
+    fn free_th(&self) -> f64 {
+        let root = self.tree.nodes.first().map_or(0.0, |n| n.own_risk);
+        self.params.threshold.max(root.min(0.99))
+    }
+
+    fn update_progress(&mut self, risk: &dyn RiskField) {
+        let root = xy(&self.tree.nodes[0].pose);
+        self.h_seg = self.heuristic.as_ref().map_or(0, |h| h.progress_segment(root, risk));
+    }
+
     /// Recomputes own and propagated risk of every node (parents come first).
     pub fn refresh_risk(&mut self, risk: &dyn RiskField) {
         let half = 0.5 * self.params.dt;
@@ -257,12 +281,15 @@ impl Planner {
         let p = xy(pose);
         let gd = [g.x - p[0], g.y - p[1]];
         let d = gd[0].hypot(gd[1]);
-        let togo = match &self.heuristic {
-            Some(h) => h.to_go(p),
-            None => d,
+        // With a heuristic path, progress and the direction to face follow it
+        // (toward the end of the nearest segment); otherwise the straight line.
+        let (togo, aim) = match &self.heuristic {
+            Some(h) => h.to_go_and_aim(p, self.h_seg, self.params.multi.lambda),
+            None => (d, [g.x, g.y]),
         };
+        let ad = [aim[0] - p[0], aim[1] - p[1]];
         let a = (d / self.params.align_radius).clamp(0.0, 1.0);
-        let heading = a * angle_to(dir, gd, d) + (1.0 - a) * angle_diff(g.theta, pose.theta).abs();
+        let heading = a * angle_to(dir, ad, ad[0].hypot(ad[1])) + (1.0 - a) * angle_diff(g.theta, pose.theta).abs();
         togo / self.norm + self.params.rot_weight * heading
     }
 
@@ -290,6 +317,7 @@ impl Planner {
     /// (C_node = 1/(Cost(x_k, x_rand) + β·risk_k)).
     fn extend(&mut self, target: Target, risk: &dyn RiskField) -> Option<u32> {
         let p = &self.params;
+        let th = self.free_th();
         let node_target = match self.kind {
             PlannerKind::RiskRrt => Target::Goal,
             PlannerKind::MultiRiskRrt => target,
@@ -297,7 +325,7 @@ impl Planner {
         let mut best: Option<usize> = None;
         let mut best_c = f64::INFINITY;
         for (i, n) in self.tree.nodes.iter().enumerate() {
-            if n.open == 0 || n.depth >= p.max_depth || (i > 0 && n.risk > p.threshold) {
+            if n.open == 0 || n.depth >= p.max_depth || (i > 0 && n.risk > th) {
                 continue;
             }
             let rc = p.risk_weight * if i == 0 { n.own_risk } else { n.risk };
@@ -375,7 +403,7 @@ impl Planner {
 
     /// Nearest free node of the rooted tree: (index, distance).
     fn nearest_in_tree(&self, p: [f64; 2]) -> Option<(u32, f64)> {
-        let th = self.params.threshold;
+        let th = self.free_th();
         let mut best: Option<(u32, f64)> = None;
         for (i, n) in self.tree.nodes.iter().enumerate() {
             if i > 0 && n.risk > th {
@@ -398,7 +426,10 @@ impl Planner {
         if u < hr {
             let from = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
             let x = match &self.heuristic {
-                Some(h) => h.sample(from, m.sigma, &mut self.rng),
+                Some(h) => {
+                    let here = h.to_go_and_aim(from, self.h_seg, m.lambda).0;
+                    h.sample(here, m.sigma, &mut self.rng)
+                }
                 None => from,
             };
             if let Some(n) = self.extend(Target::Point(x), risk) {
@@ -437,7 +468,7 @@ impl Planner {
     /// A new rooted-tree node may meet a sub-tree.
     fn after_tree_extend(&mut self, n: u32, risk: &dyn RiskField) {
         let node = &self.tree.nodes[n as usize];
-        if node.risk > self.params.threshold {
+        if node.risk > self.free_th() {
             return;
         }
         let p = xy(&node.pose);
@@ -480,15 +511,21 @@ impl Planner {
         let tree = self.forest.nodes[s as usize].tree;
         let m = self.params.multi.clone();
         if self.forest.trees[tree as usize].is_goal {
-            let start = xy(&self.tree.nodes[n as usize].pose);
-            let mut pts = vec![start];
+            // Root → (rooted tree) → meeting node → (goal tree) → goal, so the
+            // path starts where the robot is.
+            let mut pts: Vec<[f64; 2]> = self.tree.path_to(n).iter().map(|&i| xy(&self.tree.nodes[i as usize].pose)).collect();
             pts.extend(self.forest.chain_to_root(s));
             let h = Heuristic::new(pts, m.mean_spacing, m.shortcut, risk);
             let root = xy(&self.tree.nodes[0].pose);
-            let better = self.heuristic.as_ref().is_none_or(|old| h.to_go(root) < old.to_go(root) - 1e-6);
+            let from = |h: &Heuristic| {
+                let k = h.progress_segment(root, risk);
+                h.to_go_and_aim(root, k, m.lambda).0
+            };
+            let better = self.heuristic.as_ref().is_none_or(|old| from(&h) < from(old) - 1e-6);
             let chain = self.forest.chain_to_root(s);
             if better {
                 self.heuristic = Some(h);
+                self.update_progress(risk);
             }
             let Some(goal) = self.forest_goal else { return };
             self.forest.reset_goal(goal);
@@ -506,14 +543,53 @@ impl Planner {
         }
     }
 
-    /// Best free node for the final goal, backtracked to the root.
-    fn find_path(&mut self) -> Plan {
+    /// Whether the robot can stop from node `i` (full deceleration along its
+    /// arc) and then stand for `params.hold` seconds without exceeding the
+    /// threshold, so a committed trajectory never ends in an inevitable collision.
+    fn brake_safe(&self, i: usize, risk: &dyn RiskField, th: f64) -> bool {
+        self.brake_survival(&self.tree.nodes[i], risk, th).is_none()
+    }
+
+    /// Braking from node `n` then standing for `hold`: the time at which the
+    /// threshold is first exceeded, or `None` if never.
+    fn brake_survival(&self, n: &Node, risk: &dyn RiskField, th: f64) -> Option<f64> {
+        let dt = self.params.dt;
+        let (mut pose, mut v, mut w, mut t) = (n.pose, n.v, n.w, n.t);
+        let hold_steps = (self.params.hold / dt).ceil() as usize;
+        let mut stopped = 0;
+        for _ in 0..64 {
+            if v.abs() < 1e-9 && w.abs() < 1e-9 {
+                stopped += 1;
+                if stopped > hold_steps {
+                    break;
+                }
+            }
+            let dv = self.limits.a_max * dt;
+            let nv = if v > 0.0 { (v - dv).max(0.0) } else { (v + dv).min(0.0) };
+            let dw = self.limits.alpha_max * dt;
+            let nw = if w > 0.0 { (w - dw).max(0.0) } else { (w + dw).min(0.0) };
+            // Average twist over the step for the arc.
+            pose = propagate(&pose, 0.5 * (v + nv), 0.5 * (w + nw), dt);
+            v = nv;
+            w = nw;
+            t += dt;
+            if risk.risk(pose.x, pose.y, t) > th {
+                return Some(t);
+            }
+        }
+        None
+    }
+
+    /// Best free node for the final goal, backtracked to the root. Candidates
+    /// are tried in order of cost and the first brake-safe one wins.
+    fn find_path(&mut self, risk: &dyn RiskField) -> Plan {
         let p = &self.params;
+        let th = self.free_th();
         let root = &self.tree.nodes[0];
-        let mut best = 0usize;
-        let mut best_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
+        let root_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
+        let mut cands: Vec<(f64, usize)> = vec![];
         for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
-            if n.risk > p.threshold {
+            if n.risk > th {
                 continue;
             }
             let c = if self.at_goal(&n.pose) {
@@ -521,9 +597,43 @@ impl Planner {
             } else {
                 p.risk_weight * n.risk + self.goal_cost(&n.pose, n.dir)
             };
-            if c < best_c {
-                best_c = c;
+            if c < root_c {
+                cands.push((c, i));
+            }
+        }
+        cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut best = 0usize;
+        for &(_, i) in cands.iter().take(p.brake_checks) {
+            if self.brake_safe(i, risk, th) {
                 best = i;
+                break;
+            }
+        }
+        if best == 0 {
+            // Nothing better than standing still is safe. If standing still is
+            // not safe either (someone is walking into the robot), evade: take
+            // the free node whose braking sequence stays safe the longest.
+            let stay = self.brake_survival(&self.tree.nodes[0], risk, th);
+            if let Some(stay_t) = stay {
+                let mut all: Vec<(f64, usize)> = (1..self.tree.len())
+                    .filter(|&i| self.tree.nodes[i].risk <= th)
+                    .map(|i| (p.risk_weight * self.tree.nodes[i].risk + self.goal_cost(&self.tree.nodes[i].pose, self.tree.nodes[i].dir), i))
+                    .collect();
+                all.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut best_t = stay_t;
+                for &(_, i) in all.iter().take(p.brake_checks) {
+                    match self.brake_survival(&self.tree.nodes[i], risk, th) {
+                        None => {
+                            best = i;
+                            break;
+                        }
+                        Some(t) if t > best_t + 1e-9 => {
+                            best_t = t;
+                            best = i;
+                        }
+                        _ => {}
+                    }
+                }
             }
         }
         self.path = self.tree.path_to(best as u32);

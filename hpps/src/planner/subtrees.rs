@@ -184,6 +184,14 @@ impl Forest {
     }
 }
 
+/// Closest point to `p` on the segment a–b.
+fn project(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
+    let ab = [b[0] - a[0], b[1] - a[1]];
+    let l2 = ab[0] * ab[0] + ab[1] * ab[1];
+    let s = if l2 < 1e-12 { 0.0 } else { (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0) };
+    [a[0] + s * ab[0], a[1] + s * ab[1]]
+}
+
 /// The heuristic path (rooted-tree meeting point → goal) and its Gaussian-mixture means.
 #[derive(Clone, Debug)]
 pub struct Heuristic {
@@ -218,38 +226,74 @@ impl Heuristic {
             togo[k] = togo[k + 1] + dist(pts[k], pts[k + 1]);
         }
         let mut means = vec![];
-        for w in pts.windows(2) {
+        let mut means_togo = vec![];
+        for (k, w) in pts.windows(2).enumerate() {
             let l = dist(w[0], w[1]);
             let n = (l / spacing).ceil().max(1.0) as usize;
             for s in 0..n {
                 let f = s as f64 / n as f64;
                 means.push([w[0][0] + f * (w[1][0] - w[0][0]), w[0][1] + f * (w[1][1] - w[0][1])]);
+                means_togo.push((1.0 - f) * l + togo[k + 1]);
             }
         }
         if let Some(last) = pts.last() {
             means.push(*last);
+            means_togo.push(0.0);
         }
-        let mut h = Heuristic { pts, togo, means, means_togo: vec![] };
-        h.means_togo = h.means.iter().map(|m| h.to_go(*m)).collect();
+        let h = Heuristic { pts, togo, means, means_togo };
         h
     }
 
     /// Remaining length from `p`: distance to the polyline plus the length from there to the goal.
     pub fn to_go(&self, p: [f64; 2]) -> f64 {
-        if self.pts.len() == 1 {
-            return dist(p, self.pts[0]);
-        }
         let mut best = f64::INFINITY;
-        for k in 0..self.pts.len() - 1 {
-            let (a, b) = (self.pts[k], self.pts[k + 1]);
-            let ab = [b[0] - a[0], b[1] - a[1]];
-            let l2 = ab[0] * ab[0] + ab[1] * ab[1];
-            let s = if l2 < 1e-12 { 0.0 } else { (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0) };
-            let q = [a[0] + s * ab[0], a[1] + s * ab[1]];
-            let c = dist(p, q) + (1.0 - s) * l2.sqrt() + self.togo[k + 1];
-            best = best.min(c);
+        for k in 0..self.pts.len().saturating_sub(1) {
+            let q = project(p, self.pts[k], self.pts[k + 1]);
+            best = best.min(dist(p, q) + dist(q, self.pts[k + 1]) + self.togo[k + 1]);
+        }
+        if self.pts.len() == 1 {
+            best = dist(p, self.pts[0]);
         }
         best
+    }
+
+    /// Remaining length measured along segment `k` (the robot's), or along
+    /// segment k + 1 for points within `reach` of the vertex joining them, and
+    /// the point to head for (the end of that segment). Later segments are never
+    /// used, so a point cannot "see" the far end of the path through a wall.
+    pub fn to_go_and_aim(&self, p: [f64; 2], k: usize, reach: f64) -> (f64, [f64; 2]) {
+        if self.pts.len() == 1 {
+            return (dist(p, self.pts[0]), self.pts[0]);
+        }
+        let nseg = self.pts.len() - 1;
+        let k = k.min(nseg - 1);
+        let along = |k: usize| {
+            let (a, b) = (self.pts[k], self.pts[k + 1]);
+            let q = project(p, a, b);
+            (dist(p, q) + dist(q, b) + self.togo[k + 1], b)
+        };
+        let mut best = along(k);
+        if k + 1 < nseg && dist(p, self.pts[k + 1]) <= reach {
+            let next = along(k + 1);
+            if next.0 < best.0 {
+                best = next;
+            }
+        }
+        best
+    }
+
+    /// The segment the robot at `p` is on: the best one whose closest point it
+    /// can reach in a straight line (0 when none can be).
+    pub fn progress_segment(&self, p: [f64; 2], risk: &dyn RiskField) -> usize {
+        let mut best = (f64::INFINITY, 0);
+        for k in 0..self.pts.len().saturating_sub(1) {
+            let q = project(p, self.pts[k], self.pts[k + 1]);
+            let c = dist(p, q) + dist(q, self.pts[k + 1]) + self.togo[k + 1];
+            if c < best.0 && risk.segment_free(p, q) {
+                best = (c, k);
+            }
+        }
+        best.1
     }
 
     /// Total length.
@@ -257,12 +301,11 @@ impl Heuristic {
         self.togo.first().copied().unwrap_or(0.0)
     }
 
-    /// x_rand ~ (1/L)·Σ N(μ_κ, σ²) over the means still ahead of `from`
-    /// (those with less to go than the point itself).
-    pub fn sample(&self, from: [f64; 2], sigma: f64, rng: &mut Rng) -> [f64; 2] {
-        let here = self.to_go(from);
+    /// x_rand ~ (1/L)·Σ N(μ_κ, σ²) over the means still ahead, i.e. with less
+    /// than `here` (m) left to the goal.
+    pub fn sample(&self, here: f64, sigma: f64, rng: &mut Rng) -> [f64; 2] {
         let ahead: Vec<usize> = (0..self.means.len()).filter(|&k| self.means_togo[k] < here).collect();
-        let mu = if ahead.is_empty() { *self.means.last().unwrap_or(&from) } else { self.means[ahead[rng.below(ahead.len())]] };
+        let mu = if ahead.is_empty() { self.pts[self.pts.len() - 1] } else { self.means[ahead[rng.below(ahead.len())]] };
         [mu[0] + sigma * rng.normal(), mu[1] + sigma * rng.normal()]
     }
 }

@@ -95,6 +95,8 @@ pub struct Episode {
     pub robot_path: Vec<Pose2>,
     /// Recorded pedestrian positions per control tick (if `record`).
     pub ped_paths: Vec<Vec<[f64; 2]>>,
+    /// Per planning cycle (if `record`): time, robot pose, speed and plan status.
+    pub cycle_log: Vec<(f64, Pose2, f64, PlanStatus)>,
     /// True trolley pose and grasp pose.
     pub trolley: Pose2,
     pub grasp: Pose2,
@@ -171,6 +173,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
         brake_cycles: 0,
         robot_path: vec![],
         ped_paths: vec![],
+        cycle_log: vec![],
         trolley: truth,
         grasp,
     };
@@ -203,6 +206,9 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             let start = Instant::now();
             let plan = planner.plan(&state, &risk);
             ep.cycle_ms.push(start.elapsed().as_secs_f64() * 1e3);
+            if cfg.record {
+                ep.cycle_log.push((t, pose, v, plan.status));
+            }
             match plan.status {
                 PlanStatus::Reached => {
                     ep.exec_time = t;
