@@ -1,0 +1,122 @@
+//! `hpps sim-plan`: closed-loop benchmark of Multi-Risk-RRT against the plain
+//! Risk-RRT baseline on scenario files, same seeds for both, with a table of
+//! success, collisions, execution time, path length and planning time per
+//! cycle, and a PNG of one run's trajectories per scenario.
+use super::CliResult;
+use hpps::planner::PlannerKind;
+use hpps::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario TOML file(s) (see scenarios/README.md); repeat the flag for several.
+    #[arg(long, required = true)]
+    pub scenario: Vec<PathBuf>,
+    /// Seeds per scenario and planner.
+    #[arg(long, default_value_t = 50)]
+    pub runs: u64,
+    /// First seed; runs use seeds first..first+runs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Which planners to run: both, multi-risk-rrt or risk-rrt.
+    #[arg(long, default_value = "both")]
+    pub planner: String,
+    /// Tree extensions per planning cycle (overrides the default).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    /// Folder for the PNGs and summary.json (created; files in it are not replaced without --force).
+    #[arg(long, default_value = "out/sim-plan")]
+    pub out: PathBuf,
+    /// Replace existing output files.
+    #[arg(long)]
+    pub force: bool,
+    /// Print one line per episode.
+    #[arg(long)]
+    pub verbose: bool,
+}
+
+pub fn run(args: Args) -> CliResult {
+    let kinds: Vec<PlannerKind> = match args.planner.as_str() {
+        "both" => vec![PlannerKind::MultiRiskRrt, PlannerKind::RiskRrt],
+        "multi-risk-rrt" => vec![PlannerKind::MultiRiskRrt],
+        "risk-rrt" => vec![PlannerKind::RiskRrt],
+        other => return Err(format!("--planner: unknown planner `{other}` (use both, multi-risk-rrt or risk-rrt)").into()),
+    };
+    if args.runs == 0 {
+        return Err("--runs must be at least 1".into());
+    }
+    let scenarios: Vec<Scenario> = args.scenario.iter().map(|p| Scenario::load(p)).collect::<Result<_, _>>()?;
+    let summary_path = args.out.join("summary.json");
+    let mut outputs = vec![summary_path.clone()];
+    outputs.extend(scenarios.iter().map(|s| args.out.join(format!("{}.png", s.name))));
+    if !args.force {
+        if let Some(p) = outputs.iter().find(|p| p.exists()) {
+            return Err(format!("{}: exists; refusing to overwrite it (use --force)", p.display()).into());
+        }
+    }
+    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
+    let mut cfg = SimConfig::default();
+    if let Some(n) = args.iterations {
+        cfg.planner.iterations = n;
+    }
+    cfg.planner.validate()?;
+    let half = (0.5 * cfg.trolley.body.length, 0.5 * cfg.trolley.body.width);
+    let mut rows: Vec<(String, PlannerKind, Summary)> = vec![];
+    let mut all: Vec<(String, PlannerKind, Vec<Episode>)> = vec![];
+    for scn in &scenarios {
+        let mut firsts: Vec<(&'static str, Episode)> = vec![];
+        for &kind in &kinds {
+            let mut eps = Vec::with_capacity(args.runs as usize);
+            for seed in args.seed..args.seed + args.runs {
+                let mut c = cfg.clone();
+                c.record = seed == args.seed;
+                let ep = run_episode(scn, kind, seed, &c)?;
+                if args.verbose {
+                    eprintln!(
+                        "{} {} seed {seed}: {} in {:.1} s, {:.1} m, {} cycles, median {:.1} ms",
+                        scn.name,
+                        kind.name(),
+                        ep.outcome.name(),
+                        ep.exec_time,
+                        ep.path_length,
+                        ep.cycle_ms.len(),
+                        hpps::sim::report::quantile(&ep.cycle_ms, 0.5)
+                    );
+                }
+                eps.push(ep);
+            }
+            firsts.push((kind.name(), eps[0].clone()));
+            let s = summarize(&eps);
+            rows.push((scn.name.clone(), kind, s));
+            for e in eps.iter_mut() {
+                e.robot_path.clear();
+                e.ped_paths.clear();
+            }
+            all.push((scn.name.clone(), kind, eps));
+        }
+        let refs: Vec<(&str, &Episode)> = firsts.iter().map(|(n, e)| (*n, e)).collect();
+        render_runs(scn, &refs, half, &args.out.join(format!("{}.png", scn.name)), true)?;
+    }
+    println!("{}", Summary::header());
+    for (name, kind, s) in &rows {
+        println!("{}", s.row(name, kind.name()));
+    }
+    for &kind in &kinds {
+        let eps: Vec<Episode> = all.iter().filter(|(_, k, _)| *k == kind).flat_map(|(_, _, e)| e.iter().cloned()).collect();
+        println!("{}", summarize(&eps).row("ALL", kind.name()));
+    }
+    let json: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|(n, k, s)| {
+            serde_json::json!({
+                "scenario": n, "planner": k.name(), "runs": s.runs, "successes": s.successes,
+                "collisions": s.collisions, "timeouts": s.timeouts, "other_failures": s.other_failures,
+                "mean_exec_time_s": s.mean_exec_time, "mean_path_length_m": s.mean_path_length,
+                "cycle_median_ms": s.cycle_median_ms, "cycle_p95_ms": s.cycle_p95_ms, "cycle_max_ms": s.cycle_max_ms,
+            })
+        })
+        .collect();
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?).map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    println!("wrote {} and one PNG per scenario in {}", summary_path.display(), args.out.display());
+    Ok(())
+}
