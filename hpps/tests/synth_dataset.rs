@@ -96,3 +96,39 @@ fn refuses_a_non_empty_directory_without_force_and_is_deterministic() {
     assert!(err.contains("not a directory"), "{err}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn mount_jitter_varies_the_camera_and_labels_follow_it() {
+    let mut cfg = SynthConfig::default();
+    cfg.mount_jitter = 1.0;
+    let out = temp_dir("jitter");
+    write_dataset(&cfg, &out, 6, 3, false, &mut |_, _| {}).unwrap();
+    let coco: Value = serde_json::from_str(&read(&out.join("annotations.json"))).unwrap();
+    let images = coco["images"].as_array().unwrap();
+    let heights: Vec<f64> = images.iter().map(|im| im["mount"]["height"].as_f64().unwrap()).collect();
+    assert!(heights.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-3), "{heights:?}");
+    assert!(heights.iter().all(|h| (0.55 * 0.7 - 1e-9..=0.55 * 1.3 + 1e-9).contains(h)));
+    let mut checked = 0;
+    for a in coco["annotations"].as_array().unwrap() {
+        let im = &images[a["image_id"].as_u64().unwrap() as usize];
+        let mount: hpps::CameraMount = serde_json::from_value(im["mount"].clone()).unwrap();
+        let setup = hpps::CameraSetup { camera: cfg.setup.camera, mount };
+        let pose: hpps::Pose2 = serde_json::from_value(a["pose_base"].clone()).unwrap();
+        let k = a["keypoints_projected"].as_array().unwrap();
+        for (i, kp) in k.iter().enumerate() {
+            let p = setup.project_base(cfg.model.point_at(i, &pose).unwrap());
+            if let Some(p) = p {
+                // Files use pixel-edge coordinates: the project's plus 0.5.
+                assert!((kp[0].as_f64().unwrap() - (p.x + 0.5)).abs() < 1e-6);
+                assert!((kp[1].as_f64().unwrap() - (p.y + 0.5)).abs() < 1e-6);
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 0);
+    let mut bad = SynthConfig::default();
+    bad.mount_jitter = 2.0;
+    let err = write_dataset(&bad, &temp_dir("badjitter"), 1, 0, false, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("mount_jitter"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}

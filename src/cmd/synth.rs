@@ -32,6 +32,10 @@ pub struct Args {
     /// Per-pixel sensor noise (standard deviation, 0 to 0.2).
     #[arg(long, default_value_t = 0.015)]
     pub noise: f32,
+    /// Vary the camera mount per image, 0 to 1 (height ±30 %, pitch ±0.1 rad, roll
+    /// ±0.03 rad at 1); dataset mode only.
+    #[arg(long, default_value_t = 0.0)]
+    pub mount_jitter: f64,
     /// Write into a non-empty --out, overwriting files of the same names.
     #[arg(long)]
     pub force: bool,
@@ -52,6 +56,13 @@ pub fn run(args: Args) -> CliResult {
         return Err(format!("--noise must be between 0 and 0.2, got {}", args.noise).into());
     }
     cfg.noise = args.noise;
+    if !(0.0..=1.0).contains(&args.mount_jitter) {
+        return Err(format!("--mount-jitter must be between 0 and 1, got {}", args.mount_jitter).into());
+    }
+    if args.mount_jitter > 0.0 && args.approach.is_some() {
+        return Err("--mount-jitter applies to datasets; an approach sequence keeps one camera".into());
+    }
+    cfg.mount_jitter = args.mount_jitter;
     let t0 = std::time::Instant::now();
     match (args.count, args.approach) {
         (Some(_), Some(_)) => Err("give either --count N (a dataset) or --approach FRAMES (a sequence), not both".into()),

@@ -11,7 +11,9 @@
 //!   trolley `bbox_full`, `visible_fraction`, `visibility_level`, `yaw`,
 //!   `yaw_relative`, `pose_base`, `pose_world`, `centre_cam`;
 //! - `train.txt`, `val.txt`, `test.txt`: image lists (80/10/10 by index), `data.yaml`;
-//! - `camera.toml`, `trolley.toml`, `synth.json` (seed, count, conventions, summary).
+//! - `camera.toml`, `trolley.toml`, `synth.json` (seed, count, conventions, summary);
+//!   each COCO image also records its `mount` (it differs from `camera.toml` only
+//!   with `mount_jitter`).
 //!
 //! Coordinates in the YOLO and COCO files use the usual pixel-*edge* convention of
 //! those formats (the image spans [0, W] × [0, H]): they are the project's
@@ -220,9 +222,10 @@ pub fn write_dataset(
     let mut render_s = 0.0;
     let mut next_id = 1usize;
     for i in 0..count {
-        let scene = Scene::random(cfg, image_seed(seed, i));
+        let cfg_i = cfg.for_image(seed, i);
+        let scene = Scene::random(&cfg_i, image_seed(seed, i));
         let t0 = std::time::Instant::now();
-        let r = render(cfg, &scene, &Pose2::IDENTITY);
+        let r = render(&cfg_i, &scene, &Pose2::IDENTITY);
         render_s += t0.elapsed().as_secs_f64();
         let name = format!("{i:06}");
         let file: PathBuf = img_dir.join(format!("{name}.png"));
@@ -243,6 +246,7 @@ pub fn write_dataset(
             "split": split,
             "scene_seed": image_seed(seed, i),
             "environment": if scene.room.outdoor { "outdoor" } else { "indoor" },
+            "mount": cfg_i.setup.mount,
             "trolley_count": r.labels.trolley_count,
             "idle_count": r.labels.idle_count,
             "occupied_count": r.labels.occupied_count,
@@ -282,6 +286,7 @@ pub fn write_dataset(
         "format_version": 1,
         "seed": seed,
         "count": count,
+        "mount_jitter": cfg.mount_jitter,
         "classes": {"0": "idle", "1": "occupied"},
         "summary": sum,
     });

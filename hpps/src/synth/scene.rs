@@ -22,11 +22,14 @@ pub struct SynthConfig {
     pub noise: f32,
     /// Trolleys with fewer visible pixels than this are not labelled for detection.
     pub min_visible_pixels: u64,
+    /// Per-image camera-mount variation for datasets, 0 (none) to 1: height ±30 %,
+    /// pitch ±0.1 rad, roll ±0.03 rad at 1. Makes trained networks less tied to one rig.
+    pub mount_jitter: f64,
 }
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        SynthConfig { setup: CameraSetup::example(), model: TrolleyModel::default(), noise: 0.015, min_visible_pixels: 40 }
+        SynthConfig { setup: CameraSetup::example(), model: TrolleyModel::default(), noise: 0.015, min_visible_pixels: 40, mount_jitter: 0.0 }
     }
 }
 
@@ -35,10 +38,28 @@ impl SynthConfig {
     pub fn validate(&self) -> crate::Result<()> {
         self.setup.validate()?;
         self.model.validate()?;
+        if !(0.0..=1.0).contains(&self.mount_jitter) {
+            return Err(crate::Error::invalid("mount_jitter", format!("must be in [0, 1], got {}", self.mount_jitter)));
+        }
         if self.setup.camera.width > 8192 || self.setup.camera.height > 8192 {
             return Err(crate::Error::invalid("camera.width/height", "the synthetic renderer supports images up to 8192 px"));
         }
         Ok(())
+    }
+
+    /// The configuration for image `index` of a dataset: the mount varied by
+    /// `mount_jitter` (deterministically from `seed` and `index`), the rest unchanged.
+    pub fn for_image(&self, seed: u64, index: usize) -> SynthConfig {
+        let mut c = self.clone();
+        if self.mount_jitter > 0.0 {
+            let mut rng = Rng::derive(seed ^ 0x6D6F_756E_74, index as u64);
+            let j = self.mount_jitter;
+            let m = &mut c.setup.mount;
+            m.height *= 1.0 + 0.3 * j * (2.0 * rng.f32() as f64 - 1.0);
+            m.pitch += 0.1 * j * (2.0 * rng.f32() as f64 - 1.0);
+            m.roll += 0.03 * j * (2.0 * rng.f32() as f64 - 1.0);
+        }
+        c
     }
 
     /// The pinhole view of the camera on a robot at `robot` (world frame).
