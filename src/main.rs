@@ -28,6 +28,8 @@ enum Command {
     Parity(cmd::parity::Args),
     /// YOLOv5 on images: print detections (class, confidence, box), write JSON and annotated PNGs.
     Detect(cmd::detect::Args),
+    /// Keypoints and orientation of boxes in a picture (HRNet / MEBOW on the GPU), optionally drawn.
+    Keypoints(cmd::keypoints::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -43,6 +45,7 @@ fn main() {
         Some(Command::Forward(a)) => cmd::forward::run(a),
         Some(Command::Parity(a)) => cmd::parity::run(a),
         Some(Command::Detect(a)) => cmd::detect::run(a),
+        Some(Command::Keypoints(a)) => cmd::keypoints::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

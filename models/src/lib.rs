@@ -3,6 +3,9 @@
 //! backbone plus a ResNet head). All implement [`Network`], the raw-tensor interface used by
 //! `hpps forward` and `hpps parity`.
 pub mod nms;
+pub mod hrnet;
+pub mod keypoints;
+pub mod mebow;
 pub mod runner;
 pub mod yolov5;
 
@@ -30,6 +33,8 @@ pub fn load(kind: &str, gpu: &Arc<Gpu>, weights: &Weights) -> Result<Box<dyn Net
     let _ = (gpu, weights);
     match kind {
         "yolov5" => Ok(Box::new(yolov5::Yolov5::new(gpu, weights)?)),
+        "hrnet" => Ok(Box::new(hrnet::Hrnet::load(gpu, weights)?)),
+        "mebow" => Ok(Box::new(mebow::Mebow::load(gpu, weights)?)),
         // Each model module adds its arm here.
         _ => Err(Error::invalid(format!("unknown model kind `{kind}`; expected one of {}", KINDS.join(", ")))),
     }

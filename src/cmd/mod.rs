@@ -4,6 +4,7 @@ pub mod detect;
 pub mod devices;
 pub mod eval_localization;
 pub mod forward;
+pub mod keypoints;
 pub mod locate;
 pub mod parity;
 pub mod sim_plan;

@@ -1,0 +1,114 @@
+//! MEBOW-style orientation network: the HRNet backbone, the channel concatenation of
+//! branch 0 of every stage output, ResNet stages `hoe_layer2..` of stride-2 blocks, global
+//! average pool, `hoe_fc` to B bins and a softmax. B and every width come from the weights
+//! (72 bins in MEBOW, 360 in the HPPS paper).
+use crate::hrnet::blocks::{layer_cout, load_layer, record_layer, Block};
+use crate::hrnet::{GraphOptions, PoseModel};
+use crate::{Network, Runner};
+use hpps_runtime::{Act, Gpu, Graph, HostTensor, Result, TensorId, Weights};
+use std::sync::Arc;
+
+/// The orientation head (`hoe_*` tensors).
+#[derive(Clone, Debug)]
+pub struct OrientationHead {
+    /// (`hoe_layer{L}`, its blocks), L = 2, 3, ... as long as the file has them.
+    pub layers: Vec<(String, Vec<Block>)>,
+    /// `hoe_fc.weight` [bins, c], `hoe_fc.bias` [bins].
+    pub fc_weight: Vec<f32>,
+    pub fc_bias: Vec<f32>,
+    /// Input channels (the concatenated taps).
+    pub cin: usize,
+}
+
+impl OrientationHead {
+    /// Read the head; `cin` is the channel count of the concatenated backbone taps.
+    pub fn load(w: &Weights, cin: usize) -> Result<OrientationHead> {
+        let mut layers = vec![];
+        let mut c = cin;
+        let mut l = 2;
+        while w.contains(&format!("hoe_layer{l}.0.conv1.weight")) || layers.is_empty() {
+            let name = format!("hoe_layer{l}");
+            // MEBOW's _make_layer(BasicBlock, planes, 2, stride=2): stride is not stored.
+            let blocks = load_layer(w, &name, c, 2)?;
+            c = layer_cout(&blocks);
+            layers.push((name, blocks));
+            l += 1;
+        }
+        let shape = w.shape("hoe_fc.weight")?;
+        if shape.len() != 2 || shape[1] != c || shape[0] < 2 {
+            let bins = shape.first().copied().unwrap_or(0).max(2);
+            return Err(w.shape_error("hoe_fc.weight", &[bins, c], &shape));
+        }
+        let fc_weight = w.get("hoe_fc.weight")?.data;
+        let fc_bias = w.get_shaped("hoe_fc.bias", &[shape[0]])?.data;
+        Ok(OrientationHead { layers, fc_weight, fc_bias, cin })
+    }
+
+    pub fn bins(&self) -> usize {
+        self.fc_bias.len()
+    }
+
+    /// Record on the concatenated taps; returns the probabilities [n, bins, 1, 1] and the
+    /// `hoe_layer{L}` outputs.
+    pub fn record(&self, g: &mut Graph, x: TensorId) -> Result<(TensorId, Vec<(String, TensorId)>)> {
+        let mut taps = vec![];
+        let mut y = x;
+        for (name, blocks) in &self.layers {
+            y = record_layer(g, name, blocks, y)?;
+            taps.push((name.clone(), y));
+        }
+        let pooled = g.global_avg("hoe_avgpool", y);
+        let logits = g.linear("hoe_fc", pooled, &self.fc_weight, &self.fc_bias, Act::Identity)?;
+        Ok((g.softmax("hoe_softmax", logits), taps))
+    }
+
+    pub fn describe(&self) -> String {
+        let widths: Vec<String> = self.layers.iter().map(|(_, b)| layer_cout(b).to_string()).collect();
+        format!("orientation head: {} -> [{}] -> {} bins", self.cin, widths.join("/"), self.bins())
+    }
+}
+
+/// `Network` kind "mebow": outputs `heatmaps`, `orientation` [N, bins], then (with
+/// intermediates) `stage{S}.0` and `hoe_layer{L}` as in the goldens.
+pub struct Mebow {
+    model: Arc<PoseModel>,
+    runner: Runner,
+}
+
+impl Mebow {
+    pub fn load(gpu: &Arc<Gpu>, w: &Weights) -> Result<Mebow> {
+        let model = Arc::new(PoseModel::load(w, true)?);
+        let m = model.clone();
+        let variant = gpu.conv_variant();
+        let runner = Runner::new(
+            gpu,
+            "images",
+            Box::new(move |s, intermediates| {
+                m.build(variant, s, &GraphOptions { intermediates, heatmaps: true, orientation: true, decode: false })
+            }),
+        );
+        Ok(Mebow { model, runner })
+    }
+
+    pub fn model(&self) -> &Arc<PoseModel> {
+        &self.model
+    }
+}
+
+impl Network for Mebow {
+    fn kind(&self) -> &'static str {
+        "mebow"
+    }
+    fn describe(&self) -> String {
+        self.model.describe()
+    }
+    fn forward(&mut self, images: &HostTensor, intermediates: bool) -> Result<Vec<(String, HostTensor)>> {
+        let mut out = self.runner.run(images, intermediates)?;
+        for (name, t) in &mut out {
+            if name == "orientation" {
+                t.shape.truncate(2);
+            }
+        }
+        Ok(out)
+    }
+}
