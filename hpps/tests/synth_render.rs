@@ -43,3 +43,19 @@ fn images_are_neither_blank_nor_saturated() {
         assert!(var.sqrt() > 10.0, "seed {seed}: flat image");
     }
 }
+
+#[test]
+fn supersampling_changes_edges_only_and_keeps_the_labels() {
+    let mut cfg = SynthConfig::default();
+    cfg.noise = 0.0;
+    let scene = Scene::random(&cfg, 5);
+    let a = render(&cfg, &scene, &Pose2::IDENTITY);
+    cfg.supersample = 2;
+    let b = render(&cfg, &scene, &Pose2::IDENTITY);
+    assert_eq!(a.labels, b.labels);
+    let (pa, pb) = (a.image.as_raw(), b.image.as_raw());
+    let diff = pa.iter().zip(pb).map(|(&x, &y)| (x as f64 - y as f64).abs()).sum::<f64>() / pa.len() as f64;
+    assert!(diff > 0.05 && diff < 6.0, "mean abs difference {diff}");
+    cfg.supersample = 9;
+    assert!(cfg.validate().is_err());
+}

@@ -36,6 +36,9 @@ pub struct Args {
     /// ±0.03 rad at 1); dataset mode only.
     #[arg(long, default_value_t = 0.0)]
     pub mount_jitter: f64,
+    /// Anti-aliasing: colour samples per pixel along each axis, 1 to 4 (2 costs ~5×).
+    #[arg(long, default_value_t = 1)]
+    pub supersample: u32,
     /// Write into a non-empty --out, overwriting files of the same names.
     #[arg(long)]
     pub force: bool,
@@ -63,6 +66,8 @@ pub fn run(args: Args) -> CliResult {
         return Err("--mount-jitter applies to datasets; an approach sequence keeps one camera".into());
     }
     cfg.mount_jitter = args.mount_jitter;
+    cfg.supersample = args.supersample;
+    cfg.validate().map_err(|e| format!("{e} (from --supersample/--camera/--trolley)"))?;
     let t0 = std::time::Instant::now();
     match (args.count, args.approach) {
         (Some(_), Some(_)) => Err("give either --count N (a dataset) or --approach FRAMES (a sequence), not both".into()),

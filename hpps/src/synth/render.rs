@@ -50,17 +50,54 @@ pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
         idle_count: trolley_count - occupied_count,
         occupied_count,
     };
-    let image = to_image(&frame, cfg.noise, scene.noise_seed);
+    let colour = if cfg.supersample > 1 { supersampled(&view, cfg.supersample, &room, &objects, scene) } else { frame.color };
+    let blur = 0.6 / cfg.supersample.max(1) as f32;
+    let image = to_image(&colour, view.width as usize, view.height as usize, blur, cfg.noise, scene.noise_seed);
     Rendered { image, ids: frame.id, depth: frame.depth, labels, view }
 }
 
-/// Softens edges like a real lens (a [1 2 1] blur mixed in at 60 %, which also tames
-/// the aliasing of thin grille wires), adds Gaussian sensor noise and a slight
+/// Colour rendered at `n`× the resolution and box-filtered down: hi-res pixel centres
+/// sit at (u + 0.5)·n − 0.5 for low-res image coordinate u.
+fn supersampled(view: &View, n: u32, room: &super::background::Room, objects: &[super::scene::Object], scene: &Scene) -> Vec<glam::Vec3> {
+    let nf = n as f64;
+    let hi = View {
+        fx: view.fx * nf,
+        fy: view.fy * nf,
+        cx: (view.cx + 0.5) * nf - 0.5,
+        cy: (view.cy + 0.5) * nf - 0.5,
+        width: view.width * n,
+        height: view.height * n,
+        ..*view
+    };
+    let mut f = Frame::new(0, 0, hi.width, hi.height);
+    room.render(&hi, &mut f, &scene.light);
+    let fast = hi.fast();
+    for o in objects {
+        f.draw(&fast, &o.mesh, o.id, &scene.light);
+    }
+    let (w, h, n) = (view.width as usize, view.height as usize, n as usize);
+    let mut out = vec![glam::Vec3::ZERO; w * h];
+    let scale = 1.0 / (n * n) as f32;
+    for y in 0..h {
+        for x in 0..w {
+            let mut acc = glam::Vec3::ZERO;
+            for j in 0..n {
+                let row = (y * n + j) * w * n;
+                for i in 0..n {
+                    acc += f.color[row + x * n + i];
+                }
+            }
+            out[y * w + x] = acc * scale;
+        }
+    }
+    out
+}
+
+/// Softens edges like a real lens (a [1 2 1] blur mixed in at `blur_mix`, 60 % without
+/// supersampling, which also tames the aliasing of thin grille wires), adds Gaussian sensor noise and a slight
 /// vignette, and quantises to 8 bits.
-fn to_image(frame: &Frame, noise: f32, seed: u64) -> RgbImage {
+fn to_image(c: &[glam::Vec3], w: usize, h: usize, blur_mix: f32, noise: f32, seed: u64) -> RgbImage {
     let mut rng = Rng::new(seed);
-    let (w, h) = (frame.w as usize, frame.h as usize);
-    let c = &frame.color;
     let mut tmp = vec![glam::Vec3::ZERO; w * h];
     for y in 0..h {
         for x in 0..w {
@@ -75,7 +112,7 @@ fn to_image(frame: &Frame, noise: f32, seed: u64) -> RgbImage {
         let (x, y) = (x as usize, y as usize);
         let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
         let blur = (tmp[u * w + x] + tmp[y * w + x] * 2.0 + tmp[d * w + x]) * 0.25;
-        let col = c[y * w + x].lerp(blur, 0.6);
+        let col = c[y * w + x].lerp(blur, blur_mix);
         let (dx, dy) = (x as f32 - cx, y as f32 - cy);
         let vig = 1.0 - 0.18 * (dx * dx + dy * dy) / r2max;
         let n = if noise > 0.0 { noise * rng.normal() } else { 0.0 };

@@ -25,11 +25,14 @@ pub struct SynthConfig {
     /// Per-image camera-mount variation for datasets, 0 (none) to 1: height ±30 %,
     /// pitch ±0.1 rad, roll ±0.03 rad at 1. Makes trained networks less tied to one rig.
     pub mount_jitter: f64,
+    /// Colour samples per pixel along each axis (1 = none, 2 = 4 samples): anti-aliasing
+    /// at about (1 + n²)× the render time. Labels always come from the 1× buffers.
+    pub supersample: u32,
 }
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        SynthConfig { setup: CameraSetup::example(), model: TrolleyModel::default(), noise: 0.015, min_visible_pixels: 40, mount_jitter: 0.0 }
+        SynthConfig { setup: CameraSetup::example(), model: TrolleyModel::default(), noise: 0.015, min_visible_pixels: 40, mount_jitter: 0.0, supersample: 1 }
     }
 }
 
@@ -40,6 +43,9 @@ impl SynthConfig {
         self.model.validate()?;
         if !(0.0..=1.0).contains(&self.mount_jitter) {
             return Err(crate::Error::invalid("mount_jitter", format!("must be in [0, 1], got {}", self.mount_jitter)));
+        }
+        if !(1..=4).contains(&self.supersample) {
+            return Err(crate::Error::invalid("supersample", format!("must be 1 to 4, got {}", self.supersample)));
         }
         if self.setup.camera.width > 8192 || self.setup.camera.height > 8192 {
             return Err(crate::Error::invalid("camera.width/height", "the synthetic renderer supports images up to 8192 px"));
