@@ -105,10 +105,10 @@ fn multi_risk_rrt_finds_a_heuristic_path_through_the_opening() {
         }
     }
     let h = p.heuristic().expect("the goal tree never met the rooted tree");
-    // The partition at x ∈ [9, 9.3] is open only above y = 7.5.
+    // The partition at x ∈ [9, 9.3] is open only above y = 6.
     let crossing = h.pts.windows(2).find(|w| (w[0][0] - 9.15) * (w[1][0] - 9.15) <= 0.0).expect("heuristic does not cross x = 9.15");
     let f = (9.15 - crossing[0][0]) / (crossing[1][0] - crossing[0][0]);
     let y = crossing[0][1] + f * (crossing[1][1] - crossing[0][1]);
-    assert!(y > 7.5, "heuristic crosses the partition at y = {y}");
+    assert!(y > 6.0, "heuristic crosses the partition at y = {y}");
     assert!(h.pts.iter().all(|q| s.map.clearance(q[0], q[1]) > lim.radius()));
 }

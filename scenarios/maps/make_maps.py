@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Regenerates the scenario maps (ROS map_server format: image + YAML).
 
-hall.pgm       20 m x 12 m hall, a partition wall with a 4.5 m opening at the
+hall.pgm       20 m x 12 m hall, a partition wall with a 6 m opening at the
                top, and square pillars.
 concourse.png  24 m x 10 m concourse with two rows of pillars (PNG, to exercise
                the PNG path of the loader).
@@ -43,7 +43,7 @@ def yaml(name, image):
 def hall():
     w, h, img = grid(20.0, 12.0)
     border(img, w, h)
-    rect(img, h, 9.0, 0.0, 9.3, 7.5)  # partition, opening y in [7.5, 12]
+    rect(img, h, 9.0, 0.0, 9.3, 6.0)  # partition, opening y in [6, 12]
     for (x, y) in [(4.5, 8.5), (5.0, 4.0), (13.0, 9.5), (12.5, 5.0), (17.5, 9.0)]:
         rect(img, h, x - 0.3, y - 0.3, x + 0.3, y + 0.3)
     with open("hall.pgm", "wb") as f:

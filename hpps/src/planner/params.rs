@@ -76,7 +76,7 @@ impl Default for PlannerParams {
             nv: 3,
             nw: 5,
             threshold: 0.9,
-            risk_weight: 2.0,
+            risk_weight: 0.2,
             rot_weight: 0.5,
             goal_bias: 0.05,
             window: 5.0,

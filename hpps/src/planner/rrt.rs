@@ -201,14 +201,24 @@ impl Planner {
         let rerooted = self.update(state, risk);
         self.update_progress(risk);
         self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
-        for _ in 0..self.params.iterations {
+        // `iterations` counts rooted-tree extensions. Multi-Risk-RRT samples
+        // that only feed the sub-trees are extra (at most 3 per extension), so
+        // that both planners grow the rooted tree equally often.
+        let mut extensions = 0;
+        let mut samples = 0;
+        while extensions < self.params.iterations && samples < 4 * self.params.iterations {
             if self.tree.len() >= self.params.max_nodes {
                 break;
             }
-            match self.kind {
-                PlannerKind::RiskRrt => self.grow_risk_rrt(risk),
+            samples += 1;
+            let extended = match self.kind {
+                PlannerKind::RiskRrt => {
+                    self.grow_risk_rrt(risk);
+                    true
+                }
                 PlannerKind::MultiRiskRrt => self.grow_multi(risk),
-            }
+            };
+            extensions += extended as usize;
         }
         let mut plan = self.find_path(risk);
         plan.rerooted = rerooted;
@@ -229,6 +239,20 @@ impl Planner {
             if on_track {
                 if id != 0 {
                     self.tree.reroot(id);
+                }
+                keep = true;
+            }
+        }
+        // Standing still where the last cycle left the root (it found nothing
+        // safe to do): keep the tree and delay it by the elapsed time, so the
+        // search accumulates while the robot waits instead of restarting.
+        if !keep && self.path.len() == 1 && !self.tree.is_empty() {
+            let r = &self.tree.nodes[0];
+            let still = |v: f64, w: f64| v.abs() < 1e-6 && w.abs() < 1e-6;
+            if still(r.v, r.w) && still(state.v, state.w) && r.pose.distance(&state.pose) < 0.02 && angle_diff(r.pose.theta, state.pose.theta).abs() < 0.02 {
+                let shift = state.t - r.t;
+                for n in self.tree.nodes.iter_mut() {
+                    n.t += shift;
                 }
                 keep = true;
             }
@@ -419,7 +443,7 @@ impl Planner {
 
     /// Multi-Risk-RRT's multiGrow: mixture/goal samples extend the rooted tree;
     /// uniform samples extend it when within λ, else grow or seed sub-trees.
-    fn grow_multi(&mut self, risk: &dyn RiskField) {
+    fn grow_multi(&mut self, risk: &dyn RiskField) -> bool {
         let m = self.params.multi.clone();
         let u = self.rng.uniform();
         let hr = if self.heuristic.is_some() { m.heuristic_prob } else { 0.0 };
@@ -435,23 +459,23 @@ impl Planner {
             if let Some(n) = self.extend(Target::Point(x), risk) {
                 self.after_tree_extend(n, risk);
             }
-            return;
+            return true;
         }
         if u < hr + self.params.goal_bias {
             if let Some(n) = self.extend(Target::Goal, risk) {
                 self.after_tree_extend(n, risk);
             }
-            return;
+            return true;
         }
         let x = self.uniform_in(risk.bounds());
         if self.nearest_in_tree(x).is_some_and(|(_, d)| d < m.lambda) {
             if let Some(n) = self.extend(Target::Point(x), risk) {
                 self.after_tree_extend(n, risk);
             }
-            return;
+            return true;
         }
         if self.forest.live_nodes() >= m.max_subtree_nodes || risk.static_risk(x[0], x[1]) > self.params.threshold {
-            return;
+            return false;
         }
         let added = match self.forest.nearest(x, None) {
             Some((q, d)) if d < m.lambda => {
@@ -463,6 +487,7 @@ impl Planner {
         if let Some(n) = added {
             self.after_subtree_add(n, risk);
         }
+        false
     }
 
     /// A new rooted-tree node may meet a sub-tree.
