@@ -46,7 +46,7 @@ fn pixel(q: u32) -> Px {
 fn load(px: Px, c: u32, ky: u32, kx: u32) -> f32 {
     let iy = px.iy0 + i32(ky * p.dh);
     let ix = px.ix0 + i32(kx * p.dw);
-    let ok = px.ok && iy >= 0 && iy < i32(p.h) && ix >= 0 && ix < i32(p.w);
+    let ok = px.ok & (iy >= 0) & (iy < i32(p.h)) & (ix >= 0) & (ix < i32(p.w));
     let idx = select(0u, px.base + c * p.h * p.w + u32(iy) * p.w + u32(ix), ok);
     return select(0.0, x[idx], ok);
 }

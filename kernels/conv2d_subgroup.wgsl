@@ -7,17 +7,8 @@
 // output channels) per reduction step, and hands the input values to the other lanes with
 // subgroupBroadcast: 5 loads feed 32 vec4 FMAs. No shared memory, no barriers.
 
-// acc[j] += broadcast(v from lane j) * wv, for the 8 pixels that the 8 lanes loaded.
-fn fma8(v: f32, wv: vec4<f32>, acc: ptr<function, array<vec4<f32>, 8>>) {
-    (*acc)[0] = fma(vec4<f32>(subgroupBroadcast(v, 0u)), wv, (*acc)[0]);
-    (*acc)[1] = fma(vec4<f32>(subgroupBroadcast(v, 1u)), wv, (*acc)[1]);
-    (*acc)[2] = fma(vec4<f32>(subgroupBroadcast(v, 2u)), wv, (*acc)[2]);
-    (*acc)[3] = fma(vec4<f32>(subgroupBroadcast(v, 3u)), wv, (*acc)[3]);
-    (*acc)[4] = fma(vec4<f32>(subgroupBroadcast(v, 4u)), wv, (*acc)[4]);
-    (*acc)[5] = fma(vec4<f32>(subgroupBroadcast(v, 5u)), wv, (*acc)[5]);
-    (*acc)[6] = fma(vec4<f32>(subgroupBroadcast(v, 6u)), wv, (*acc)[6]);
-    (*acc)[7] = fma(vec4<f32>(subgroupBroadcast(v, 7u)), wv, (*acc)[7]);
-}
+// Accumulators are 32 named variables, not arrays: llvmpipe keeps a dynamically indexed
+// function-scope array in memory, which turns every FMA into per-lane loads and stores.
 
 @compute @workgroup_size(8, 1, 1)
 fn main(@builtin(workgroup_id) wg: vec3<u32>,
@@ -29,37 +20,93 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>,
     let q0 = tile * 32u;
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y * 8u + lid.x;
-    let wrow = min(ocb, cout4 - 1u) * p.k;
     // This lane loads pixels q0 + sl + 8g; broadcasts from lane j give pixel q0 + j + 8g.
-    let px0 = pixel(q0 + sl);
+    let px0 = pixel(q0 + sl + 0u);
     let px1 = pixel(q0 + sl + 8u);
     let px2 = pixel(q0 + sl + 16u);
     let px3 = pixel(q0 + sl + 24u);
-    var a0: array<vec4<f32>, 8>;
-    var a1: array<vec4<f32>, 8>;
-    var a2: array<vec4<f32>, 8>;
-    var a3: array<vec4<f32>, 8>;
     let b = bias[min(ocb, cout4 - 1u)];
-    for (var j = 0u; j < 8u; j++) { a0[j] = b; a1[j] = b; a2[j] = b; a3[j] = b; }
-    var kk = wrow;
+    var a0_0 = b; var a0_1 = b; var a0_2 = b; var a0_3 = b; var a0_4 = b; var a0_5 = b; var a0_6 = b; var a0_7 = b;
+    var a1_0 = b; var a1_1 = b; var a1_2 = b; var a1_3 = b; var a1_4 = b; var a1_5 = b; var a1_6 = b; var a1_7 = b;
+    var a2_0 = b; var a2_1 = b; var a2_2 = b; var a2_3 = b; var a2_4 = b; var a2_5 = b; var a2_6 = b; var a2_7 = b;
+    var a3_0 = b; var a3_1 = b; var a3_2 = b; var a3_3 = b; var a3_4 = b; var a3_5 = b; var a3_6 = b; var a3_7 = b;
+    var kk = min(ocb, cout4 - 1u) * p.k;
     for (var c = 0u; c < p.cin; c++) {
         for (var ky = 0u; ky < p.kh; ky++) {
             for (var kx = 0u; kx < p.kw; kx++) {
                 let wv = wt[kk];
                 kk++;
-                fma8(load(px0, c, ky, kx), wv, &a0);
-                fma8(load(px1, c, ky, kx), wv, &a1);
-                fma8(load(px2, c, ky, kx), wv, &a2);
-                fma8(load(px3, c, ky, kx), wv, &a3);
+                let v0 = load(px0, c, ky, kx);
+                let v1 = load(px1, c, ky, kx);
+                let v2 = load(px2, c, ky, kx);
+                let v3 = load(px3, c, ky, kx);
+                a0_0 = fma(vec4<f32>(subgroupBroadcast(v0, 0u)), wv, a0_0);
+                a0_1 = fma(vec4<f32>(subgroupBroadcast(v0, 1u)), wv, a0_1);
+                a0_2 = fma(vec4<f32>(subgroupBroadcast(v0, 2u)), wv, a0_2);
+                a0_3 = fma(vec4<f32>(subgroupBroadcast(v0, 3u)), wv, a0_3);
+                a0_4 = fma(vec4<f32>(subgroupBroadcast(v0, 4u)), wv, a0_4);
+                a0_5 = fma(vec4<f32>(subgroupBroadcast(v0, 5u)), wv, a0_5);
+                a0_6 = fma(vec4<f32>(subgroupBroadcast(v0, 6u)), wv, a0_6);
+                a0_7 = fma(vec4<f32>(subgroupBroadcast(v0, 7u)), wv, a0_7);
+                a1_0 = fma(vec4<f32>(subgroupBroadcast(v1, 0u)), wv, a1_0);
+                a1_1 = fma(vec4<f32>(subgroupBroadcast(v1, 1u)), wv, a1_1);
+                a1_2 = fma(vec4<f32>(subgroupBroadcast(v1, 2u)), wv, a1_2);
+                a1_3 = fma(vec4<f32>(subgroupBroadcast(v1, 3u)), wv, a1_3);
+                a1_4 = fma(vec4<f32>(subgroupBroadcast(v1, 4u)), wv, a1_4);
+                a1_5 = fma(vec4<f32>(subgroupBroadcast(v1, 5u)), wv, a1_5);
+                a1_6 = fma(vec4<f32>(subgroupBroadcast(v1, 6u)), wv, a1_6);
+                a1_7 = fma(vec4<f32>(subgroupBroadcast(v1, 7u)), wv, a1_7);
+                a2_0 = fma(vec4<f32>(subgroupBroadcast(v2, 0u)), wv, a2_0);
+                a2_1 = fma(vec4<f32>(subgroupBroadcast(v2, 1u)), wv, a2_1);
+                a2_2 = fma(vec4<f32>(subgroupBroadcast(v2, 2u)), wv, a2_2);
+                a2_3 = fma(vec4<f32>(subgroupBroadcast(v2, 3u)), wv, a2_3);
+                a2_4 = fma(vec4<f32>(subgroupBroadcast(v2, 4u)), wv, a2_4);
+                a2_5 = fma(vec4<f32>(subgroupBroadcast(v2, 5u)), wv, a2_5);
+                a2_6 = fma(vec4<f32>(subgroupBroadcast(v2, 6u)), wv, a2_6);
+                a2_7 = fma(vec4<f32>(subgroupBroadcast(v2, 7u)), wv, a2_7);
+                a3_0 = fma(vec4<f32>(subgroupBroadcast(v3, 0u)), wv, a3_0);
+                a3_1 = fma(vec4<f32>(subgroupBroadcast(v3, 1u)), wv, a3_1);
+                a3_2 = fma(vec4<f32>(subgroupBroadcast(v3, 2u)), wv, a3_2);
+                a3_3 = fma(vec4<f32>(subgroupBroadcast(v3, 3u)), wv, a3_3);
+                a3_4 = fma(vec4<f32>(subgroupBroadcast(v3, 4u)), wv, a3_4);
+                a3_5 = fma(vec4<f32>(subgroupBroadcast(v3, 5u)), wv, a3_5);
+                a3_6 = fma(vec4<f32>(subgroupBroadcast(v3, 6u)), wv, a3_6);
+                a3_7 = fma(vec4<f32>(subgroupBroadcast(v3, 7u)), wv, a3_7);
             }
         }
     }
     if (ocb >= cout4) { return; }
     let oc0 = ocb * 4u;
-    for (var j = 0u; j < 8u; j++) {
-        store(q0 + j, oc0, a0[j]);
-        store(q0 + j + 8u, oc0, a1[j]);
-        store(q0 + j + 16u, oc0, a2[j]);
-        store(q0 + j + 24u, oc0, a3[j]);
-    }
+    store(q0 + 0u, oc0, a0_0);
+    store(q0 + 1u, oc0, a0_1);
+    store(q0 + 2u, oc0, a0_2);
+    store(q0 + 3u, oc0, a0_3);
+    store(q0 + 4u, oc0, a0_4);
+    store(q0 + 5u, oc0, a0_5);
+    store(q0 + 6u, oc0, a0_6);
+    store(q0 + 7u, oc0, a0_7);
+    store(q0 + 8u, oc0, a1_0);
+    store(q0 + 9u, oc0, a1_1);
+    store(q0 + 10u, oc0, a1_2);
+    store(q0 + 11u, oc0, a1_3);
+    store(q0 + 12u, oc0, a1_4);
+    store(q0 + 13u, oc0, a1_5);
+    store(q0 + 14u, oc0, a1_6);
+    store(q0 + 15u, oc0, a1_7);
+    store(q0 + 16u, oc0, a2_0);
+    store(q0 + 17u, oc0, a2_1);
+    store(q0 + 18u, oc0, a2_2);
+    store(q0 + 19u, oc0, a2_3);
+    store(q0 + 20u, oc0, a2_4);
+    store(q0 + 21u, oc0, a2_5);
+    store(q0 + 22u, oc0, a2_6);
+    store(q0 + 23u, oc0, a2_7);
+    store(q0 + 24u, oc0, a3_0);
+    store(q0 + 25u, oc0, a3_1);
+    store(q0 + 26u, oc0, a3_2);
+    store(q0 + 27u, oc0, a3_3);
+    store(q0 + 28u, oc0, a3_4);
+    store(q0 + 29u, oc0, a3_5);
+    store(q0 + 30u, oc0, a3_6);
+    store(q0 + 31u, oc0, a3_7);
 }
