@@ -54,7 +54,8 @@ fn sequence_files_have_one_truth_line_per_frame() {
         assert_eq!(l["trolleys"].as_array().unwrap().len(), 2);
     }
     assert!(lines[2]["time"].as_f64().unwrap() > 0.0);
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("sequence.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sequence.json")).unwrap()).unwrap();
     assert_eq!(meta["target_trolley"], seq.target);
     assert!(write_sequence(&cfg, &out, 3, 5, false, &mut |_, _| {}).is_err(), "refuses to overwrite");
     assert!(ApproachSequence::new(&cfg, 1, 0).is_err());

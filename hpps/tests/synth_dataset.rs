@@ -68,7 +68,8 @@ fn yolo_and_coco_labels_agree_and_lie_inside_the_image() {
         assert!(out.join(format!("images/{i:06}.png")).is_file());
     }
     assert_eq!(yolo_total, sum.trolleys);
-    let lists: usize = ["train", "val", "test"].iter().map(|s| read(&out.join(format!("{s}.txt"))).lines().count()).sum();
+    let lists: usize =
+        ["train", "val", "test"].iter().map(|s| read(&out.join(format!("{s}.txt"))).lines().count()).sum();
     assert_eq!(lists, 12);
     assert_eq!(read(&out.join("val.txt")).trim(), "./images/000008.png");
     hpps::CameraSetup::load(&out.join("camera.toml")).unwrap();
@@ -99,8 +100,7 @@ fn refuses_a_non_empty_directory_without_force_and_is_deterministic() {
 
 #[test]
 fn mount_jitter_varies_the_camera_and_labels_follow_it() {
-    let mut cfg = SynthConfig::default();
-    cfg.mount_jitter = 1.0;
+    let cfg = SynthConfig { mount_jitter: 1.0, ..SynthConfig::default() };
     let out = temp_dir("jitter");
     write_dataset(&cfg, &out, 6, 3, false, &mut |_, _| {}).unwrap();
     let coco: Value = serde_json::from_str(&read(&out.join("annotations.json"))).unwrap();
@@ -126,8 +126,7 @@ fn mount_jitter_varies_the_camera_and_labels_follow_it() {
         }
     }
     assert!(checked > 0);
-    let mut bad = SynthConfig::default();
-    bad.mount_jitter = 2.0;
+    let bad = SynthConfig { mount_jitter: 2.0, ..SynthConfig::default() };
     let err = write_dataset(&bad, &temp_dir("badjitter"), 1, 0, false, &mut |_, _| {}).unwrap_err().to_string();
     assert!(err.contains("mount_jitter"), "{err}");
     let _ = std::fs::remove_dir_all(&out);

@@ -2,7 +2,9 @@
 //! camera geometry.
 use glam::DVec3;
 use hpps::synth::labels::depth_tolerance;
-use hpps::synth::{render, trolley_id, Rendered, Scene, SynthConfig, VisibilityLevel, KP_OCCLUDED, KP_OUTSIDE, KP_VISIBLE};
+use hpps::synth::{
+    render, trolley_id, Rendered, Scene, SynthConfig, VisibilityLevel, KP_OCCLUDED, KP_OUTSIDE, KP_VISIBLE,
+};
 use hpps::{CameraMount, Pose2};
 
 fn one_trolley(x: f64, y: f64, yaw: f64) -> Scene {
@@ -131,7 +133,8 @@ fn random_scene_visibility_flags_agree_with_the_id_buffer() {
             let id = trolley_id(t.index);
             for k in &t.keypoints {
                 flags[k.visibility as usize] += 1;
-                let inside = k.u >= -0.5 && k.v >= -0.5 && k.u <= w as f64 - 0.5 && k.v <= h as f64 - 0.5 && k.depth > 0.0;
+                let inside =
+                    k.u >= -0.5 && k.v >= -0.5 && k.u <= w as f64 - 0.5 && k.v <= h as f64 - 0.5 && k.depth > 0.0;
                 match k.visibility {
                     KP_OUTSIDE => assert!(!inside, "seed {seed}: {k:?} is inside the image"),
                     KP_VISIBLE => assert!(inside && near_own_pixel(&r, id, k.u, k.v, k.depth), "seed {seed}: {k:?}"),
@@ -184,7 +187,11 @@ fn relative_yaw_label_converts_back_to_the_robot_frame_yaw() {
     cfg.setup.mount.y = -0.1;
     let r = render(&cfg, &one_trolley(4.0, 1.0, 2.0), &Pose2::new(0.5, -0.3, 0.2));
     let t = &r.labels.trolleys[0];
-    let back = yaw_to_robot(&cfg.setup, &YawInput { yaw: t.yaw_relative, sigma: 0.1, frame: YawFrame::ViewingRay }, [t.pose_base.x, t.pose_base.y]);
+    let back = yaw_to_robot(
+        &cfg.setup,
+        &YawInput { yaw: t.yaw_relative, sigma: 0.1, frame: YawFrame::ViewingRay },
+        [t.pose_base.x, t.pose_base.y],
+    );
     assert!(hpps::pose::angle_diff(back, t.pose_base.theta).abs() < 1e-9);
     // The world pose seen from the robot: 2.0 − 0.2 rad.
     assert!((t.pose_base.theta - 1.8).abs() < 1e-9);

@@ -46,8 +46,7 @@ fn images_are_neither_blank_nor_saturated() {
 
 #[test]
 fn supersampling_changes_edges_only_and_keeps_the_labels() {
-    let mut cfg = SynthConfig::default();
-    cfg.noise = 0.0;
+    let mut cfg = SynthConfig { noise: 0.0, ..SynthConfig::default() };
     let scene = Scene::random(&cfg, 5);
     let a = render(&cfg, &scene, &Pose2::IDENTITY);
     cfg.supersample = 2;

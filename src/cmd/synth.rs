@@ -70,7 +70,9 @@ pub fn run(args: Args) -> CliResult {
     cfg.validate().map_err(|e| format!("{e} (from --supersample/--camera/--trolley)"))?;
     let t0 = std::time::Instant::now();
     match (args.count, args.approach) {
-        (Some(_), Some(_)) => Err("give either --count N (a dataset) or --approach FRAMES (a sequence), not both".into()),
+        (Some(_), Some(_)) => {
+            Err("give either --count N (a dataset) or --approach FRAMES (a sequence), not both".into())
+        }
         (None, None) => Err("nothing to do: give --count N for a dataset or --approach FRAMES for a sequence".into()),
         (Some(0), None) => Err("--count must be at least 1".into()),
         (Some(n), None) => {
@@ -83,7 +85,10 @@ pub fn run(args: Args) -> CliResult {
                 t0.elapsed().as_secs_f64(),
                 s.mean_render_s * 1e3
             );
-            println!("trolleys: {} labelled ({} idle, {} occupied); {} outdoor images", s.trolleys, s.idle, s.occupied, s.outdoor_images);
+            println!(
+                "trolleys: {} labelled ({} idle, {} occupied); {} outdoor images",
+                s.trolleys, s.idle, s.occupied, s.outdoor_images
+            );
             println!(
                 "images with 0/1/2/3 trolleys: {}/{}/{}/{}",
                 s.images_by_count[0], s.images_by_count[1], s.images_by_count[2], s.images_by_count[3]

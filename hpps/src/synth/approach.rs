@@ -35,18 +35,28 @@ impl ApproachSequence {
     pub fn new(cfg: &SynthConfig, frames: usize, seed: u64) -> Result<Self> {
         cfg.validate()?;
         if frames < 2 {
-            return Err(crate::Error::invalid("--approach", format!("a sequence needs at least 2 frames, got {frames}")));
+            return Err(crate::Error::invalid(
+                "--approach",
+                format!("a sequence needs at least 2 frames, got {frames}"),
+            ));
         }
         let mut rng = Rng::new(seed);
         let mut room = Room::random(&mut rng);
         room.x_range = [-4.0, rng.range(16.0, 24.0)];
         room.y_range = [rng.range(-10.0, -6.0), rng.range(6.0, 10.0)];
         let light = random_light(&mut rng);
-        let mut scene = Scene { room, light, trolleys: Vec::new(), people: Vec::new(), props: Vec::new(), noise_seed: rng.next_u64() };
+        let mut scene = Scene {
+            room,
+            light,
+            trolleys: Vec::new(),
+            people: Vec::new(),
+            props: Vec::new(),
+            noise_seed: rng.next_u64(),
+        };
         let hx = cfg.model.body.length / 2.0;
         let tx = rng.range(6.5, 8.0) as f64;
         let ty = rng.range(-0.6, 0.6) as f64;
-        
+
         // The occupied trolley stands on `side`; the target is turned so that the spot
         // behind its handle lies on the other side of the line of sight.
         let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
@@ -54,7 +64,11 @@ impl ApproachSequence {
         let target_pose = Pose2::new(tx, ty, tyaw);
         let s = rng.next_u64();
         let target = scene.add_trolley(target_pose, false, s);
-        let d_pose = target_pose.compose(&Pose2::new(rng.range(-0.2, 0.2) as f64, side * rng.range(0.85, 1.1) as f64, rng.range(-0.3, 0.3) as f64));
+        let d_pose = target_pose.compose(&Pose2::new(
+            rng.range(-0.2, 0.2) as f64,
+            side * rng.range(0.85, 1.1) as f64,
+            rng.range(-0.3, 0.3) as f64,
+        ));
         let s = rng.next_u64();
         let distractor = scene.add_trolley(d_pose, true, s);
         // Two people chatting half way there, the nearer one on the line of
@@ -67,7 +81,8 @@ impl ApproachSequence {
             let mut st = PersonStyle::random(&mut rng);
             st.stride = 0.0;
             // Facing each other: the first looks along +perp·side, the second back.
-            let yaw = (perp[1] * side).atan2(perp[0] * side) as f32 + if face < 0.0 { std::f32::consts::PI } else { 0.0 };
+            let yaw =
+                (perp[1] * side).atan2(perp[0] * side) as f32 + if face < 0.0 { std::f32::consts::PI } else { 0.0 };
             let (x, y) = (px + perp[0] * off, py + perp[1] * off);
             scene.people.push(PersonPlacement { x: x as f32, y: y as f32, yaw: yaw + rng.range(-0.3, 0.3), style: st });
         }
@@ -81,9 +96,21 @@ impl ApproachSequence {
         // Pillars and a barrier away from the path.
         for k in 0..2 {
             let y = if k == 0 { rng.range(2.5, 4.0) } else { rng.range(-4.0, -2.5) };
-            scene.props.push(PropPlacement { x: rng.range(5.0, 11.0), y, yaw: 0.0, kind: PropKind::Pillar, seed: rng.next_u64() });
+            scene.props.push(PropPlacement {
+                x: rng.range(5.0, 11.0),
+                y,
+                yaw: 0.0,
+                kind: PropKind::Pillar,
+                seed: rng.next_u64(),
+            });
         }
-        scene.props.push(PropPlacement { x: rng.range(10.0, 13.0), y: rng.range(-3.0, 1.0), yaw: 1.57, kind: PropKind::Barrier { belt: 1.5 }, seed: rng.next_u64() });
+        scene.props.push(PropPlacement {
+            x: rng.range(10.0, 13.0),
+            y: rng.range(-3.0, 1.0),
+            yaw: 1.57,
+            kind: PropKind::Barrier { belt: 1.5 },
+            seed: rng.next_u64(),
+        });
 
         // Robot path: a cubic Hermite curve from the start (facing the spot) to 2 m
         // behind the handle (where the handle is still in view; docking itself is done
@@ -95,7 +122,10 @@ impl ApproachSequence {
         let curve = |t: f64| {
             let (t2, t3) = (t * t, t * t * t);
             let (b, c, d) = (t3 - 2.0 * t2 + t, -2.0 * t3 + 3.0 * t2, t3 - t2);
-            [b * l * h0.cos() + c * goal.x + d * l * goal.theta.cos(), b * l * h0.sin() + c * goal.y + d * l * goal.theta.sin()]
+            [
+                b * l * h0.cos() + c * goal.x + d * l * goal.theta.cos(),
+                b * l * h0.sin() + c * goal.y + d * l * goal.theta.sin(),
+            ]
         };
         let pts: Vec<[f64; 2]> = (0..=2000).map(|i| curve(i as f64 / 2000.0)).collect();
         let mut cum = vec![0.0f64; pts.len()];
@@ -108,13 +138,20 @@ impl ApproachSequence {
         for k in 0..frames {
             let s = k as f64 / (frames - 1) as f64;
             // Constant speed, then slowing over the last fifth (continuous speed).
-            let e = if s < 0.8 { s / 0.9 } else { 0.8 / 0.9 + (1.0 - 0.8 / 0.9) * (1.0 - (1.0 - (s - 0.8) / 0.2).powi(2)) };
+            let e =
+                if s < 0.8 { s / 0.9 } else { 0.8 / 0.9 + (1.0 - 0.8 / 0.9) * (1.0 - (1.0 - (s - 0.8) / 0.2).powi(2)) };
             let want = e.min(1.0) * total;
             while j + 1 < pts.len() - 1 && cum[j + 1] < want {
                 j += 1;
             }
             let (a, b) = (pts[j], pts[(j + 1).min(pts.len() - 1)]);
-            let th = if k == 0 { h0 } else if k == frames - 1 { goal.theta } else { (b[1] - a[1]).atan2(b[0] - a[0]) };
+            let th = if k == 0 {
+                h0
+            } else if k == frames - 1 {
+                goal.theta
+            } else {
+                (b[1] - a[1]).atan2(b[0] - a[0])
+            };
             let (x, y) = if k == frames - 1 { (goal.x, goal.y) } else { (a[0], a[1]) };
             robot_poses.push(Pose2::new(x, y, wrap_angle(th)));
         }

@@ -50,7 +50,12 @@ impl Room {
             (Vec3::new(0.36, 0.40, 0.48), Vec3::new(0.30, 0.33, 0.40)), // blue carpet tiles
         ];
         let (fa, fb) = *rng.pick(&floors);
-        let walls = [Vec3::new(0.86, 0.86, 0.84), Vec3::new(0.70, 0.72, 0.75), Vec3::new(0.80, 0.74, 0.64), Vec3::new(0.55, 0.58, 0.60)];
+        let walls = [
+            Vec3::new(0.86, 0.86, 0.84),
+            Vec3::new(0.70, 0.72, 0.75),
+            Vec3::new(0.80, 0.74, 0.64),
+            Vec3::new(0.55, 0.58, 0.60),
+        ];
         let jitter = |rng: &mut Rng, c: Vec3| c * rng.range(0.9, 1.1);
         let wall = *rng.pick(&walls);
         Room {
@@ -198,7 +203,11 @@ impl Room {
             return Vec3::splat(0.25) * lum;
         }
         if z > self.window_sill && z < self.ceiling - 0.3 {
-            let mull = line_cover(dist_grid(w.x, 1.6), 0.05, foot).max(line_cover(dist_grid(z - self.window_sill, 1.2), 0.04, foot));
+            let mull = line_cover(dist_grid(w.x, 1.6), 0.05, foot).max(line_cover(
+                dist_grid(z - self.window_sill, 1.2),
+                0.04,
+                foot,
+            ));
             let sky = self.glass * (0.9 + 0.25 * (z - self.window_sill) / (self.ceiling - self.window_sill));
             return sky.lerp(Vec3::splat(0.3), mull);
         }

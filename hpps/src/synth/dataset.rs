@@ -87,7 +87,8 @@ pub(crate) fn write(p: &Path, text: &str) -> Result<()> {
 }
 
 pub(crate) fn save_png(img: &image::RgbImage, p: &Path) -> Result<()> {
-    img.save_with_format(p, image::ImageFormat::Png).map_err(|e| Error::Image { path: p.to_path_buf(), msg: e.to_string() })
+    img.save_with_format(p, image::ImageFormat::Png)
+        .map_err(|e| Error::Image { path: p.to_path_buf(), msg: e.to_string() })
 }
 
 /// YOLO label text for one image (see the module docs).
@@ -164,7 +165,8 @@ pub fn coco_annotations(labels: &ImageLabels, image_id: usize, next_id: &mut usi
 pub fn coco_categories(cfg: &SynthConfig) -> Value {
     let names: Vec<&str> = cfg.model.keypoints.iter().map(|k| k.name.as_str()).collect();
     // Wheels 0-1-3-2 form the footprint; the uprights join rear wheels to the handle.
-    let skeleton = if names.len() == 6 { json!([[1, 2], [2, 4], [4, 3], [3, 1], [3, 5], [4, 6], [5, 6]]) } else { json!([]) };
+    let skeleton =
+        if names.len() == 6 { json!([[1, 2], [2, 4], [4, 3], [3, 1], [3, 5], [4, 6], [5, 6]]) } else { json!([]) };
     json!([
         {"id": 1, "name": "idle", "supercategory": "trolley", "keypoints": names, "skeleton": skeleton},
         {"id": 2, "name": "occupied", "supercategory": "trolley", "keypoints": names, "skeleton": skeleton},

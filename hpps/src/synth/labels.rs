@@ -3,7 +3,7 @@
 //! keypoints projected with the project's `CameraSetup` and their visibility, pose,
 //! and the paper's categories.
 use super::raster::Frame;
-use super::scene::{trolley_id, Object, SynthConfig};
+use super::scene::{trolley_id, Object, SynthConfig, TrolleyPlacement};
 use super::view::View;
 use crate::geometry::{yaw_from_robot, YawFrame};
 use crate::pose::Pose2;
@@ -144,7 +144,7 @@ pub fn keypoint_visibility(frame: &Frame, id: u16, px: [f64; 2], d: f64, inside:
     KP_OCCLUDED
 }
 
-/// Labels for trolley `index` at world pose `pose_world`, given the full scene render.
+/// Labels for trolley `index` (placed as `placement`), given the full scene render.
 pub fn trolley_label(
     cfg: &SynthConfig,
     view: &View,
@@ -152,9 +152,9 @@ pub fn trolley_label(
     frame: &Frame,
     object: &Object,
     index: usize,
-    pose_world: Pose2,
-    occupied: bool,
+    placement: &TrolleyPlacement,
 ) -> TrolleyLabel {
+    let (pose_world, occupied) = (placement.pose, placement.occupied);
     let cam = &cfg.setup.camera;
     let id = trolley_id(index);
     let pose_base = robot.inverse().compose(&pose_world);

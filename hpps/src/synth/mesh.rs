@@ -9,9 +9,15 @@ pub enum Pattern {
     Solid,
     /// A square wire mesh: texels farther than `wire` from a grid line (pitch in uv
     /// units, metres) are holes and are not drawn.
-    Grille { pitch: f32, wire: f32 },
+    Grille {
+        pitch: f32,
+        wire: f32,
+    },
     /// Horizontal stripes of two tones (clothing, suitcases).
-    Stripes { pitch: f32, tone: f32 },
+    Stripes {
+        pitch: f32,
+        tone: f32,
+    },
     /// Light emitter: drawn at full brightness, no shading.
     Emissive,
 }
@@ -69,7 +75,8 @@ impl Mesh {
         self.quad([c(f, f, f), c(t, f, f), c(t, f, t), c(f, f, t)], color, pattern); // -y
         self.quad([c(f, t, f), c(t, t, f), c(t, t, t), c(f, t, t)], color, pattern); // +y
         self.quad([c(f, f, f), c(f, t, f), c(f, t, t), c(f, f, t)], color, pattern); // -x
-        self.quad([c(t, f, f), c(t, t, f), c(t, t, t), c(t, f, t)], color, pattern); // +x
+        self.quad([c(t, f, f), c(t, t, f), c(t, t, t), c(t, f, t)], color, pattern);
+        // +x
     }
 
     /// Cylinder (tube) from `a` to `b`, `seg` sides, capped.

@@ -23,7 +23,11 @@ impl Progress {
         let fill = ((frac * width as f64).round() as usize).min(width);
         let rate = if secs > 0.0 { done as f64 / secs } else { 0.0 };
         let eta = if rate > 0.0 { (total.saturating_sub(done)) as f64 / rate } else { 0.0 };
-        format!("{label} [{}{}] {done}/{total} {rate:.1} it/s ETA {eta:.0} s", "#".repeat(fill), ".".repeat(width - fill))
+        format!(
+            "{label} [{}{}] {done}/{total} {rate:.1} it/s ETA {eta:.0} s",
+            "#".repeat(fill),
+            ".".repeat(width - fill)
+        )
     }
 
     /// Reports progress; draws when 100 ms have passed or the work is done.

@@ -31,9 +31,24 @@ impl PersonStyle {
             Vec3::new(0.55, 0.55, 0.58),
             Vec3::new(0.45, 0.25, 0.50),
         ];
-        let bottoms = [Vec3::new(0.10, 0.12, 0.25), Vec3::new(0.12, 0.12, 0.12), Vec3::new(0.45, 0.38, 0.28), Vec3::new(0.30, 0.32, 0.35)];
-        let skins = [Vec3::new(0.95, 0.78, 0.65), Vec3::new(0.80, 0.60, 0.45), Vec3::new(0.55, 0.38, 0.26), Vec3::new(0.35, 0.24, 0.17)];
-        let hairs = [Vec3::new(0.05, 0.04, 0.03), Vec3::new(0.30, 0.20, 0.10), Vec3::new(0.75, 0.65, 0.45), Vec3::new(0.55, 0.55, 0.55)];
+        let bottoms = [
+            Vec3::new(0.10, 0.12, 0.25),
+            Vec3::new(0.12, 0.12, 0.12),
+            Vec3::new(0.45, 0.38, 0.28),
+            Vec3::new(0.30, 0.32, 0.35),
+        ];
+        let skins = [
+            Vec3::new(0.95, 0.78, 0.65),
+            Vec3::new(0.80, 0.60, 0.45),
+            Vec3::new(0.55, 0.38, 0.26),
+            Vec3::new(0.35, 0.24, 0.17),
+        ];
+        let hairs = [
+            Vec3::new(0.05, 0.04, 0.03),
+            Vec3::new(0.30, 0.20, 0.10),
+            Vec3::new(0.75, 0.65, 0.45),
+            Vec3::new(0.55, 0.55, 0.55),
+        ];
         PersonStyle {
             height: rng.range(1.55, 1.95),
             girth: rng.range(0.9, 1.2),
@@ -65,7 +80,12 @@ pub fn person_mesh(s: &PersonStyle) -> Mesh {
         let ankle = Vec3::new(ankle.x, ankle.y, ankle.z.max(0.07));
         m.tube(hip, knee, 0.075 * g, 8, s.bottom);
         m.tube(knee, ankle, 0.06 * g, 8, s.bottom);
-        m.cuboid(Vec3::new(ankle.x - 0.05, ankle.y - 0.05, 0.0), Vec3::new(ankle.x + 0.2, ankle.y + 0.05, 0.08), Vec3::splat(0.1), Pattern::Solid);
+        m.cuboid(
+            Vec3::new(ankle.x - 0.05, ankle.y - 0.05, 0.0),
+            Vec3::new(ankle.x + 0.2, ankle.y + 0.05, 0.08),
+            Vec3::splat(0.1),
+            Pattern::Solid,
+        );
         // Arms swing against the legs.
         let sh = Vec3::new(0.0, side * 0.2 * g, 0.81 * h);
         let b = -a * 0.8;
@@ -80,7 +100,12 @@ pub fn person_mesh(s: &PersonStyle) -> Mesh {
     m.ellipsoid(Vec3::new(0.01, 0.0, 0.93 * h), Vec3::new(0.10, 0.085, 0.115), 10, s.skin, Pattern::Solid);
     m.ellipsoid(Vec3::new(-0.015, 0.0, 0.955 * h), Vec3::new(0.10, 0.09, 0.1), 10, s.hair, Pattern::Solid);
     if let Some(c) = s.backpack {
-        m.cuboid(Vec3::new(-0.30 * g, -0.15, 0.58 * h), Vec3::new(-0.1 * g, 0.15, 0.80 * h), c, Pattern::Stripes { pitch: 0.08, tone: 0.85 });
+        m.cuboid(
+            Vec3::new(-0.30 * g, -0.15, 0.58 * h),
+            Vec3::new(-0.1 * g, 0.15, 0.80 * h),
+            c,
+            Pattern::Stripes { pitch: 0.08, tone: 0.85 },
+        );
     }
     m
 }
@@ -88,7 +113,12 @@ pub fn person_mesh(s: &PersonStyle) -> Mesh {
 /// A pillar: square or round, floor to ceiling, with a dark skirting band.
 pub fn pillar_mesh(rng: &mut Rng, ceiling: f32) -> Mesh {
     let mut m = Mesh::new();
-    let colours = [Vec3::new(0.85, 0.84, 0.80), Vec3::new(0.62, 0.64, 0.66), Vec3::new(0.75, 0.70, 0.62), Vec3::new(0.35, 0.38, 0.42)];
+    let colours = [
+        Vec3::new(0.85, 0.84, 0.80),
+        Vec3::new(0.62, 0.64, 0.66),
+        Vec3::new(0.75, 0.70, 0.62),
+        Vec3::new(0.35, 0.38, 0.42),
+    ];
     let c = *rng.pick(&colours);
     if rng.chance(0.5) {
         let r = rng.range(0.25, 0.5);

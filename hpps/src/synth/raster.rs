@@ -156,11 +156,7 @@ impl Frame {
                                 continue;
                             }
                         }
-                        Pattern::Stripes { pitch, tone } => {
-                            if (uv.y / pitch).floor() as i32 % 2 == 0 {
-                                col *= tone;
-                            }
-                        }
+                        Pattern::Stripes { pitch, tone } if (uv.y / pitch).floor() as i32 % 2 == 0 => col *= tone,
                         _ => {}
                     }
                 }

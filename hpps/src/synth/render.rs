@@ -35,7 +35,7 @@ pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
     for o in &objects {
         if let ObjectKind::Trolley(i) = o.kind {
             let t = &scene.trolleys[i];
-            trolleys.push(trolley_label(cfg, &view, robot, &frame, o, i, t.pose, t.occupied));
+            trolleys.push(trolley_label(cfg, &view, robot, &frame, o, i, t));
         }
     }
     let labelled = trolleys.iter().filter(|t| t.labelled);
@@ -50,7 +50,8 @@ pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
         idle_count: trolley_count - occupied_count,
         occupied_count,
     };
-    let colour = if cfg.supersample > 1 { supersampled(&view, cfg.supersample, &room, &objects, scene) } else { frame.color };
+    let colour =
+        if cfg.supersample > 1 { supersampled(&view, cfg.supersample, &room, &objects, scene) } else { frame.color };
     let blur = 0.6 / cfg.supersample.max(1) as f32;
     let image = to_image(&colour, view.width as usize, view.height as usize, blur, cfg.noise, scene.noise_seed);
     Rendered { image, ids: frame.id, depth: frame.depth, labels, view }
@@ -58,7 +59,13 @@ pub fn render(cfg: &SynthConfig, scene: &Scene, robot: &Pose2) -> Rendered {
 
 /// Colour rendered at `n`× the resolution and box-filtered down: hi-res pixel centres
 /// sit at (u + 0.5)·n − 0.5 for low-res image coordinate u.
-fn supersampled(view: &View, n: u32, room: &super::background::Room, objects: &[super::scene::Object], scene: &Scene) -> Vec<glam::Vec3> {
+fn supersampled(
+    view: &View,
+    n: u32,
+    room: &super::background::Room,
+    objects: &[super::scene::Object],
+    scene: &Scene,
+) -> Vec<glam::Vec3> {
     let nf = n as f64;
     let hi = View {
         fx: view.fx * nf,

@@ -32,7 +32,14 @@ pub struct SynthConfig {
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        SynthConfig { setup: CameraSetup::example(), model: TrolleyModel::default(), noise: 0.015, min_visible_pixels: 40, mount_jitter: 0.0, supersample: 1 }
+        SynthConfig {
+            setup: CameraSetup::example(),
+            model: TrolleyModel::default(),
+            noise: 0.015,
+            min_visible_pixels: 40,
+            mount_jitter: 0.0,
+            supersample: 1,
+        }
     }
 }
 
@@ -48,7 +55,10 @@ impl SynthConfig {
             return Err(crate::Error::invalid("supersample", format!("must be 1 to 4, got {}", self.supersample)));
         }
         if self.setup.camera.width > 8192 || self.setup.camera.height > 8192 {
-            return Err(crate::Error::invalid("camera.width/height", "the synthetic renderer supports images up to 8192 px"));
+            return Err(crate::Error::invalid(
+                "camera.width/height",
+                "the synthetic renderer supports images up to 8192 px",
+            ));
         }
         Ok(())
     }
@@ -58,7 +68,7 @@ impl SynthConfig {
     pub fn for_image(&self, seed: u64, index: usize) -> SynthConfig {
         let mut c = self.clone();
         if self.mount_jitter > 0.0 {
-            let mut rng = Rng::derive(seed ^ 0x6D6F_756E_74, index as u64);
+            let mut rng = Rng::derive(seed ^ 0x006D_6F75_6E74, index as u64);
             let j = self.mount_jitter;
             let m = &mut c.setup.mount;
             m.height *= 1.0 + 0.3 * j * (2.0 * rng.f32() as f64 - 1.0);
@@ -75,7 +85,16 @@ impl SynthConfig {
         let r_base_world = DMat3::from_rotation_z(-robot.theta);
         let rot = m.rotation_cam_to_base().transpose() * r_base_world;
         let [px, py] = robot.transform_point([m.x, m.y]);
-        View { rot, pos: DVec3::new(px, py, m.height), fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height }
+        View {
+            rot,
+            pos: DVec3::new(px, py, m.height),
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            width: c.width,
+            height: c.height,
+        }
     }
 }
 
@@ -154,13 +173,25 @@ impl Scene {
     /// An empty room with default light: the base for hand-built test scenes.
     pub fn empty(seed: u64) -> Scene {
         let mut rng = Rng::new(seed);
-        Scene { room: Room::random(&mut rng), light: Light::default(), trolleys: Vec::new(), people: Vec::new(), props: Vec::new(), noise_seed: seed }
+        Scene {
+            room: Room::random(&mut rng),
+            light: Light::default(),
+            trolleys: Vec::new(),
+            people: Vec::new(),
+            props: Vec::new(),
+            noise_seed: seed,
+        }
     }
 
     /// Adds a trolley at a world pose with a random look; returns its index.
     pub fn add_trolley(&mut self, pose: Pose2, occupied: bool, seed: u64) -> usize {
         let mut rng = Rng::new(seed);
-        self.trolleys.push(TrolleyPlacement { pose, occupied, style: TrolleyStyle::random(&mut rng), luggage_seed: rng.next_u64() });
+        self.trolleys.push(TrolleyPlacement {
+            pose,
+            occupied,
+            style: TrolleyStyle::random(&mut rng),
+            luggage_seed: rng.next_u64(),
+        });
         self.trolleys.len() - 1
     }
 
@@ -189,10 +220,19 @@ impl Scene {
                 l.transform(r, p);
                 out.push(Object { id: 1000 + i as u16, kind: ObjectKind::Luggage(i), mesh: l });
             }
-            blobs.push(Blob { centre: Vec2::new(p.x, p.y), half: Vec2::new(hx * 1.05, hy * 1.05), yaw: t.pose.theta as f32, strength: 0.35 });
+            blobs.push(Blob {
+                centre: Vec2::new(p.x, p.y),
+                half: Vec2::new(hx * 1.05, hy * 1.05),
+                yaw: t.pose.theta as f32,
+                strength: 0.35,
+            });
         }
         for (i, pp) in self.people.iter().enumerate() {
-            out.push(Object { id: 2000 + i as u16, kind: ObjectKind::Person(i), mesh: place(person_mesh(&pp.style), pp.x, pp.y, pp.yaw) });
+            out.push(Object {
+                id: 2000 + i as u16,
+                kind: ObjectKind::Person(i),
+                mesh: place(person_mesh(&pp.style), pp.x, pp.y, pp.yaw),
+            });
             blobs.push(Blob { centre: Vec2::new(pp.x, pp.y), half: Vec2::splat(0.28), yaw: 0.0, strength: 0.4 });
         }
         for (i, pr) in self.props.iter().enumerate() {
@@ -200,7 +240,8 @@ impl Scene {
             let (mesh, half) = match pr.kind {
                 PropKind::Pillar => (pillar_mesh(&mut rng, self.room.ceiling), Vec2::splat(0.7)),
                 PropKind::Barrier { belt } => {
-                    let colour = *rng.pick(&[Vec3::new(0.1, 0.15, 0.5), Vec3::new(0.6, 0.1, 0.1), Vec3::new(0.1, 0.1, 0.1)]);
+                    let colour =
+                        *rng.pick(&[Vec3::new(0.1, 0.15, 0.5), Vec3::new(0.6, 0.1, 0.1), Vec3::new(0.1, 0.1, 0.1)]);
                     (barrier_mesh(belt, colour), Vec2::splat(0.2))
                 }
             };
@@ -221,7 +262,14 @@ impl Scene {
         if outdoor {
             light.diffuse *= 1.4;
         }
-        let mut scene = Scene { room, light, trolleys: Vec::new(), people: Vec::new(), props: Vec::new(), noise_seed: rng.next_u64() };
+        let mut scene = Scene {
+            room,
+            light,
+            trolleys: Vec::new(),
+            people: Vec::new(),
+            props: Vec::new(),
+            noise_seed: rng.next_u64(),
+        };
         let cam = &cfg.setup.camera;
         let half_fov = ((cam.width as f64 * 0.5) / cam.fx).atan() as f32;
         let (hx, _) = (cfg.model.body.length as f32 / 2.0, cfg.model.body.width as f32 / 2.0);
@@ -236,10 +284,15 @@ impl Scene {
             u -= w;
         }
         let inside = |room: &Room, x: f32, y: f32, margin: f32| {
-            x > room.x_range[0] + margin && x < room.x_range[1] - margin && y > room.y_range[0] + margin && y < room.y_range[1] - margin
+            x > room.x_range[0] + margin
+                && x < room.x_range[1] - margin
+                && y > room.y_range[0] + margin
+                && y < room.y_range[1] - margin
         };
         let mut taken: Vec<(Vec2, f32)> = Vec::new();
-        let free = |taken: &Vec<(Vec2, f32)>, p: Vec2, r: f32| taken.iter().all(|(q, rq)| (p - *q).length() > r + rq) && p.length() > r + 0.6;
+        let free = |taken: &Vec<(Vec2, f32)>, p: Vec2, r: f32| {
+            taken.iter().all(|(q, rq)| (p - *q).length() > r + rq) && p.length() > r + 0.6
+        };
         for _ in 0..n {
             let row = !scene.trolleys.is_empty() && rng.chance(0.25);
             for _ in 0..40 {
@@ -293,9 +346,20 @@ impl Scene {
                 }
                 taken.push((q, r));
                 if pillar {
-                    scene.props.push(PropPlacement { x: q.x, y: q.y, yaw: rng.range(0.0, 1.6), kind: PropKind::Pillar, seed: rng.next_u64() });
+                    scene.props.push(PropPlacement {
+                        x: q.x,
+                        y: q.y,
+                        yaw: rng.range(0.0, 1.6),
+                        kind: PropKind::Pillar,
+                        seed: rng.next_u64(),
+                    });
                 } else {
-                    scene.people.push(PersonPlacement { x: q.x, y: q.y, yaw: rng.range(-3.14, 3.14), style: PersonStyle::random(&mut rng) });
+                    scene.people.push(PersonPlacement {
+                        x: q.x,
+                        y: q.y,
+                        yaw: rng.range(-std::f32::consts::PI, std::f32::consts::PI),
+                        style: PersonStyle::random(&mut rng),
+                    });
                 }
                 break;
             }
@@ -307,7 +371,12 @@ impl Scene {
             let q = Vec2::new(d * b.cos(), d * b.sin());
             if inside(&scene.room, q.x, q.y, 0.4) && free(&taken, q, 0.25) {
                 taken.push((q, 0.25));
-                scene.people.push(PersonPlacement { x: q.x, y: q.y, yaw: rng.range(-3.14, 3.14), style: PersonStyle::random(&mut rng) });
+                scene.people.push(PersonPlacement {
+                    x: q.x,
+                    y: q.y,
+                    yaw: rng.range(-std::f32::consts::PI, std::f32::consts::PI),
+                    style: PersonStyle::random(&mut rng),
+                });
             }
         }
         for _ in 0..rng.int(0, 2) {
@@ -316,19 +385,31 @@ impl Scene {
             let q = Vec2::new(d * b.cos(), d * b.sin());
             if inside(&scene.room, q.x, q.y, 0.6) && free(&taken, q, 0.55) {
                 taken.push((q, 0.55));
-                scene.props.push(PropPlacement { x: q.x, y: q.y, yaw: rng.range(0.0, 1.6), kind: PropKind::Pillar, seed: rng.next_u64() });
+                scene.props.push(PropPlacement {
+                    x: q.x,
+                    y: q.y,
+                    yaw: rng.range(0.0, 1.6),
+                    kind: PropKind::Pillar,
+                    seed: rng.next_u64(),
+                });
             }
         }
         if rng.chance(0.3) {
             let d = rng.range(3.0, 12.0);
             let b = rng.range(-1.0, 1.0) * half_fov;
-            let yaw = rng.range(-3.14, 3.14);
+            let yaw = rng.range(-std::f32::consts::PI, std::f32::consts::PI);
             let start = Vec2::new(d * b.cos(), d * b.sin());
             for k in 0..rng.int(1, 3) {
                 let q = start + Vec2::new(yaw.cos(), yaw.sin()) * (k as f32 * 1.5);
                 let mid = q + Vec2::new(yaw.cos(), yaw.sin()) * 0.75;
                 if inside(&scene.room, q.x, q.y, 0.4) && free(&taken, mid, 0.8) {
-                    scene.props.push(PropPlacement { x: q.x, y: q.y, yaw, kind: PropKind::Barrier { belt: 1.5 }, seed: rng.next_u64() });
+                    scene.props.push(PropPlacement {
+                        x: q.x,
+                        y: q.y,
+                        yaw,
+                        kind: PropKind::Barrier { belt: 1.5 },
+                        seed: rng.next_u64(),
+                    });
                 }
             }
         }

@@ -53,12 +53,7 @@ impl TrolleyStyle {
 }
 
 fn kp(model: &TrolleyModel, name: &str, fallback: Vec3) -> Vec3 {
-    model
-        .keypoints
-        .iter()
-        .find(|k| k.name == name)
-        .map(|k| k.position().as_vec3())
-        .unwrap_or(fallback)
+    model.keypoints.iter().find(|k| k.name == name).map(|k| k.position().as_vec3()).unwrap_or(fallback)
 }
 
 /// Builds the trolley mesh in its own frame.
@@ -85,7 +80,12 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
         m.tube(centre, centre + Vec3::Y * 0.03, r * 0.45, 6, f * 0.8);
         for s in [-1.0f32, 1.0] {
             let y = c.y + s * 0.024;
-            m.cuboid(Vec3::new(c.x - 0.018, y - 0.003, centre.z), Vec3::new(c.x + 0.018, y + 0.003, deck_z), f * 0.9, Pattern::Solid);
+            m.cuboid(
+                Vec3::new(c.x - 0.018, y - 0.003, centre.z),
+                Vec3::new(c.x + 0.018, y + 0.003, deck_z),
+                f * 0.9,
+                Pattern::Solid,
+            );
         }
     }
 
@@ -106,7 +106,11 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
         Vec3::new(x_front, rail_y, deck_z + 0.01),
         Vec3::new(x_rear + 0.03, rail_y, deck_z + 0.01),
     ];
-    let deck_pat = if style.grille_deck { Pattern::Grille { pitch: 0.045, wire: 0.005 } } else { Pattern::Stripes { pitch: 0.03, tone: 0.85 } };
+    let deck_pat = if style.grille_deck {
+        Pattern::Grille { pitch: 0.045, wire: 0.005 }
+    } else {
+        Pattern::Stripes { pitch: 0.03, tone: 0.85 }
+    };
     m.quad(deck, f * 0.85, deck_pat);
     // Nose: tilted luggage stop at the front.
     let nose_top = 0.40f32;
@@ -146,9 +150,22 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
     let bx1 = bx0 + 0.30;
     let by = rail_y - 0.02;
     let g = Pattern::Grille { pitch: 0.035, wire: 0.0035 };
-    m.quad([Vec3::new(bx0, -by, bz0), Vec3::new(bx1, -by, bz0), Vec3::new(bx1, by, bz0), Vec3::new(bx0, by, bz0)], f, g);
+    m.quad(
+        [Vec3::new(bx0, -by, bz0), Vec3::new(bx1, -by, bz0), Vec3::new(bx1, by, bz0), Vec3::new(bx0, by, bz0)],
+        f,
+        g,
+    );
     for s in [-1.0f32, 1.0] {
-        m.quad([Vec3::new(bx0, s * by, bz0), Vec3::new(bx1, s * by, bz0), Vec3::new(bx1, s * by, bz1), Vec3::new(bx0, s * by, bz1)], f, g);
+        m.quad(
+            [
+                Vec3::new(bx0, s * by, bz0),
+                Vec3::new(bx1, s * by, bz0),
+                Vec3::new(bx1, s * by, bz1),
+                Vec3::new(bx0, s * by, bz1),
+            ],
+            f,
+            g,
+        );
         m.tube(Vec3::new(bx0, s * by, bz1), Vec3::new(bx1, s * by, bz1), 0.008, 5, f);
     }
     let front = [Vec3::new(bx1, -by, bz0), Vec3::new(bx1, by, bz0), Vec3::new(bx1, by, bz1), Vec3::new(bx1, -by, bz1)];
