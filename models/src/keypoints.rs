@@ -127,6 +127,11 @@ impl PoseEstimator {
         }
     }
 
+    /// Compile (and warm up) the executables for `n` crops now rather than on first use.
+    pub fn prepare(&mut self, n: usize) -> Result<()> {
+        self.compiled(n).map(|_| ())
+    }
+
     fn compiled(&mut self, n: usize) -> Result<&Compiled> {
         if !self.cache.contains_key(&n) {
             let variant = self.gpu.conv_variant();

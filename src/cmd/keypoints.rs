@@ -92,6 +92,9 @@ pub fn run(a: Args) -> CliResult {
     let mut est = PoseEstimator::new(&gpu, &kw, ow.as_ref())?.with_crop_size(cw, ch)?;
     eprintln!("{}", est.describe());
     let t0 = std::time::Instant::now();
+    est.prepare(boxes.len())?;
+    eprintln!("compiled for {} crop(s) in {:.1} ms", boxes.len(), t0.elapsed().as_secs_f64() * 1e3);
+    let t0 = std::time::Instant::now();
     let poses = est.estimate(&annotate::to_runtime(&img)?, &boxes)?;
     eprintln!("{} box(es) in {:.1} ms (crops, network, decode on the GPU)", poses.len(), t0.elapsed().as_secs_f64() * 1e3);
     let yaws = poses.iter().map(|p| orientation_of(p)).collect::<Result<Vec<_>, _>>()?;
