@@ -16,6 +16,11 @@ pub trait RiskField {
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool;
     /// Sampling region `[x_min, y_min, x_max, y_max]`.
     fn bounds(&self) -> [f64; 4];
+    /// Distance (m) from the robot centre to the nearest static obstacle
+    /// (used to let a robot already too close to one back out of it).
+    fn clearance(&self, _x: f64, _y: f64) -> f64 {
+        f64::INFINITY
+    }
     /// Whether `b` can be reached from `a` at all past static obstacles.
     fn reachable(&self, _a: [f64; 2], _b: [f64; 2]) -> bool {
         true
@@ -42,7 +47,7 @@ pub struct RiskParams {
 
 impl Default for RiskParams {
     fn default() -> Self {
-        RiskParams { inflation: 0.3, sigma0: 0.25, sigma_rate: 0.1, ped_margin: 0.15, horizon: 6.0 }
+        RiskParams { inflation: 0.5, sigma0: 0.25, sigma_rate: 0.1, ped_margin: 0.15, horizon: 15.0 }
     }
 }
 
@@ -88,7 +93,7 @@ pub struct SceneRisk<'a> {
 
 impl<'a> SceneRisk<'a> {
     /// Clearance (m) from the robot centre to the nearest static obstacle.
-    pub fn clearance(&self, x: f64, y: f64) -> f64 {
+    pub fn static_clearance(&self, x: f64, y: f64) -> f64 {
         let mut c = self.map.clearance(x, y);
         for b in &self.boxes {
             c = c.min(b.distance(x, y));
@@ -141,7 +146,7 @@ impl RiskField for SceneRisk<'_> {
     }
 
     fn static_risk(&self, x: f64, y: f64) -> f64 {
-        self.static_from_clearance(self.clearance(x, y))
+        self.static_from_clearance(self.static_clearance(x, y))
     }
 
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
@@ -151,12 +156,16 @@ impl RiskField for SceneRisk<'_> {
         let need = self.robot_radius + 0.1 * self.params.inflation;
         (0..=n).all(|k| {
             let s = k as f64 / n as f64;
-            self.clearance(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])) > need
+            self.static_clearance(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])) > need
         })
     }
 
     fn bounds(&self) -> [f64; 4] {
         self.map.bounds()
+    }
+
+    fn clearance(&self, x: f64, y: f64) -> f64 {
+        self.static_clearance(x, y)
     }
 
     fn reachable(&self, a: [f64; 2], b: [f64; 2]) -> bool {

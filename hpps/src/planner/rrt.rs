@@ -81,6 +81,9 @@ pub struct Planner {
     reach_goal: [f64; 2],
     /// Heuristic segment the root is on; nodes are scored on it and the next one.
     h_seg: usize,
+    /// End node of the previous trajectory in the current tree, if it survived:
+    /// it was brake-safe, so it stays a fallback when nothing better is.
+    prev_end: Option<u32>,
     norm: f64,
 }
 
@@ -120,6 +123,7 @@ impl Planner {
             reachable: None,
             reach_goal: [f64::NAN, f64::NAN],
             h_seg: 0,
+            prev_end: None,
             norm: 1.0,
         })
     }
@@ -237,8 +241,11 @@ impl Planner {
             let on_track = n.pose.distance(&state.pose) < self.params.on_track_tol
                 && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5;
             if on_track {
+                let end = self.path.last().copied();
+                self.prev_end = end;
                 if id != 0 {
-                    self.tree.reroot(id);
+                    let map = self.tree.reroot(id);
+                    self.prev_end = end.and_then(|e| (map[e as usize] != super::tree::NONE).then_some(map[e as usize]));
                 }
                 keep = true;
             }
@@ -258,6 +265,7 @@ impl Planner {
             }
         }
         if !keep {
+            self.prev_end = None;
             self.tree = Tree::with_root(Node::root(state.pose, state.v, state.w, state.t, nc));
         }
         self.path.clear();
@@ -265,17 +273,31 @@ impl Planner {
         keep
     }
 
-    /// The free-node threshold, relaxed to the root's own risk (capped below
-    /// contact) so that a robot already inside an obstacle's margin may move
-    /// along or out of it instead of freezing.
+    /// The free-node threshold (see [`Planner::step_risk`] for backing out of a margin).
     fn free_th(&self) -> f64 {
-        let root = self.tree.nodes.first().map_or(0.0, |n| n.own_risk);
-        self.params.threshold.max(root.min(0.99))
+        self.params.threshold
     }
 
     fn update_progress(&mut self, risk: &dyn RiskField) {
         let root = xy(&self.tree.nodes[0].pose);
         self.h_seg = self.heuristic.as_ref().map_or(0, |h| h.progress_segment(root, risk));
+    }
+
+    /// Risk of reaching `pose` (via `mid`) at `t` from `parent`. When the parent
+    /// is already over the threshold, a step that does not bring the robot
+    /// closer to a static obstacle counts as just free, so it can back out.
+    fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
+        let half = 0.5 * self.params.dt;
+        let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
+        let th = self.params.threshold;
+        if own > th && parent.own_risk > th {
+            let c0 = risk.clearance(parent.pose.x, parent.pose.y);
+            let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
+            if c1 >= c0 - 1e-9 {
+                return th;
+            }
+        }
+        own
     }
 
     /// Recomputes own and propagated risk of every node (parents come first).
@@ -292,7 +314,7 @@ impl Planner {
             }
             let p = &self.tree.nodes[n.parent as usize];
             let mid = propagate(&p.pose, n.v, n.w, half);
-            let own = risk.risk(n.pose.x, n.pose.y, n.t).max(risk.risk(mid.x, mid.y, n.t - half));
+            let own = self.step_risk(p, &n.pose, &mid, n.t, risk);
             let inherited = if n.parent == 0 { 0.0 } else { p.risk };
             let n = &mut self.tree.nodes[i];
             n.own_risk = own;
@@ -389,7 +411,7 @@ impl Planner {
         let (v, w) = ctrls[k];
         let t = node.t + p.dt;
         let mid = propagate(&node.pose, v, w, 0.5 * p.dt);
-        let own = risk.risk(bpose.x, bpose.y, t).max(risk.risk(mid.x, mid.y, t - 0.5 * p.dt));
+        let own = self.step_risk(&node, &bpose, &mid, t, risk);
         let inherited = if bi == 0 { 0.0 } else { node.risk };
         let child = Node {
             pose: bpose,
@@ -632,6 +654,14 @@ impl Planner {
             if self.brake_safe(i, risk, th) {
                 best = i;
                 break;
+            }
+        }
+        if best == 0 {
+            if let Some(e) = self.prev_end.filter(|&e| e != 0 && (e as usize) < self.tree.len()) {
+                let n = &self.tree.nodes[e as usize];
+                if n.risk <= th && self.brake_safe(e as usize, risk, th) {
+                    best = e as usize;
+                }
             }
         }
         if best == 0 {
