@@ -196,3 +196,21 @@ fn relative_yaw_label_converts_back_to_the_robot_frame_yaw() {
     // The world pose seen from the robot: 2.0 − 0.2 rad.
     assert!((t.pose_base.theta - 1.8).abs() < 1e-9);
 }
+
+#[test]
+fn paper_categories_follow_the_labelled_trolleys() {
+    let cfg = SynthConfig::default();
+    let one = render(&cfg, &one_trolley(3.5, 0.0, 0.4), &Pose2::IDENTITY);
+    assert_eq!(one.labels.paper_categories(), vec!["visibility_gt80", "count_1", "class_idle"]);
+    let mut two = one_trolley(3.5, -0.6, 0.4);
+    two.add_trolley(Pose2::new(4.5, 0.9, -0.3), false, 8);
+    let r = render(&cfg, &two, &Pose2::IDENTITY);
+    assert!(r.labels.trolleys.iter().all(|t| t.visible_fraction >= hpps::synth::labels::UNOCCLUDED));
+    assert_eq!(r.labels.paper_categories(), vec!["count_2"]);
+    let mut occ = Scene::empty(11);
+    occ.add_trolley(Pose2::new(3.5, 0.0, 0.4), true, 5);
+    let r = render(&cfg, &occ, &Pose2::IDENTITY);
+    // Its luggage is part of it, so alone it is fully visible.
+    assert!(r.labels.trolleys[0].visible_fraction > 0.99);
+    assert_eq!(r.labels.paper_categories(), vec!["class_occupied"]);
+}

@@ -101,6 +101,8 @@ pub fn run(args: Args) -> CliResult {
                 "keypoints outside/occluded/visible: {}/{}/{}",
                 s.keypoints_by_visibility[0], s.keypoints_by_visibility[1], s.keypoints_by_visibility[2]
             );
+            let cats: Vec<String> = s.paper_categories.iter().map(|(k, v)| format!("{k} {v}")).collect();
+            println!("paper categories (images): {}", cats.join(", "));
             Ok(())
         }
         (None, Some(f)) => {

@@ -9,7 +9,8 @@
 //! - `annotations.json`: COCO keypoints (categories 1 idle, 2 occupied, 6 keypoints
 //!   `[x, y, v]`, v 0 outside / 1 occluded / 2 visible, x = y = 0 when v = 0) plus per
 //!   trolley `bbox_full`, `visible_fraction`, `visibility_level`, `yaw`,
-//!   `yaw_relative`, `pose_base`, `pose_world`, `centre_cam`;
+//!   `yaw_relative`, `pose_base`, `pose_world`, `centre_cam`; per image `environment`,
+//!   `paper_categories` (the paper's detection-table rows), counts and `mount`;
 //! - `train.txt`, `val.txt`, `test.txt`: image lists (80/10/10 by index), `data.yaml`;
 //! - `camera.toml`, `trolley.toml`, `synth.json` (seed, count, conventions, summary);
 //!   each COCO image also records its `mount` (it differs from `camera.toml` only
@@ -54,6 +55,8 @@ pub struct DatasetSummary {
     pub by_visibility: [usize; 3],
     /// Keypoints of labelled trolleys outside / occluded / visible.
     pub keypoints_by_visibility: [usize; 3],
+    /// Images per row of the paper's detection table (see `ImageLabels::paper_categories`).
+    pub paper_categories: std::collections::BTreeMap<String, usize>,
     /// Images of outdoor scenes (the rest are indoor halls).
     pub outdoor_images: usize,
     /// Mean render time per image (rasterising and labelling, not PNG encoding), s.
@@ -252,11 +255,15 @@ pub fn write_dataset(
             "trolley_count": r.labels.trolley_count,
             "idle_count": r.labels.idle_count,
             "occupied_count": r.labels.occupied_count,
+            "paper_categories": r.labels.paper_categories(),
             "unlabelled_trolleys": r.labels.trolleys.iter().filter(|t| !t.labelled).count(),
         }));
         annotations.extend(coco_annotations(&r.labels, i, &mut next_id));
         tally(&mut sum, &r.labels);
         sum.outdoor_images += usize::from(scene.room.outdoor);
+        for c in r.labels.paper_categories() {
+            *sum.paper_categories.entry(c.to_string()).or_insert(0) += 1;
+        }
         progress(i + 1, count);
     }
     sum.mean_render_s = if count > 0 { render_s / count as f64 } else { 0.0 };

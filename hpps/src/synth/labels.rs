@@ -67,7 +67,8 @@ pub struct TrolleyLabel {
     /// Trolley centre (on the ground) in the camera optical frame, metres.
     pub centre_cam: [f64; 3],
     pub keypoints: Vec<KeypointLabel>,
-    /// Tight box `[x_min, y_min, x_max, y_max]` around the visible pixels (pixel
+    /// Tight box `[x_min, y_min, x_max, y_max]` around the visible pixels of the
+    /// trolley and, when occupied, its luggage (pixel
     /// edges, so inside [−0.5, W − 0.5] × [−0.5, H − 0.5]); `None` if none visible.
     pub bbox_visible: Option<[f64; 4]>,
     /// Tight box around the pixels the trolley covers when drawn alone, not clipped
@@ -95,6 +96,41 @@ pub struct ImageLabels {
     pub trolley_count: usize,
     pub idle_count: usize,
     pub occupied_count: usize,
+}
+
+/// Visible fraction from which a trolley counts as "not occluded" in the paper's
+/// count and classification rows.
+pub const UNOCCLUDED: f64 = 0.95;
+
+impl ImageLabels {
+    /// The rows of the paper's detection table (Tab. "trolley-detection") this image
+    /// belongs to, over its labelled trolleys:
+    /// `visibility_gt80` / `visibility_40to80` / `visibility_lt40` (a single idle trolley),
+    /// `count_1` / `count_2` / `count_3` (only idle trolleys, none occluded),
+    /// `class_idle` / `class_occupied` (a single trolley, not occluded), and `complex`
+    /// (several trolleys, both states, at least one idle one 40–80 % visible).
+    pub fn paper_categories(&self) -> Vec<&'static str> {
+        let t: Vec<&TrolleyLabel> = self.trolleys.iter().filter(|t| t.labelled).collect();
+        let mut out = Vec::new();
+        if t.len() == 1 && !t[0].occupied {
+            out.push(match t[0].visibility_level {
+                VisibilityLevel::High => "visibility_gt80",
+                VisibilityLevel::Medium => "visibility_40to80",
+                VisibilityLevel::Low => "visibility_lt40",
+            });
+        }
+        if (1..=3).contains(&t.len()) && t.iter().all(|x| !x.occupied && x.visible_fraction >= UNOCCLUDED) {
+            out.push(["count_1", "count_2", "count_3"][t.len() - 1]);
+        }
+        if t.len() == 1 && t[0].visible_fraction >= UNOCCLUDED {
+            out.push(if t[0].occupied { "class_occupied" } else { "class_idle" });
+        }
+        let mixed = t.iter().any(|x| x.occupied) && t.iter().any(|x| !x.occupied);
+        if t.len() >= 2 && mixed && t.iter().any(|x| !x.occupied && x.visibility_level == VisibilityLevel::Medium) {
+            out.push("complex");
+        }
+        out
+    }
 }
 
 fn pixel_box(frame: &Frame, id: u16) -> (u64, Option<[f64; 4]>) {

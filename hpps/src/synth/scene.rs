@@ -151,13 +151,12 @@ pub struct Scene {
 pub enum ObjectKind {
     /// Index into `Scene::trolleys`.
     Trolley(usize),
-    /// Luggage carried by trolley `usize`.
-    Luggage(usize),
     Person(usize),
     Prop(usize),
 }
 
-/// Id-buffer value of trolley `i` (trolleys are 1..=N, everything else from 1000).
+/// Id-buffer value of trolley `i` and its luggage (trolleys are 1..=N, people from
+/// 2000, props from 3000).
 pub fn trolley_id(i: usize) -> u16 {
     (i + 1) as u16
 }
@@ -213,13 +212,13 @@ impl Scene {
             let r = Mat3::from_rotation_z(t.pose.theta as f32);
             let p = Vec3::new(t.pose.x as f32, t.pose.y as f32, 0.0);
             let mut m = trolley_mesh(model, &t.style);
+            if t.occupied {
+                // Luggage belongs to the occupied trolley (its box, pixels and visible
+                // fraction), as in the paper's labels; it can still hide its keypoints.
+                m.append(luggage_mesh(model, &mut Rng::new(t.luggage_seed)));
+            }
             m.transform(r, p);
             out.push(Object { id: trolley_id(i), kind: ObjectKind::Trolley(i), mesh: m });
-            if t.occupied {
-                let mut l = luggage_mesh(model, &mut Rng::new(t.luggage_seed));
-                l.transform(r, p);
-                out.push(Object { id: 1000 + i as u16, kind: ObjectKind::Luggage(i), mesh: l });
-            }
             blobs.push(Blob {
                 centre: Vec2::new(p.x, p.y),
                 half: Vec2::new(hx * 1.05, hy * 1.05),
@@ -253,7 +252,8 @@ impl Scene {
 
     /// A random dataset scene seen from a robot at the world origin facing +x:
     /// 0–3 trolleys (idle or occupied) in view, people and pillars placed on purpose
-    /// between camera and trolleys so every visibility level occurs, plus clutter.
+    /// between camera and trolleys so every visibility level occurs, plus clutter;
+    /// 15 % of scenes are clean (idle trolleys only, no people or props).
     pub fn random(cfg: &SynthConfig, seed: u64) -> Scene {
         let mut rng = Rng::new(seed);
         let outdoor = rng.chance(0.25);
@@ -262,6 +262,8 @@ impl Scene {
         if outdoor {
             light.diffuse *= 1.4;
         }
+        // A few clean scenes (idle trolleys, no occluders) for the paper's count rows.
+        let clean = rng.chance(0.15);
         let mut scene = Scene {
             room,
             light,
@@ -311,7 +313,7 @@ impl Scene {
                     continue;
                 }
                 taken.push((p, 0.47));
-                let occupied = rng.chance(0.45);
+                let occupied = !clean && rng.chance(0.45);
                 let s = rng.next_u64();
                 let idx = scene.add_trolley(Pose2::new(p.x as f64, p.y as f64, yaw as f64), occupied, s);
                 if occupied && rng.chance(0.35) {
@@ -328,6 +330,9 @@ impl Scene {
                 }
                 break;
             }
+        }
+        if clean {
+            return scene;
         }
         // Occluders on the line of sight to each trolley.
         for i in 0..scene.trolleys.len() {
