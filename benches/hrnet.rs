@@ -3,6 +3,7 @@
 //! wall time of `Executable::run` (upload, one submit, readback of the outputs).
 //! `cargo bench --bench hrnet` (`HPPS_BENCH_REPS` runs per case, default 5); under
 //! `cargo test` (no `--bench` argument) it runs a tiny HRNet once as a smoke test.
+//! `HPPS_BENCH_PROFILE=1` also lists the ten slowest ops (GPU timestamps, where supported).
 use hpps_cli::models::hrnet::synth::{BlockKind, Spec, StageSpec};
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::runtime::{weights, Executable, Gpu, Shape, Weights};
@@ -50,6 +51,15 @@ fn main() {
                 let t0 = Instant::now();
                 exe.run(&[("images", &input)]).expect("run");
                 times.push(t0.elapsed().as_secs_f64());
+            }
+            if full && std::env::var_os("HPPS_BENCH_PROFILE").is_some() {
+                // The slowest ops by GPU timestamps, for the performance work.
+                if let Some(mut ops) = exe.profile().expect("profile") {
+                    ops.sort_by(|a, b| b.seconds.total_cmp(&a.seconds));
+                    for op in ops.iter().take(10) {
+                        println!("    {:<40} {:>9.2} ms {:>7.2} GFLOP/s", op.label, op.seconds * 1e3, op.flops / op.seconds.max(1e-12) / 1e9);
+                    }
+                }
             }
             times.sort_by(f64::total_cmp);
             let med = times[times.len() / 2];

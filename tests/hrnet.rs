@@ -322,6 +322,11 @@ fn inconsistent_or_missing_tensors_are_named() {
         assert!(e.contains(missing), "{missing}: {e}");
     }
 
+    // Another network's file.
+    let w = Weights::open(golden("yolov5n_nc2.weights.safetensors")).unwrap();
+    let e = PoseModel::load(&w, false).unwrap_err().to_string();
+    assert!(e.contains("yolov5n_nc2") && e.contains("conv1.weight") && e.contains("not an HRNet"), "{e}");
+
     // A tensor that is no part of the structure.
     let mut sd = base.clone();
     sd.push(("stage3.0.extra.weight".into(), HostTensor::zeros(vec![2])));

@@ -169,6 +169,13 @@ fn load_module(w: &Weights, p: &str, nb: usize, cin: &[usize], must_keep_all: bo
 impl Backbone {
     /// Read the whole structure from `w`. Errors name the file and the offending tensor.
     pub fn load(w: &Weights) -> Result<Backbone> {
+        if !w.contains("conv1.weight") || !w.contains("layer1.0.conv1.weight") {
+            return Err(Error::invalid(format!(
+                "{}: tensors `conv1.weight` / `layer1.0.conv1.weight` are missing: not an HRNet or MEBOW \
+                 state_dict with the official deep-high-resolution-net names",
+                w.path().display()
+            )));
+        }
         let conv1 = conv_bn(w, "conv1", "bn1", 3, 3, 2, Act::Relu)?;
         let conv2 = conv_bn(w, "conv2", "bn2", conv1.cout(), 3, 2, Act::Relu)?;
         let layer1 = load_layer(w, "layer1", conv2.cout(), 1)?;
