@@ -1,6 +1,6 @@
 //! Scene description and sampling: which trolleys (pose, idle/occupied, look), which
 //! people, pillars and barriers, the room and the light. A `Scene` is plain data in
-//! the world frame; [`super::render`] draws it from a robot pose.
+//! the world frame; [`super::render()`] draws it from a robot pose.
 use super::background::{Blob, Room};
 use super::mesh::Mesh;
 use super::props::{barrier_mesh, person_mesh, pillar_mesh, place, PersonStyle};
