@@ -51,15 +51,17 @@ fn load(px: Px, c: u32, ky: u32, kx: u32) -> f32 {
     return select(0.0, x[idx], ok);
 }
 
+// Epilogue helpers are written out per component: a loop indexing a vec4 by a variable
+// makes llvmpipe keep the vector in memory.
 fn res_at(b: u32, oc0: u32, rem: u32, ohw: u32) -> vec4<f32> {
-    var r = vec4<f32>(0.0);
-    for (var i = 0u; i < 4u; i++) {
-        let oc = oc0 + i;
-        if (oc < p.cout) {
-            r[i] = res[(b * p.res_ctot + p.res_coff + oc) * ohw + rem];
-        }
-    }
-    return r;
+    let base = (b * p.res_ctot + p.res_coff + oc0) * ohw + rem;
+    let last = p.cout - 1u - oc0; // channels oc0 + i exist for i <= last
+    return vec4<f32>(
+        res[base],
+        select(0.0, res[base + min(1u, last) * ohw], last >= 1u),
+        select(0.0, res[base + min(2u, last) * ohw], last >= 2u),
+        select(0.0, res[base + min(3u, last) * ohw], last >= 3u),
+    );
 }
 
 fn store(q: u32, oc0: u32, v: vec4<f32>) {
@@ -68,14 +70,14 @@ fn store(q: u32, oc0: u32, v: vec4<f32>) {
     let ohw = p.oh * p.ow;
     let b = q / ohw;
     let rem = q - b * ohw;
-    var o = v;
-    if (p.res_mode == 1u) { o = act(o + res_at(b, oc0, rem, ohw), p.act); }
-    else if (p.res_mode == 2u) { o = act(o, p.act) + res_at(b, oc0, rem, ohw); }
-    else { o = act(o, p.act); }
-    for (var i = 0u; i < 4u; i++) {
-        let oc = oc0 + i;
-        if (oc < p.cout) {
-            y[(b * p.out_ctot + p.out_coff + oc) * ohw + rem] = o[i];
-        }
-    }
+    var o: vec4<f32>;
+    if (p.res_mode == 1u) { o = act(v + res_at(b, oc0, rem, ohw), p.act); }
+    else if (p.res_mode == 2u) { o = act(v, p.act) + res_at(b, oc0, rem, ohw); }
+    else { o = act(v, p.act); }
+    let base = (b * p.out_ctot + p.out_coff + oc0) * ohw + rem;
+    let last = p.cout - 1u - oc0;
+    y[base] = o.x;
+    if (last >= 1u) { y[base + ohw] = o.y; }
+    if (last >= 2u) { y[base + 2u * ohw] = o.z; }
+    if (last >= 3u) { y[base + 3u * ohw] = o.w; }
 }

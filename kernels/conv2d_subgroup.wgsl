@@ -110,3 +110,116 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>,
     store(q0 + 30u, oc0, a3_6);
     store(q0 + 31u, oc0, a3_7);
 }
+
+// 1x1, stride 1, no padding: a plain GEMM over channels. Lane j loads the vec4 of pixels
+// q0 + 4j .. q0 + 4j + 3 (one load instead of four; needs H*W % 4 == 0) and broadcasts it;
+// per channel step 2 loads feed 32 vec4 FMAs.
+@group(0) @binding(6) var<storage, read_write> xv: array<vec4<f32>>;
+
+@compute @workgroup_size(8, 1, 1)
+fn gemm1x1(@builtin(workgroup_id) wg: vec3<u32>,
+           @builtin(local_invocation_id) lid: vec3<u32>,
+           @builtin(subgroup_invocation_id) sl: u32) {
+    let tile = wg.x + wg.z * p.tiles_x;
+    let hw = p.h * p.w;
+    let total = p.n * hw;
+    if (tile * 32u >= total) { return; }
+    let q0 = tile * 32u;
+    let cout4 = (p.cout + 3u) / 4u;
+    let ocb = wg.y * 8u + lid.x;
+    let q = q0 + 4u * sl;
+    let ok = q < total;
+    let qq = min(q, total - 4u);
+    let bimg = qq / hw;
+    let base4 = ((bimg * p.in_ctot + p.in_coff) * hw + (qq - bimg * hw)) / 4u;
+    let hw4 = hw / 4u;
+    let b = bias[min(ocb, cout4 - 1u)];
+    var a0_0 = b; var a0_1 = b; var a0_2 = b; var a0_3 = b;
+    var a1_0 = b; var a1_1 = b; var a1_2 = b; var a1_3 = b;
+    var a2_0 = b; var a2_1 = b; var a2_2 = b; var a2_3 = b;
+    var a3_0 = b; var a3_1 = b; var a3_2 = b; var a3_3 = b;
+    var a4_0 = b; var a4_1 = b; var a4_2 = b; var a4_3 = b;
+    var a5_0 = b; var a5_1 = b; var a5_2 = b; var a5_3 = b;
+    var a6_0 = b; var a6_1 = b; var a6_2 = b; var a6_3 = b;
+    var a7_0 = b; var a7_1 = b; var a7_2 = b; var a7_3 = b;
+    var kk = min(ocb, cout4 - 1u) * p.k;
+    for (var c = 0u; c < p.cin; c++) {
+        let wv = wt[kk];
+        kk++;
+        let v = select(vec4<f32>(0.0), xv[base4 + c * hw4], ok);
+        let v0 = subgroupBroadcast(v, 0u);
+        a0_0 = fma(vec4<f32>(v0.x), wv, a0_0);
+        a0_1 = fma(vec4<f32>(v0.y), wv, a0_1);
+        a0_2 = fma(vec4<f32>(v0.z), wv, a0_2);
+        a0_3 = fma(vec4<f32>(v0.w), wv, a0_3);
+        let v1 = subgroupBroadcast(v, 1u);
+        a1_0 = fma(vec4<f32>(v1.x), wv, a1_0);
+        a1_1 = fma(vec4<f32>(v1.y), wv, a1_1);
+        a1_2 = fma(vec4<f32>(v1.z), wv, a1_2);
+        a1_3 = fma(vec4<f32>(v1.w), wv, a1_3);
+        let v2 = subgroupBroadcast(v, 2u);
+        a2_0 = fma(vec4<f32>(v2.x), wv, a2_0);
+        a2_1 = fma(vec4<f32>(v2.y), wv, a2_1);
+        a2_2 = fma(vec4<f32>(v2.z), wv, a2_2);
+        a2_3 = fma(vec4<f32>(v2.w), wv, a2_3);
+        let v3 = subgroupBroadcast(v, 3u);
+        a3_0 = fma(vec4<f32>(v3.x), wv, a3_0);
+        a3_1 = fma(vec4<f32>(v3.y), wv, a3_1);
+        a3_2 = fma(vec4<f32>(v3.z), wv, a3_2);
+        a3_3 = fma(vec4<f32>(v3.w), wv, a3_3);
+        let v4 = subgroupBroadcast(v, 4u);
+        a4_0 = fma(vec4<f32>(v4.x), wv, a4_0);
+        a4_1 = fma(vec4<f32>(v4.y), wv, a4_1);
+        a4_2 = fma(vec4<f32>(v4.z), wv, a4_2);
+        a4_3 = fma(vec4<f32>(v4.w), wv, a4_3);
+        let v5 = subgroupBroadcast(v, 5u);
+        a5_0 = fma(vec4<f32>(v5.x), wv, a5_0);
+        a5_1 = fma(vec4<f32>(v5.y), wv, a5_1);
+        a5_2 = fma(vec4<f32>(v5.z), wv, a5_2);
+        a5_3 = fma(vec4<f32>(v5.w), wv, a5_3);
+        let v6 = subgroupBroadcast(v, 6u);
+        a6_0 = fma(vec4<f32>(v6.x), wv, a6_0);
+        a6_1 = fma(vec4<f32>(v6.y), wv, a6_1);
+        a6_2 = fma(vec4<f32>(v6.z), wv, a6_2);
+        a6_3 = fma(vec4<f32>(v6.w), wv, a6_3);
+        let v7 = subgroupBroadcast(v, 7u);
+        a7_0 = fma(vec4<f32>(v7.x), wv, a7_0);
+        a7_1 = fma(vec4<f32>(v7.y), wv, a7_1);
+        a7_2 = fma(vec4<f32>(v7.z), wv, a7_2);
+        a7_3 = fma(vec4<f32>(v7.w), wv, a7_3);
+    }
+    if (ocb >= cout4) { return; }
+    let oc0 = ocb * 4u;
+    store(q0 + 0u, oc0, a0_0);
+    store(q0 + 1u, oc0, a0_1);
+    store(q0 + 2u, oc0, a0_2);
+    store(q0 + 3u, oc0, a0_3);
+    store(q0 + 4u, oc0, a1_0);
+    store(q0 + 5u, oc0, a1_1);
+    store(q0 + 6u, oc0, a1_2);
+    store(q0 + 7u, oc0, a1_3);
+    store(q0 + 8u, oc0, a2_0);
+    store(q0 + 9u, oc0, a2_1);
+    store(q0 + 10u, oc0, a2_2);
+    store(q0 + 11u, oc0, a2_3);
+    store(q0 + 12u, oc0, a3_0);
+    store(q0 + 13u, oc0, a3_1);
+    store(q0 + 14u, oc0, a3_2);
+    store(q0 + 15u, oc0, a3_3);
+    store(q0 + 16u, oc0, a4_0);
+    store(q0 + 17u, oc0, a4_1);
+    store(q0 + 18u, oc0, a4_2);
+    store(q0 + 19u, oc0, a4_3);
+    store(q0 + 20u, oc0, a5_0);
+    store(q0 + 21u, oc0, a5_1);
+    store(q0 + 22u, oc0, a5_2);
+    store(q0 + 23u, oc0, a5_3);
+    store(q0 + 24u, oc0, a6_0);
+    store(q0 + 25u, oc0, a6_1);
+    store(q0 + 26u, oc0, a6_2);
+    store(q0 + 27u, oc0, a6_3);
+    store(q0 + 28u, oc0, a7_0);
+    store(q0 + 29u, oc0, a7_1);
+    store(q0 + 30u, oc0, a7_2);
+    store(q0 + 31u, oc0, a7_3);
+}

@@ -140,8 +140,11 @@ fn conv_writes_into_channel_slot_of_a_concat_and_reads_from_one() {
         g.conv("c2", xi, &c2, None, Some(s1)).unwrap();
         let whole = g.view(cat, 0, 12).unwrap();
         let y3 = g.conv("c3", s0, &c3, None, None).unwrap();
+        let c4 = rand_conv(&mut rng, 7, 6, (1, 1), 1, 0, Act::Silu); // 1x1 reading slot 1
+        let y4 = g.conv("c4", s1, &c4, None, None).unwrap();
         g.output("cat", whole);
         g.output("y3", y3);
+        g.output("y4", y4);
         let exe = Executable::compile(&gpu, g).unwrap();
         let out = exe.run(&[("x", &x.to_f32())]).unwrap();
         let a = cpu::conv2d(&x, &c1, None);
@@ -154,6 +157,8 @@ fn conv_writes_into_channel_slot_of_a_concat_and_reads_from_one() {
         assert!(rel_l2(&out[0].1.data, &want) <= TOL, "{variant:?}: concat slots");
         let want3 = cpu::conv2d(&a, &c3, None);
         assert!(rel_l2(&out[1].1.data, &want3.data) <= TOL, "{variant:?}: conv reading a slot");
+        let want4 = cpu::conv2d(&b, &c4, None);
+        assert!(rel_l2(&out[2].1.data, &want4.data) <= TOL, "{variant:?}: 1x1 conv reading slot 1");
     }
 }
 

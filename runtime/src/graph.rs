@@ -254,6 +254,15 @@ impl Graph {
             ConvVariant::Subgroup => (Kernel::ConvSubgroup, 32, cout4.div_ceil(8)),
             ConvVariant::Direct => (Kernel::ConvDirect, 256, cout4),
         };
+        // A 1x1 stride-1 convolution over planes of a multiple of 4 pixels is a GEMM with
+        // vec4 pixel loads (subgroup kernels only).
+        let gemm = kernel == Kernel::ConvSubgroup
+            && (kh, kw) == (1, 1)
+            && conv.stride == (1, 1)
+            && conv.pad == (0, 0)
+            && (xs.h * xs.w) % 4 == 0
+            && std::env::var("HPPS_CONV_GEMM").as_deref() != Ok("0");
+        let entry = if gemm { "gemm1x1" } else { "main" };
         let (gx, gz, tiles_x) = fold(pixels.div_ceil(px_tile));
         let (res_t, res_mode) = match residual {
             Some((r, m)) => (Some(r), m as u32),
@@ -290,19 +299,20 @@ impl Graph {
         let bi = self.add_const(conv.packed_bias());
         let mut reads = vec![x];
         reads.extend(res_t);
+        let mut binds = vec![
+            (1, Bind::Const(wi)),
+            (2, Bind::Const(bi)),
+            (3, Bind::Tensor(y)),
+            (4, res_t.map(Bind::Tensor).unwrap_or(Bind::Dummy)),
+            (5, Bind::Params),
+        ];
+        binds.push(if gemm { (6, Bind::Tensor(x)) } else { (0, Bind::Tensor(x)) });
         self.ops.push(Dispatch {
             kernel,
-            entry: "main",
+            entry,
             label: label.to_string(),
             params,
-            binds: vec![
-                (0, Bind::Tensor(x)),
-                (1, Bind::Const(wi)),
-                (2, Bind::Const(bi)),
-                (3, Bind::Tensor(y)),
-                (4, res_t.map(Bind::Tensor).unwrap_or(Bind::Dummy)),
-                (5, Bind::Params),
-            ],
+            binds,
             reads,
             writes: vec![y],
             groups: [gx, groups_y as u32, gz],

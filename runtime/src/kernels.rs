@@ -77,7 +77,8 @@ impl Kernel {
 
     pub fn entry_points(self) -> &'static [&'static str] {
         match self {
-            Kernel::ConvDirect | Kernel::ConvSubgroup => &["main"],
+            Kernel::ConvDirect => &["main"],
+            Kernel::ConvSubgroup => &["main", "gemm1x1"],
             Kernel::Elementwise => &["upsample", "add_act", "unary"],
             Kernel::Pool => &["maxpool", "global_avg"],
             Kernel::Linear => &["linear", "softmax"],
