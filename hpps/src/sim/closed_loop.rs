@@ -95,8 +95,9 @@ pub struct Episode {
     pub robot_path: Vec<Pose2>,
     /// Recorded pedestrian positions per control tick (if `record`).
     pub ped_paths: Vec<Vec<[f64; 2]>>,
-    /// Per planning cycle (if `record`): time, robot pose, speed and plan status.
-    pub cycle_log: Vec<(f64, Pose2, f64, PlanStatus)>,
+    /// Per planning cycle (if `record`): time, robot pose, speed, plan status
+    /// and whether the tree was kept (re-rooted).
+    pub cycle_log: Vec<(f64, Pose2, f64, PlanStatus, bool)>,
     /// True trolley pose and grasp pose.
     pub trolley: Pose2,
     pub grasp: Pose2,
@@ -207,7 +208,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             let plan = planner.plan(&state, &risk);
             ep.cycle_ms.push(start.elapsed().as_secs_f64() * 1e3);
             if cfg.record {
-                ep.cycle_log.push((t, pose, v, plan.status));
+                ep.cycle_log.push((t, pose, v, plan.status, plan.rerooted));
             }
             match plan.status {
                 PlanStatus::Reached => {
