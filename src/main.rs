@@ -30,6 +30,8 @@ enum Command {
     Detect(cmd::detect::Args),
     /// Keypoints and orientation of boxes in a picture (HRNet / MEBOW on the GPU), optionally drawn.
     Keypoints(cmd::keypoints::Args),
+    /// Portability benchmark: latency, GFLOP/s per layer and device memory on this adapter.
+    Bench(cmd::bench::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -46,6 +48,7 @@ fn main() {
         Some(Command::Parity(a)) => cmd::parity::run(a),
         Some(Command::Detect(a)) => cmd::detect::run(a),
         Some(Command::Keypoints(a)) => cmd::keypoints::run(a),
+        Some(Command::Bench(a)) => cmd::bench::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

@@ -1,4 +1,5 @@
 //! One module per subcommand. Each exposes `Args` and `run(Args) -> CliResult`.
+pub mod bench;
 pub mod demo;
 pub mod detect;
 pub mod devices;

@@ -1,0 +1,208 @@
+//! `hpps bench`: the portability report. Latency (first frame, median, p90), GFLOP/s per
+//! layer from timestamp queries, and device memory, for the HPPS networks on the chosen
+//! adapter. Weights are seeded random tensors in the official layout (speed does not depend
+//! on their values), or a real file with `--weights`. `--json` prints the report that users
+//! post for their device.
+use super::{CliResult, DeviceArgs};
+use hpps_models::hrnet::{synth::Spec, GraphOptions, PoseModel};
+use hpps_models::yolov5::{synth as yolo_synth, Yolov5};
+use hpps_runtime::{weights, Executable, Gpu, Shape, Weights};
+use serde_json::json;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame (yolov5s + 3 crops through HRNet-W32 and MEBOW).
+    #[arg(long, default_value = "yolov5n")]
+    pub model: String,
+    /// Input size: one number for a square detector input (default 640), or HxW.
+    #[arg(long)]
+    pub size: Option<String>,
+    /// Batch (crops for hrnet-w32 and mebow; default 1).
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Timed runs after the first frame.
+    #[arg(long, default_value_t = 10)]
+    pub runs: usize,
+    /// Print GFLOP/s of every layer (timestamp queries).
+    #[arg(long)]
+    pub per_layer: bool,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Use this weights file instead of seeded random weights (yolov5*, hrnet-w32, mebow).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+fn parse_size(s: &Option<String>, default: (usize, usize)) -> Result<(usize, usize), String> {
+    let Some(s) = s else { return Ok(default) };
+    let parse = |v: &str| v.trim().parse::<usize>().map_err(|_| format!("--size: `{s}` is not N or HxW"));
+    match s.split_once('x') {
+        Some((h, w)) => Ok((parse(h)?, parse(w)?)),
+        None => {
+            let v = parse(s)?;
+            Ok((v, v))
+        }
+    }
+}
+
+/// One network compiled for the benchmark, with what it took to get there.
+struct Loaded {
+    label: String,
+    exe: Executable,
+    input: Vec<f32>,
+    load_s: f64,
+}
+
+fn temp_weights(name: &str, tensors: &[(String, hpps_runtime::HostTensor)]) -> Result<PathBuf, Box<dyn std::error::Error>> {
+    let path = std::env::temp_dir().join(format!("hpps-bench-{name}-{}.safetensors", std::process::id()));
+    weights::save(&path, tensors, None, true)?;
+    Ok(path)
+}
+
+fn yolo(gpu: &Arc<Gpu>, variant: &str, size: (usize, usize), batch: usize, file: &Option<PathBuf>) -> Result<Loaded, Box<dyn std::error::Error>> {
+    let t = Instant::now();
+    let (path, temp) = match file {
+        Some(p) => (p.clone(), false),
+        None => {
+            let (gd, gw) = if variant == "yolov5s" { (0.33, 0.50) } else { (0.33, 0.25) };
+            (temp_weights(variant, &yolo_synth::state_dict(gd, gw, 80, 2026))?, true)
+        }
+    };
+    let w = Weights::open(&path)?;
+    let net = Yolov5::new(gpu, &w)?;
+    if temp {
+        let _ = std::fs::remove_file(&path);
+    }
+    let s = Shape::new(batch, 3, size.0, size.1);
+    let graph = hpps_models::yolov5::graph::build(net.model(), gpu.conv_variant(), s, false)?;
+    let exe = Executable::compile(gpu, graph)?;
+    let input = (0..s.numel()).map(|i| ((i * 7919) % 256) as f32 / 255.0).collect();
+    Ok(Loaded { label: format!("{variant} {}x{} b{batch}", size.0, size.1), exe, input, load_s: t.elapsed().as_secs_f64() })
+}
+
+fn pose(gpu: &Arc<Gpu>, orientation: bool, size: (usize, usize), batch: usize, file: &Option<PathBuf>) -> Result<Loaded, Box<dyn std::error::Error>> {
+    let t = Instant::now();
+    let name = if orientation { "mebow" } else { "hrnet-w32" };
+    let (path, temp) = match file {
+        Some(p) => (p.clone(), false),
+        None => {
+            let spec = if orientation { Spec::mebow_w32(17, 360) } else { Spec::w32(17) };
+            (temp_weights(name, &spec.state_dict(42))?, true)
+        }
+    };
+    let w = Weights::open(&path)?;
+    let model = PoseModel::load(&w, orientation)?;
+    if temp {
+        let _ = std::fs::remove_file(&path);
+    }
+    let s = Shape::new(batch, 3, size.0, size.1);
+    let opt = GraphOptions { intermediates: false, heatmaps: !orientation, orientation, decode: false };
+    let exe = Executable::compile(gpu, model.build(gpu.conv_variant(), s, &opt)?)?;
+    let input = vec![0.1f32; s.numel()];
+    Ok(Loaded { label: format!("{name} {}x{} b{batch}", size.0, size.1), exe, input, load_s: t.elapsed().as_secs_f64() })
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+pub fn run(a: Args) -> CliResult {
+    if a.batch == 0 || a.runs == 0 {
+        return Err("--batch and --runs must be at least 1".into());
+    }
+    let gpu = a.device.open()?;
+    let nets: Vec<Loaded> = match a.model.as_str() {
+        "yolov5n" | "yolov5s" => vec![yolo(&gpu, &a.model, parse_size(&a.size, (640, 640))?, a.batch, &a.weights)?],
+        "hrnet-w32" => vec![pose(&gpu, false, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
+        "mebow" => vec![pose(&gpu, true, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
+        "hpps-frame" => {
+            if a.weights.is_some() {
+                return Err("--weights does not apply to hpps-frame (three networks)".into());
+            }
+            vec![
+                yolo(&gpu, "yolov5s", parse_size(&a.size, (640, 640))?, 1, &None)?,
+                pose(&gpu, false, (256, 192), 3, &None)?,
+                pose(&gpu, true, (256, 192), 3, &None)?,
+            ]
+        }
+        m => return Err(format!("--model: unknown `{m}`; expected yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame").into()),
+    };
+    let frame = |nets: &[Loaded]| -> Result<f64, Box<dyn std::error::Error>> {
+        let t = Instant::now();
+        for n in nets {
+            std::hint::black_box(n.exe.run(&[("images", &n.input)])?);
+        }
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let first = frame(&nets)?;
+    let mut times = (0..a.runs).map(|_| frame(&nets)).collect::<Result<Vec<f64>, _>>()?;
+    times.sort_by(f64::total_cmp);
+    let (median, p90) = (percentile(&times, 0.5), percentile(&times, 0.9));
+    let flops: f64 = nets.iter().map(|n| n.exe.flops).sum();
+    let weights_b: u64 = nets.iter().map(|n| n.exe.const_bytes).sum();
+    let act_b: u64 = nets.iter().map(|n| n.exe.activation_bytes).sum();
+    let live_b: u64 = nets.iter().map(|n| n.exe.peak_live_bytes).max().unwrap_or(0);
+    let load_s: f64 = nets.iter().map(|n| n.load_s).sum();
+    let mut layers = vec![];
+    if a.per_layer {
+        for n in &nets {
+            if let Some(t) = n.exe.profile()? {
+                layers.extend(t.into_iter().map(|o| (n.label.clone(), o)));
+            }
+        }
+    }
+    let s = &gpu.summary;
+    if a.json {
+        let report = json!({
+            "device": {"name": s.name, "type": s.device_type, "backend": s.backend, "driver": s.driver,
+                       "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant())},
+            "model": a.model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
+            "gflop_per_frame": flops / 1e9,
+            "load_s": load_s, "first_frame_s": first, "median_s": median, "p90_s": p90, "runs": a.runs,
+            "gflops": flops / median / 1e9,
+            "memory": {"weights_bytes": weights_b, "activation_bytes": act_b, "peak_live_activation_bytes": live_b},
+            "layers": layers.iter().map(|(net, o)| json!({"network": net, "layer": o.label, "ms": o.seconds * 1e3,
+                "gflops": if o.seconds > 0.0 { o.flops / o.seconds / 1e9 } else { 0.0 }})).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("device: {} ({}, {}), conv kernel {:?}", s.name, s.device_type, s.driver_info, gpu.conv_variant());
+    for n in &nets {
+        println!("network: {} — {:.2} GFLOP, {} dispatches, loaded and warmed in {:.2} s", n.label, n.exe.flops / 1e9, n.exe.num_ops(), n.load_s);
+    }
+    println!(
+        "frame: first {:.1} ms ({:.2}x median), median {:.1} ms, p90 {:.1} ms over {} runs, {:.1} GFLOP/s",
+        first * 1e3,
+        first / median,
+        median * 1e3,
+        p90 * 1e3,
+        a.runs,
+        flops / median / 1e9
+    );
+    let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
+    println!(
+        "memory: weights {:.1} MiB, activations {:.1} MiB ({:.2}x the largest live set of {:.1} MiB)",
+        mib(weights_b),
+        mib(act_b),
+        act_b as f64 / live_b.max(1) as f64,
+        mib(live_b)
+    );
+    if a.per_layer {
+        if layers.is_empty() {
+            println!("per-layer timing: this adapter has no timestamp queries");
+        }
+        println!("{:<24} {:<28} {:>10} {:>10}", "network", "layer", "ms", "GFLOP/s");
+        for (net, o) in &layers {
+            let g = if o.seconds > 0.0 { o.flops / o.seconds / 1e9 } else { 0.0 };
+            println!("{net:<24} {:<28} {:>10.3} {g:>10.2}", o.label, o.seconds * 1e3);
+        }
+    }
+    Ok(())
+}
