@@ -32,6 +32,8 @@ enum Command {
     Keypoints(cmd::keypoints::Args),
     /// Portability benchmark: latency, GFLOP/s per layer and device memory on this adapter.
     Bench(cmd::bench::Args),
+    /// The full HPPS on a rendered approach sequence (what `cargo run --release` runs).
+    Demo(cmd::demo::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -49,6 +51,7 @@ fn main() {
         Some(Command::Detect(a)) => cmd::detect::run(a),
         Some(Command::Keypoints(a)) => cmd::keypoints::run(a),
         Some(Command::Bench(a)) => cmd::bench::run(a),
+        Some(Command::Demo(a)) => cmd::demo::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

@@ -1,7 +1,412 @@
-//! The main job, run by `cargo run --release` with no arguments. Until the full
-//! HPPS demo lands it lists the adapters, which is the first thing a newcomer needs.
-use super::CliResult;
+//! The main job (`cargo run --release` with no arguments): the whole HPPS on rendered
+//! pixels. An approach sequence is rendered (an idle trolley partly hidden by people, an
+//! occupied trolley beside it); every frame goes through the GPU runtime (YOLOv5 detection,
+//! HRNet keypoints and the orientation network on the idle boxes), then the CPU layer
+//! (ground-plane geometry, world-frame MMAF, Multi-Risk-RRT toward the grasp pose and the
+//! tracking controller). It writes annotated frames, an animation and pose plots, and prints
+//! a per-frame table of latency and pose error with a summary.
+//!
+//! The camera path is the sequence's scripted approach: the planner's command is computed
+//! and reported every frame, but does not move the robot (the closed loop is `hpps sim-plan`).
+//! People positions for the planner come from the scene (HPPS detects trolleys only).
+use super::{CliResult, DeviceArgs};
+use crate::annotate::{self, CliError};
+use hpps::filter::{MmafParams, WorldFilter};
+use hpps::geometry::{locate, GeometryParams, KeypointObs};
+use hpps::orientation::{decode, Refine};
+use hpps::planner::goal::{grasp_pose, trolley_obstacle};
+use hpps::planner::kinematics::RobotLimits;
+use hpps::planner::map::OccupancyMap;
+use hpps::planner::params::{PlannerKind, PlannerParams};
+use hpps::planner::risk::{PedestrianTrack, RiskParams, SceneRisk};
+use hpps::planner::rrt::{PlanStatus, Planner, RobotState};
+use hpps::planner::tracker::{track, TrackerGains};
+use hpps::plot::{save_grid, Figure};
+use hpps::synth::approach::ApproachSequence;
+use hpps::synth::progress::Progress;
+use hpps::synth::scene::SynthConfig;
+use hpps::Pose2;
+use hpps_models::keypoints::PoseEstimator;
+use hpps_models::nms::NmsConfig;
+use hpps_models::yolov5::Yolov5;
+use hpps_runtime::Weights;
+use image::{Rgba, RgbaImage};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Frames in the approach sequence.
+    #[arg(long, default_value_t = 20)]
+    pub frames: usize,
+    /// Scene seed.
+    #[arg(long, default_value_t = 7)]
+    pub seed: u64,
+    /// Output folder (a previous demo output there is replaced; anything else is refused).
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    #[arg(long, default_value = "models/weights/detector.safetensors")]
+    pub detector: PathBuf,
+    #[arg(long, default_value = "models/weights/keypoints.safetensors")]
+    pub keypoints: PathBuf,
+    #[arg(long, default_value = "models/weights/orientation.safetensors")]
+    pub orientation: PathBuf,
+    /// Detector input size (multiple of 32).
+    #[arg(long, default_value_t = 320)]
+    pub size: usize,
+    /// Detection confidence threshold.
+    #[arg(long, default_value_t = 0.25)]
+    pub conf: f32,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+impl Default for Args {
+    fn default() -> Self {
+        Args {
+            frames: 20,
+            seed: 7,
+            out: PathBuf::from("out/demo"),
+            detector: PathBuf::from("models/weights/detector.safetensors"),
+            keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
+            orientation: PathBuf::from("models/weights/orientation.safetensors"),
+            size: 320,
+            conf: 0.25,
+            quiet: false,
+            device: DeviceArgs::default(),
+        }
+    }
+}
 
 pub fn run_default() -> CliResult {
-    super::devices::run(super::devices::Args::default())
+    run(Args::default())
+}
+
+/// Idle trolleys per frame that get keypoints and orientation (one GPU batch).
+const MAX_IDLE: usize = 4;
+
+/// File that marks a folder as this demo's output, so a rerun may replace it.
+const MARKER: &str = "demo.json";
+
+fn prepare_out(out: &Path) -> Result<(), CliError> {
+    if out.exists() {
+        let ours = out.join(MARKER).exists();
+        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
+        if !ours && !empty {
+            return Err(CliError(format!(
+                "{} exists and is not a previous demo output; choose another --out",
+                out.display()
+            )));
+        }
+        if ours {
+            std::fs::remove_dir_all(out).map_err(|e| CliError(format!("{}: cannot clear: {e}", out.display())))?;
+        }
+    }
+    std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
+}
+
+fn open_weights(path: &Path, what: &str) -> Result<Weights, Box<dyn std::error::Error>> {
+    if !path.exists() {
+        return Err(format!(
+            "{what} weights not found at {}: run from the repository root, or pass the file (see models/weights/README.md)",
+            path.display()
+        )
+        .into());
+    }
+    Ok(Weights::open(path)?)
+}
+
+/// One frame's outcome for the target trolley.
+struct FrameRow {
+    detect_ms: f64,
+    pose_ms: f64,
+    cpu_ms: f64,
+    detections: usize,
+    raw: Option<Pose2>,
+    filtered: Option<Pose2>,
+    truth: Pose2,
+    command: Option<(f64, f64)>,
+    status: &'static str,
+}
+
+fn err_xy(a: &Pose2, b: &Pose2) -> f64 {
+    ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt()
+}
+
+fn err_deg(a: &Pose2, b: &Pose2) -> f64 {
+    hpps::pose::angle_diff(a.theta, b.theta).abs().to_degrees()
+}
+
+pub fn run(a: Args) -> CliResult {
+    if a.frames < 2 {
+        return Err("--frames must be at least 2".into());
+    }
+    let gpu = a.device.open()?;
+    let t_load = Instant::now();
+    let det_w = open_weights(&a.detector, "detector")?;
+    let kp_w = open_weights(&a.keypoints, "keypoint")?;
+    let or_w = open_weights(&a.orientation, "orientation")?;
+    let mut detector = Yolov5::new(&gpu, &det_w)?;
+    let mut poser = PoseEstimator::new(&gpu, &kp_w, Some(&or_w))?;
+    let names: Vec<String> = detector.names().to_vec();
+    let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
+    // Compile and warm up everything now, not on the first frame.
+    let warm = hpps_runtime::Image::new(8, 8, vec![128; 256])?;
+    detector.detect(&[&warm], a.size, a.size, &NmsConfig::default())?;
+    for n in 1..=MAX_IDLE {
+        poser.prepare(n)?;
+    }
+    eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
+
+    prepare_out(&a.out)?;
+    let cfg = SynthConfig::default();
+    let seq = ApproachSequence::new(&cfg, a.frames, a.seed)?;
+    let model = cfg.model.clone();
+    let setup = cfg.setup.clone();
+    let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
+
+    // Planner over an open hall; trolleys are box obstacles, people predicted at constant velocity.
+    let limits = RobotLimits::default();
+    let mut planner = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), limits, a.seed)?;
+    let [x0, x1] = seq.scene.room.x_range;
+    let [y0, y1] = seq.scene.room.y_range;
+    let res = 0.1;
+    let map = OccupancyMap::from_fn(
+        ((x1 - x0) as f64 / res) as usize,
+        ((y1 - y0) as f64 / res) as usize,
+        res,
+        [x0 as f64, y0 as f64],
+        |_, _| false,
+    );
+    let mut filter = WorldFilter::new(MmafParams::default());
+    let mut rows: Vec<FrameRow> = vec![];
+    let mut gif_frames: Vec<image::Frame> = vec![];
+    let mut progress = Progress::new("demo", !a.quiet);
+    let (mut v, mut w) = (0.0, 0.0);
+    for k in 0..seq.len() {
+        progress.update(k, seq.len());
+        let rendered = seq.render(&cfg, k);
+        let robot = seq.robot_poses[k];
+        let truth = rendered.labels.trolleys[seq.target].pose_world;
+        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(rendered.image).to_rgba8();
+        let img = annotate::to_runtime(&rgba)?;
+
+        let t0 = Instant::now();
+        let dets = detector.detect(&[&img], a.size, a.size, &nms)?.remove(0).detections;
+        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+        // Detections come sorted by confidence; the keypoint stage takes the best few idle ones.
+        let idle: Vec<[f32; 4]> = dets
+            .iter()
+            .filter(|d| d.class == idle_class)
+            .take(MAX_IDLE)
+            .map(|d| [d.x0, d.y0, d.x1, d.y1])
+            .collect();
+        let t1 = Instant::now();
+        let poses = if idle.is_empty() { vec![] } else { poser.estimate(&img, &idle)? };
+        let pose_ms = t1.elapsed().as_secs_f64() * 1e3;
+
+        // Geometry for each idle trolley, in the robot frame; the target is the one nearest
+        // the filtered estimate (or to the robot's heading on the first frames).
+        let t2 = Instant::now();
+        let mut located: Vec<(usize, Pose2)> = vec![];
+        for (i, p) in poses.iter().enumerate() {
+            let kps: Vec<KeypointObs> = p
+                .keypoints
+                .iter()
+                .enumerate()
+                .map(|(j, kp)| KeypointObs::new(j, kp.x as f64, kp.y as f64, kp.conf as f64))
+                .collect();
+            let Some(probs) = &p.orientation else { continue };
+            let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
+            let Ok(o) = decode(&probs, Refine::CircularMean { half_window: 10 }) else { continue };
+            let loc = locate(&setup, &model, &kps, &o.yaw_input(), &GeometryParams::default());
+            if let Some(e) = loc.estimate {
+                located.push((i, e.pose));
+            }
+        }
+        let prior = filter.world();
+        let raw = located
+            .iter()
+            .map(|(_, p)| robot.compose(p))
+            .min_by(|p, q| {
+                let d = |x: &Pose2| match prior {
+                    Some(f) => err_xy(x, &f),
+                    None => err_xy(x, &robot.compose(&Pose2::new(7.0, 0.0, 0.0))),
+                };
+                d(p).total_cmp(&d(q))
+            });
+        let filtered = match raw {
+            Some(world) => Some(filter.push(robot.inverse().compose(&world), robot)),
+            None => filter.world(),
+        };
+
+        // Plan toward the grasp pose of the filtered estimate.
+        let (mut command, mut status) = (None, "no target");
+        if let Some(f) = filtered {
+            planner.set_goal(grasp_pose(&f, &model, 0.45));
+            let scene = seq.scene_at(k);
+            let pedestrians = scene
+                .people
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let vel = match seq.walker {
+                        Some((wi, vw)) if wi == i => vw,
+                        _ => [0.0, 0.0],
+                    };
+                    PedestrianTrack { x: p.x as f64, y: p.y as f64, vx: vel[0] as f64, vy: vel[1] as f64, radius: 0.3 }
+                })
+                .collect();
+            let mut boxes = vec![trolley_obstacle(&f, &model)];
+            boxes.extend(
+                located.iter().map(|(_, p)| robot.compose(p)).filter(|p| err_xy(p, &f) > 0.5).map(|p| trolley_obstacle(&p, &model)),
+            );
+            let risk = SceneRisk {
+                map: &map,
+                boxes,
+                pedestrians,
+                now: k as f64 * seq.dt,
+                robot_radius: limits.radius(),
+                params: RiskParams::default(),
+            };
+            let state = RobotState { pose: robot, v, w, t: k as f64 * seq.dt };
+            let plan = planner.plan(&state, &risk);
+            status = match plan.status {
+                PlanStatus::Reached => "reached",
+                PlanStatus::Following => "following",
+                PlanStatus::NoSafeTrajectory => "brake",
+                PlanStatus::Unreachable => "unreachable",
+                PlanStatus::NoGoal => "no goal",
+            };
+            let (cv, cw) = if plan.status == PlanStatus::Following {
+                track(&plan.trajectory, &robot, v, w, state.t, seq.dt, &TrackerGains::default(), &limits)
+            } else {
+                (0.0, 0.0)
+            };
+            v = cv;
+            w = cw;
+            command = Some((cv, cw));
+        }
+        let cpu_ms = t2.elapsed().as_secs_f64() * 1e3;
+
+        // Annotate.
+        let mut pic = rgba;
+        for d in &dets {
+            let c = annotate::palette(d.class);
+            annotate::rect(&mut pic, d.x0, d.y0, d.x1, d.y1, 2, c);
+            let name = names.get(d.class).map(String::as_str).unwrap_or("?");
+            annotate::text(&mut pic, d.x0, (d.y0 - 10.0).max(0.0), &format!("{name} {:.2}", d.conf), 1, c);
+        }
+        for p in &poses {
+            for kp in &p.keypoints {
+                if kp.conf > 0.2 {
+                    annotate::disc(&mut pic, kp.x, kp.y, 3.0, Rgba([255, 255, 0, 255]));
+                }
+            }
+        }
+        let line = match filtered {
+            Some(f) => format!("frame {k}: target error {:.2} m {:.0} deg", err_xy(&f, &truth), err_deg(&f, &truth)),
+            None => format!("frame {k}: no target yet"),
+        };
+        annotate::text(&mut pic, 6.0, 6.0, &line, 2, Rgba([255, 255, 255, 255]));
+        annotate::save_png(&pic, &a.out.join(format!("frames/{k:04}.png")), true)?;
+        let small = image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
+        gif_frames.push(image::Frame::from_parts(small, 0, 0, image::Delay::from_numer_denom_ms(300, 1)));
+
+        rows.push(FrameRow { detect_ms, pose_ms, cpu_ms, detections: dets.len(), raw, filtered, truth, command, status });
+    }
+    progress.update(seq.len(), seq.len());
+
+    write_gif(&a.out.join("approach.gif"), gif_frames)?;
+    write_plots(&a.out.join("pose.png"), &rows)?;
+    print_table(&rows, &gpu.summary.name);
+    let summary = serde_json::json!({
+        "adapter": gpu.summary.name, "frames": rows.len(), "seed": a.seed,
+        "detector": a.detector, "keypoints": a.keypoints, "orientation": a.orientation,
+        "frames_with_pose": rows.iter().filter(|r| r.filtered.is_some()).count(),
+    });
+    std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;
+    println!("wrote {}/frames/*.png, approach.gif, pose.png", a.out.display());
+    Ok(())
+}
+
+fn write_gif(path: &Path, frames: Vec<image::Frame>) -> Result<(), Box<dyn std::error::Error>> {
+    let file = std::fs::File::create(path)?;
+    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(file, 20);
+    enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
+    enc.encode_frames(frames)?;
+    Ok(())
+}
+
+fn write_plots(path: &Path, rows: &[FrameRow]) -> Result<(), Box<dyn std::error::Error>> {
+    let series = |f: &dyn Fn(&Pose2) -> f64, pick: &dyn Fn(&FrameRow) -> Option<Pose2>| -> Vec<(f64, f64)> {
+        rows.iter().enumerate().map(|(k, r)| (k as f64, pick(r).map(|p| f(&p)).unwrap_or(f64::NAN))).collect()
+    };
+    let truth = |r: &FrameRow| Some(r.truth);
+    let raw = |r: &FrameRow| r.raw;
+    let filt = |r: &FrameRow| r.filtered;
+    let fig = |title: &str, f: &dyn Fn(&Pose2) -> f64, unit: &str| {
+        Figure::new(title)
+            .x_label("frame")
+            .y_label(unit)
+            .line("truth", series(f, &truth))
+            .scatter("HPPS raw", series(f, &raw))
+            .line("HPPS + MMAF", series(f, &filt))
+    };
+    let figs = [
+        fig("trolley x (world)", &|p| p.x, "m"),
+        fig("trolley y (world)", &|p| p.y, "m"),
+        fig("trolley yaw (world)", &|p| p.theta.to_degrees(), "deg"),
+    ];
+    save_grid(&figs, 3, 480, 320, path, true)?;
+    Ok(())
+}
+
+fn print_table(rows: &[FrameRow], adapter: &str) {
+    println!("\nHPPS demo on {adapter}");
+    println!(
+        "{:>5} {:>9} {:>9} {:>7} {:>5} {:>10} {:>10} {:>10} {:>16} {:>11}",
+        "frame", "detect", "pose", "cpu", "dets", "raw err", "MMAF err", "MMAF yaw", "cmd v, w", "planner"
+    );
+    for (k, r) in rows.iter().enumerate() {
+        let raw = r.raw.map(|p| format!("{:.3} m", err_xy(&p, &r.truth))).unwrap_or_else(|| "-".into());
+        let (fe, fy) = match r.filtered {
+            Some(p) => (format!("{:.3} m", err_xy(&p, &r.truth)), format!("{:.1} deg", err_deg(&p, &r.truth))),
+            None => ("-".into(), "-".into()),
+        };
+        let cmd = r.command.map(|(v, w)| format!("{v:.2}, {w:.2}")).unwrap_or_else(|| "-".into());
+        println!(
+            "{k:>5} {:>6.0} ms {:>6.0} ms {:>4.1} ms {:>5} {raw:>10} {fe:>10} {fy:>10} {cmd:>16} {:>11}",
+            r.detect_ms, r.pose_ms, r.cpu_ms, r.detections, r.status
+        );
+    }
+    let n = rows.len() as f64;
+    let mean = |f: &dyn Fn(&FrameRow) -> f64| rows.iter().map(f).sum::<f64>() / n;
+    let with: Vec<&FrameRow> = rows.iter().filter(|r| r.filtered.is_some()).collect();
+    let raw_n = rows.iter().filter(|r| r.raw.is_some()).count();
+    println!(
+        "\nsummary: {} frames, latency per frame {:.0} ms (detect {:.0}, keypoints+orientation {:.0}, CPU layer {:.1}); \
+         target located in {raw_n}/{} frames",
+        rows.len(),
+        mean(&|r| r.detect_ms + r.pose_ms + r.cpu_ms),
+        mean(&|r| r.detect_ms),
+        mean(&|r| r.pose_ms),
+        mean(&|r| r.cpu_ms),
+        rows.len()
+    );
+    if !with.is_empty() {
+        let m = with.len() as f64;
+        let last = with[with.len() - 1];
+        println!(
+            "filtered pose error: mean {:.3} m / {:.1} deg over {} frames; last frame {:.3} m / {:.1} deg",
+            with.iter().map(|r| err_xy(&r.filtered.unwrap_or(r.truth), &r.truth)).sum::<f64>() / m,
+            with.iter().map(|r| err_deg(&r.filtered.unwrap_or(r.truth), &r.truth)).sum::<f64>() / m,
+            with.len(),
+            err_xy(&last.filtered.unwrap_or(last.truth), &last.truth),
+            err_deg(&last.filtered.unwrap_or(last.truth), &last.truth),
+        );
+    }
 }
