@@ -102,29 +102,44 @@ fn foreign_and_damaged_files_name_the_problem() {
     let e = load_err(&w);
     assert!(e.contains("`model.13.m.0.cv1.conv.weight` is missing"), "{e}");
     // A conv whose input channels do not follow the previous layer.
-    let w = save(&dir, "cin.safetensors", &edit(&|sd| {
-        let t = &mut sd.iter_mut().find(|(n, _)| n == "model.3.conv.weight").unwrap().1;
-        *t = HostTensor::zeros(vec![64, 16, 3, 3]);
-    }), None);
+    let w = save(
+        &dir,
+        "cin.safetensors",
+        &edit(&|sd| {
+            let t = &mut sd.iter_mut().find(|(n, _)| n == "model.3.conv.weight").unwrap().1;
+            *t = HostTensor::zeros(vec![64, 16, 3, 3]);
+        }),
+        None,
+    );
     let e = load_err(&w);
     assert!(e.contains("`model.3.conv.weight` has shape [64, 16, 3, 3], expected [64, 32, 3, 3]"), "{e}");
     // Anchors of the wrong rank.
-    let w = save(&dir, "anchors.safetensors", &edit(&|sd| {
-        let t = &mut sd.iter_mut().find(|(n, _)| n == "model.24.anchors").unwrap().1;
-        *t = HostTensor::zeros(vec![9, 2]);
-    }), None);
+    let w = save(
+        &dir,
+        "anchors.safetensors",
+        &edit(&|sd| {
+            let t = &mut sd.iter_mut().find(|(n, _)| n == "model.24.anchors").unwrap().1;
+            *t = HostTensor::zeros(vec![9, 2]);
+        }),
+        None,
+    );
     let e = load_err(&w);
     assert!(e.contains("`model.24.anchors` has shape [9, 2]"), "{e}");
     // Detect levels that disagree on the class count.
-    let w = save(&dir, "head.safetensors", &edit(&|sd| {
-        for (n, t) in sd.iter_mut() {
-            if n == "model.24.m.2.weight" {
-                *t = HostTensor::zeros(vec![24, 64, 1, 1]);
-            } else if n == "model.24.m.2.bias" {
-                *t = HostTensor::zeros(vec![24]);
+    let w = save(
+        &dir,
+        "head.safetensors",
+        &edit(&|sd| {
+            for (n, t) in sd.iter_mut() {
+                if n == "model.24.m.2.weight" {
+                    *t = HostTensor::zeros(vec![24, 64, 1, 1]);
+                } else if n == "model.24.m.2.bias" {
+                    *t = HostTensor::zeros(vec![24]);
+                }
             }
-        }
-    }), None);
+        }),
+        None,
+    );
     let e = load_err(&w);
     assert!(e.contains("`model.24.m.2.weight` has shape [24, 64, 1, 1]") && e.contains("21 outputs"), "{e}");
     // Class names that do not match the head.
@@ -138,7 +153,12 @@ fn foreign_and_damaged_files_name_the_problem() {
     let w = save(&dir, "names2.safetensors", &base, Some(meta));
     assert!(load_err(&w).contains("metadata `names`: not JSON"));
     // An anchor-free head is called what it is.
-    let w = save(&dir, "v8.safetensors", &[("model.22.dfl.conv.weight".to_string(), HostTensor::zeros(vec![1, 16, 1, 1]))], None);
+    let w = save(
+        &dir,
+        "v8.safetensors",
+        &[("model.22.dfl.conv.weight".to_string(), HostTensor::zeros(vec![1, 16, 1, 1]))],
+        None,
+    );
     assert!(load_err(&w).contains("anchor-free"));
 }
 
@@ -148,7 +168,8 @@ fn input_shapes_are_checked_before_building() {
     let p = dir.0.join("n.safetensors");
     synth::write(&p, 0.33, 0.25, 1, 5).unwrap();
     let m = load::load(&Weights::open(&p).unwrap()).unwrap();
-    let build = |n, c, h, w| graph::build(&m, ConvVariant::Direct, Shape::new(n, c, h, w), false).err().map(|e| e.to_string());
+    let build =
+        |n, c, h, w| graph::build(&m, ConvVariant::Direct, Shape::new(n, c, h, w), false).err().map(|e| e.to_string());
     assert!(build(1, 4, 64, 64).unwrap().contains("must have 3 channels"));
     assert!(build(1, 3, 250, 320).unwrap().contains("multiples of 32"));
     assert!(build(1, 3, 256, 0).unwrap().contains("multiples of 32"));

@@ -18,10 +18,10 @@ fn row(cx: f32, cy: f32, w: f32, h: f32, obj: f32, cls: &[f32]) -> Vec<f32> {
 #[test]
 fn thresholds_are_strict_and_confidence_is_obj_times_best_class() {
     let rows: Vec<f32> = [
-        row(50.0, 50.0, 20.0, 20.0, 0.25, &[1.0, 0.0]),   // obj not > 0.25
-        row(150.0, 50.0, 20.0, 20.0, 0.5, &[0.5, 0.4]),   // 0.25: not > 0.25
-        row(250.0, 50.0, 20.0, 20.0, 0.9, &[0.2, 0.8]),   // class 1, 0.72
-        row(350.0, 50.0, 10.0, 30.0, 0.6, &[0.7, 0.65]),  // class 0, 0.42
+        row(50.0, 50.0, 20.0, 20.0, 0.25, &[1.0, 0.0]),  // obj not > 0.25
+        row(150.0, 50.0, 20.0, 20.0, 0.5, &[0.5, 0.4]),  // 0.25: not > 0.25
+        row(250.0, 50.0, 20.0, 20.0, 0.9, &[0.2, 0.8]),  // class 1, 0.72
+        row(350.0, 50.0, 10.0, 30.0, 0.6, &[0.7, 0.65]), // class 0, 0.42
     ]
     .concat();
     let d = nms_rows(&rows, 7, &NmsConfig::default());
@@ -64,7 +64,14 @@ fn offset_trick(rows: &[f32], no: usize, cfg: &NmsConfig) -> Vec<Detection> {
         }
         let conf = score * r[4];
         if conf > cfg.conf {
-            c.push(Detection { x0: r[0] - r[2] / 2.0, y0: r[1] - r[3] / 2.0, x1: r[0] + r[2] / 2.0, y1: r[1] + r[3] / 2.0, conf, class: best });
+            c.push(Detection {
+                x0: r[0] - r[2] / 2.0,
+                y0: r[1] - r[3] / 2.0,
+                x1: r[0] + r[2] / 2.0,
+                y1: r[1] + r[3] / 2.0,
+                conf,
+                class: best,
+            });
         }
     }
     c.sort_by(|a, b| b.conf.total_cmp(&a.conf));
@@ -125,7 +132,10 @@ fn bad_predictions_and_thresholds_are_errors() {
     assert!(e.contains("pred [N, A, 5 + classes]") && e.contains("[2, 5]"), "{e}");
     assert!(nms(&HostTensor::zeros(vec![1, 4, 5]), &NmsConfig::default()).is_err(), "no class column");
     let p = HostTensor::zeros(vec![1, 4, 7]);
-    assert!(nms(&p, &NmsConfig { conf: 2.0, ..NmsConfig::default() }).unwrap_err().to_string().contains("confidence threshold 2"));
+    assert!(nms(&p, &NmsConfig { conf: 2.0, ..NmsConfig::default() })
+        .unwrap_err()
+        .to_string()
+        .contains("confidence threshold 2"));
     assert!(nms(&p, &NmsConfig { iou: f32::NAN, ..NmsConfig::default() }).is_err());
     assert!(nms(&p, &NmsConfig { max_det: 0, ..NmsConfig::default() }).is_err());
     assert_eq!(nms(&HostTensor::zeros(vec![2, 0, 7]), &NmsConfig::default()).unwrap().len(), 2);

@@ -4,7 +4,7 @@ mod common;
 
 use common::{gpu, max_abs, rel_l2};
 use hpps_cli::models::nms::{nms, NmsConfig};
-use hpps_cli::models::{self, Network};
+use hpps_cli::models;
 use hpps_cli::runtime::{HostTensor, Weights};
 use std::path::PathBuf;
 

@@ -87,7 +87,7 @@ fn candidates(rows: &[f32], no: usize, conf: f32) -> Vec<Detection> {
     let mut out = vec![];
     for r in rows.chunks_exact(no) {
         let obj = r[4];
-        if !(obj > conf) {
+        if obj.is_nan() || obj <= conf {
             continue;
         }
         let mut best = 0;
@@ -99,7 +99,14 @@ fn candidates(rows: &[f32], no: usize, conf: f32) -> Vec<Detection> {
         let score = r[5 + best] * obj;
         if score > conf {
             let (hw, hh) = (r[2] / 2.0, r[3] / 2.0);
-            out.push(Detection { x0: r[0] - hw, y0: r[1] - hh, x1: r[0] + hw, y1: r[1] + hh, conf: score, class: best });
+            out.push(Detection {
+                x0: r[0] - hw,
+                y0: r[1] - hh,
+                x1: r[0] + hw,
+                y1: r[1] + hh,
+                conf: score,
+                class: best,
+            });
         }
     }
     out

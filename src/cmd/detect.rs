@@ -59,7 +59,9 @@ pub fn parse_size(s: &str) -> Result<(usize, usize), CliError> {
         }
     };
     if w == 0 || h == 0 || w % 32 != 0 || h % 32 != 0 {
-        return Err(CliError(format!("--size `{s}`: width and height must be positive multiples of 32 (the largest stride)")));
+        return Err(CliError(format!(
+            "--size `{s}`: width and height must be positive multiples of 32 (the largest stride)"
+        )));
     }
     Ok((w, h))
 }

@@ -89,7 +89,8 @@ pub fn build(m: &Model, variant: ConvVariant, s: Shape, intermediates: bool) -> 
             }
             Block::Upsample => g.upsample(&label, input, 2, out)?,
             Block::Concat { .. } => {
-                let root = cat_root[i].ok_or_else(|| Error::invalid(format!("{label}: concatenation was never filled")))?;
+                let root =
+                    cat_root[i].ok_or_else(|| Error::invalid(format!("{label}: concatenation was never filled")))?;
                 g.view(root, 0, m.channels[i])?
             }
         };
@@ -106,7 +107,10 @@ pub fn build(m: &Model, variant: ConvVariant, s: Shape, intermediates: bool) -> 
         let ts = g.shape(t);
         let stride = STRIDES[l];
         if ts.h * stride != s.h || ts.w * stride != s.w {
-            return Err(Error::invalid(format!("model.24.m.{l}: level grid {}x{} is not the input / {stride}", ts.h, ts.w)));
+            return Err(Error::invalid(format!(
+                "model.24.m.{l}: level grid {}x{} is not the input / {stride}",
+                ts.h, ts.w
+            )));
         }
         g.detect(&format!("model.24.detect.{l}"), t, pred, base, stride as f32, &m.anchors_px[l])?;
         base += na * ts.h * ts.w;

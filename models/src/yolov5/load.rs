@@ -55,7 +55,10 @@ impl Model {
             p += match b {
                 Block::Conv(c) => conv(c, true),
                 Block::C3 { cv1, cv2, cv3, m, .. } => {
-                    conv(cv1, true) + conv(cv2, true) + conv(cv3, true) + m.iter().map(|(a, b)| conv(a, true) + conv(b, true)).sum::<usize>()
+                    conv(cv1, true)
+                        + conv(cv2, true)
+                        + conv(cv3, true)
+                        + m.iter().map(|(a, b)| conv(a, true) + conv(b, true)).sum::<usize>()
                 }
                 Block::Sppf { cv1, cv2 } => conv(cv1, true) + conv(cv2, true),
                 Block::Upsample | Block::Concat { .. } => 0,
@@ -94,7 +97,13 @@ fn conv_bn(w: &Weights, prefix: &str, cin: usize, k: usize, stride: usize, pad: 
     let cout = shape[0];
     let weight = w.get(&name)?;
     let bn = |field: &str| -> Result<Vec<f32>> { Ok(w.get_shaped(&format!("{prefix}.bn.{field}"), &[cout])?.data) };
-    let bn = BatchNorm { gamma: bn("weight")?, beta: bn("bias")?, mean: bn("running_mean")?, var: bn("running_var")?, eps: BN_EPS };
+    let bn = BatchNorm {
+        gamma: bn("weight")?,
+        beta: bn("bias")?,
+        mean: bn("running_mean")?,
+        var: bn("running_var")?,
+        eps: BN_EPS,
+    };
     Conv2d::new(weight, None, stride, pad, Act::Silu)?.fold_bn(&bn)
 }
 
@@ -212,10 +221,14 @@ pub fn load(w: &Weights) -> Result<Model> {
     }
     let na = s[1];
     let anchors_px: Vec<Vec<(f32, f32)>> = (0..3)
-        .map(|l| (0..na).map(|a| {
-            let o = (l * na + a) * 2;
-            (anchors.data[o] * STRIDES[l] as f32, anchors.data[o + 1] * STRIDES[l] as f32)
-        }).collect())
+        .map(|l| {
+            (0..na)
+                .map(|a| {
+                    let o = (l * na + a) * 2;
+                    (anchors.data[o] * STRIDES[l] as f32, anchors.data[o + 1] * STRIDES[l] as f32)
+                })
+                .collect()
+        })
         .collect();
     let mut heads = vec![];
     let mut no = 0;

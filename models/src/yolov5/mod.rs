@@ -58,7 +58,13 @@ impl Yolov5 {
     /// Letterbox `images` to `width` x `height` on the GPU, run, NMS on the host, and map the
     /// boxes back to each original image (clipped to it). Batches that exceed the device
     /// limits are split.
-    pub fn detect(&mut self, images: &[&Image], width: usize, height: usize, cfg: &NmsConfig) -> Result<Vec<ImageDetections>> {
+    pub fn detect(
+        &mut self,
+        images: &[&Image],
+        width: usize,
+        height: usize,
+        cfg: &NmsConfig,
+    ) -> Result<Vec<ImageDetections>> {
         if images.is_empty() {
             return Ok(vec![]);
         }
@@ -79,7 +85,11 @@ impl Yolov5 {
         let boxes = self.pre.prepare_letterbox(images, exe.input_buffer("images")?, width as u32, height as u32)?;
         let pre = &mut self.pre;
         let outputs = exe.run_with(|enc| pre.record(enc))?;
-        let pred = outputs.into_iter().find(|(n, _)| n == "pred").map(|(_, t)| t).ok_or_else(|| Error::invalid("no pred output"))?;
+        let pred = outputs
+            .into_iter()
+            .find(|(n, _)| n == "pred")
+            .map(|(_, t)| t)
+            .ok_or_else(|| Error::invalid("no pred output"))?;
         let per_image = nms(&pred, cfg)?;
         Ok(per_image
             .into_iter()

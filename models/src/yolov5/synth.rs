@@ -36,7 +36,9 @@ impl Dict<'_> {
         let a = (3.0 / fan).sqrt();
         let w = self.rng.range(-a, a, cout * cin * k * k);
         self.out.push((format!("{prefix}.conv.weight"), HostTensor::new(vec![cout, cin, k, k], w)));
-        for (field, lo, hi) in [("weight", 0.8, 1.2), ("bias", -0.1, 0.1), ("running_mean", -0.1, 0.1), ("running_var", 0.5, 1.5)] {
+        for (field, lo, hi) in
+            [("weight", 0.8, 1.2), ("bias", -0.1, 0.1), ("running_mean", -0.1, 0.1), ("running_var", 0.5, 1.5)]
+        {
             let v = self.rng.range(lo, hi, cout);
             self.out.push((format!("{prefix}.bn.{field}"), HostTensor::new(vec![cout], v)));
         }
