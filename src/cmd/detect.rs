@@ -66,6 +66,36 @@ pub fn parse_size(s: &str) -> Result<(usize, usize), CliError> {
     Ok((w, h))
 }
 
+// The JSON document; f32 fields serialise in their shortest form (0.25, not 0.25000000372).
+#[derive(serde::Serialize)]
+struct JsonDetection<'a> {
+    class: usize,
+    name: &'a str,
+    confidence: f32,
+    /// x0, y0, x1, y1 in original image pixels.
+    r#box: [f32; 4],
+}
+
+#[derive(serde::Serialize)]
+struct JsonImage<'a> {
+    image: String,
+    width: u32,
+    height: u32,
+    detections: Vec<JsonDetection<'a>>,
+}
+
+#[derive(serde::Serialize)]
+struct JsonDoc<'a> {
+    detector: String,
+    input_size: [usize; 2],
+    conf: f32,
+    iou: f32,
+    max_det: usize,
+    agnostic: bool,
+    classes: &'a [String],
+    images: Vec<JsonImage<'a>>,
+}
+
 fn annotate_path(out: &Path, index: usize, count: usize) -> PathBuf {
     if count == 1 {
         return out.to_path_buf();
@@ -139,13 +169,14 @@ pub fn run(a: Args) -> CliResult {
         for d in &r.detections {
             let name = names.get(d.class).map(String::as_str).unwrap_or("?");
             println!("  {name:<20} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]", d.conf, d.x0, d.y0, d.x1, d.y1);
-            dets.push(serde_json::json!({
-                "class": d.class, "name": name, "confidence": d.conf, "box": [d.x0, d.y0, d.x1, d.y1],
-            }));
+            dets.push(JsonDetection { class: d.class, name, confidence: d.conf, r#box: [d.x0, d.y0, d.x1, d.y1] });
         }
-        json_images.push(serde_json::json!({
-            "image": path.display().to_string(), "width": img.width(), "height": img.height(), "detections": dets,
-        }));
+        json_images.push(JsonImage {
+            image: path.display().to_string(),
+            width: img.width(),
+            height: img.height(),
+            detections: dets,
+        });
         if let Some(out) = &a.annotate {
             let mut canvas = img.clone();
             draw(&mut canvas, r, &names);
@@ -155,13 +186,16 @@ pub fn run(a: Args) -> CliResult {
         }
     }
     if let Some(j) = &a.json {
-        let doc = serde_json::json!({
-            "detector": a.detector.display().to_string(),
-            "input_size": [width, height],
-            "conf": a.conf, "iou": a.iou, "max_det": a.max_det, "agnostic": a.agnostic,
-            "classes": names,
-            "images": json_images,
-        });
+        let doc = JsonDoc {
+            detector: a.detector.display().to_string(),
+            input_size: [width, height],
+            conf: a.conf,
+            iou: a.iou,
+            max_det: a.max_det,
+            agnostic: a.agnostic,
+            classes: &names,
+            images: json_images,
+        };
         refuse_existing(j, a.force)?;
         std::fs::write(j, serde_json::to_string_pretty(&doc)? + "\n")
             .map_err(|e| CliError(format!("{}: cannot write JSON: {e}", j.display())))?;
