@@ -2,6 +2,7 @@
 //! the workspace crates so tests, benchmarks and users can reach everything from one crate.
 pub mod annotate;
 pub mod cmd;
+pub mod perception;
 pub use hpps;
 pub use hpps_models as models;
 pub use hpps_runtime as runtime;

@@ -34,6 +34,8 @@ enum Command {
     Bench(cmd::bench::Args),
     /// The full HPPS on a rendered approach sequence (what `cargo run --release` runs).
     Demo(cmd::demo::Args),
+    /// The HPPS pipeline on your own frames: one JSON line per frame with each idle trolley's filtered pose.
+    Track(cmd::track::Args),
     // New subcommands go here, one line each, in the form `Name(cmd::name::Args),`.
 }
 
@@ -52,6 +54,7 @@ fn main() {
         Some(Command::Keypoints(a)) => cmd::keypoints::run(a),
         Some(Command::Bench(a)) => cmd::bench::run(a),
         Some(Command::Demo(a)) => cmd::demo::run(a),
+        Some(Command::Track(a)) => cmd::track::run(a),
         // New dispatch arms go here: `Some(Command::Name(a)) => cmd::name::run(a),`.
     };
     if let Err(e) = result {

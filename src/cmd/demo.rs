@@ -11,9 +11,8 @@
 //! People positions for the planner come from the scene (HPPS detects trolleys only).
 use super::{CliResult, DeviceArgs};
 use crate::annotate::{self, CliError};
+use crate::perception::Perception;
 use hpps::filter::{MmafParams, WorldFilter};
-use hpps::geometry::{locate, GeometryParams, KeypointObs};
-use hpps::orientation::{decode, Refine};
 use hpps::planner::goal::{grasp_pose, trolley_obstacle};
 use hpps::planner::kinematics::RobotLimits;
 use hpps::planner::map::OccupancyMap;
@@ -26,10 +25,7 @@ use hpps::synth::approach::ApproachSequence;
 use hpps::synth::progress::Progress;
 use hpps::synth::scene::SynthConfig;
 use hpps::Pose2;
-use hpps_models::keypoints::PoseEstimator;
 use hpps_models::nms::NmsConfig;
-use hpps_models::yolov5::Yolov5;
-use hpps_runtime::Weights;
 use image::{Rgba, RgbaImage};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -85,9 +81,6 @@ pub fn run_default() -> CliResult {
     run(Args::default())
 }
 
-/// Idle trolleys per frame that get keypoints and orientation (one GPU batch).
-const MAX_IDLE: usize = 4;
-
 /// File that marks a folder as this demo's output, so a rerun may replace it.
 const MARKER: &str = "demo.json";
 
@@ -106,17 +99,6 @@ fn prepare_out(out: &Path) -> Result<(), CliError> {
         }
     }
     std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
-}
-
-fn open_weights(path: &Path, what: &str) -> Result<Weights, Box<dyn std::error::Error>> {
-    if !path.exists() {
-        return Err(format!(
-            "{what} weights not found at {}: run from the repository root, or pass the file (see models/weights/README.md)",
-            path.display()
-        )
-        .into());
-    }
-    Ok(Weights::open(path)?)
 }
 
 /// One frame's outcome for the target trolley.
@@ -146,27 +128,23 @@ pub fn run(a: Args) -> CliResult {
     }
     let gpu = a.device.open()?;
     let t_load = Instant::now();
-    let det_w = open_weights(&a.detector, "detector")?;
-    let kp_w = open_weights(&a.keypoints, "keypoint")?;
-    let or_w = open_weights(&a.orientation, "orientation")?;
-    let mut detector = Yolov5::new(&gpu, &det_w)?;
-    let mut poser = PoseEstimator::new(&gpu, &kp_w, Some(&or_w))?;
-    let names: Vec<String> = detector.names().to_vec();
-    let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
-    // Compile and warm up everything now, not on the first frame.
-    let warm = hpps_runtime::Image::new(8, 8, vec![128; 256])?;
-    detector.detect(&[&warm], a.size, a.size, &NmsConfig::default())?;
-    for n in 1..=MAX_IDLE {
-        poser.prepare(n)?;
-    }
+    let cfg = SynthConfig::default();
+    let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
+    let mut perception = Perception::load(
+        &gpu,
+        &a.detector,
+        &a.keypoints,
+        &a.orientation,
+        cfg.setup.clone(),
+        cfg.model.clone(),
+        a.size,
+        nms,
+    )?;
     eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
 
     prepare_out(&a.out)?;
-    let cfg = SynthConfig::default();
     let seq = ApproachSequence::new(&cfg, a.frames, a.seed)?;
     let model = cfg.model.clone();
-    let setup = cfg.setup.clone();
-    let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
 
     // Planner over an open hall; trolleys are box obstacles, people predicted at constant velocity.
     let limits = RobotLimits::default();
@@ -194,43 +172,13 @@ pub fn run(a: Args) -> CliResult {
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(rendered.image).to_rgba8();
         let img = annotate::to_runtime(&rgba)?;
 
-        let t0 = Instant::now();
-        let dets = detector.detect(&[&img], a.size, a.size, &nms)?.remove(0).detections;
-        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
-        // Detections come sorted by confidence; the keypoint stage takes the best few idle ones.
-        let idle: Vec<[f32; 4]> = dets
-            .iter()
-            .filter(|d| d.class == idle_class)
-            .take(MAX_IDLE)
-            .map(|d| [d.x0, d.y0, d.x1, d.y1])
-            .collect();
-        let t1 = Instant::now();
-        let poses = if idle.is_empty() { vec![] } else { poser.estimate(&img, &idle)? };
-        let pose_ms = t1.elapsed().as_secs_f64() * 1e3;
-
-        // Geometry for each idle trolley, in the robot frame; the target is the one nearest
-        // the filtered estimate (or to the robot's heading on the first frames).
+        let fr = perception.frame(&img)?;
         let t2 = Instant::now();
-        let mut located: Vec<(usize, Pose2)> = vec![];
-        for (i, p) in poses.iter().enumerate() {
-            let kps: Vec<KeypointObs> = p
-                .keypoints
-                .iter()
-                .enumerate()
-                .map(|(j, kp)| KeypointObs::new(j, kp.x as f64, kp.y as f64, kp.conf as f64))
-                .collect();
-            let Some(probs) = &p.orientation else { continue };
-            let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
-            let Ok(o) = decode(&probs, Refine::CircularMean { half_window: 10 }) else { continue };
-            let loc = locate(&setup, &model, &kps, &o.yaw_input(), &GeometryParams::default());
-            if let Some(e) = loc.estimate {
-                located.push((i, e.pose));
-            }
-        }
+        let located: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
         let prior = filter.world();
         let raw = located
             .iter()
-            .map(|(_, p)| robot.compose(p))
+            .map(|p| robot.compose(p))
             .min_by(|p, q| {
                 let d = |x: &Pose2| match prior {
                     Some(f) => err_xy(x, &f),
@@ -262,7 +210,7 @@ pub fn run(a: Args) -> CliResult {
                 .collect();
             let mut boxes = vec![trolley_obstacle(&f, &model)];
             boxes.extend(
-                located.iter().map(|(_, p)| robot.compose(p)).filter(|p| err_xy(p, &f) > 0.5).map(|p| trolley_obstacle(&p, &model)),
+                located.iter().map(|p| robot.compose(p)).filter(|p| err_xy(p, &f) > 0.5).map(|p| trolley_obstacle(&p, &model)),
             );
             let risk = SceneRisk {
                 map: &map,
@@ -290,18 +238,18 @@ pub fn run(a: Args) -> CliResult {
             w = cw;
             command = Some((cv, cw));
         }
-        let cpu_ms = t2.elapsed().as_secs_f64() * 1e3;
+        let cpu_ms = fr.geometry_ms + t2.elapsed().as_secs_f64() * 1e3;
 
         // Annotate.
         let mut pic = rgba;
-        for d in &dets {
+        for d in &fr.detections {
             let c = annotate::palette(d.class);
             annotate::rect(&mut pic, d.x0, d.y0, d.x1, d.y1, 2, c);
-            let name = names.get(d.class).map(String::as_str).unwrap_or("?");
+            let name = perception.names.get(d.class).map(String::as_str).unwrap_or("?");
             annotate::text(&mut pic, d.x0, (d.y0 - 10.0).max(0.0), &format!("{name} {:.2}", d.conf), 1, c);
         }
-        for p in &poses {
-            for kp in &p.keypoints {
+        for t in &fr.idle {
+            for kp in &t.keypoints {
                 if kp.conf > 0.2 {
                     annotate::disc(&mut pic, kp.x, kp.y, 3.0, Rgba([255, 255, 0, 255]));
                 }
@@ -316,7 +264,17 @@ pub fn run(a: Args) -> CliResult {
         let small = image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
         gif_frames.push(image::Frame::from_parts(small, 0, 0, image::Delay::from_numer_denom_ms(300, 1)));
 
-        rows.push(FrameRow { detect_ms, pose_ms, cpu_ms, detections: dets.len(), raw, filtered, truth, command, status });
+        rows.push(FrameRow {
+            detect_ms: fr.detect_ms,
+            pose_ms: fr.pose_ms,
+            cpu_ms,
+            detections: fr.detections.len(),
+            raw,
+            filtered,
+            truth,
+            command,
+            status,
+        });
     }
     progress.update(seq.len(), seq.len());
 

@@ -10,6 +10,7 @@ pub mod locate;
 pub mod parity;
 pub mod sim_plan;
 pub mod synth;
+pub mod track;
 
 /// Every subcommand returns this; the message is printed as `error: ...`.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
