@@ -2,7 +2,8 @@
 //! seeded random weights in the official layout. Prints the median latency of a full
 //! forward pass (input upload, every dispatch, `pred` readback) and the GFLOP/s achieved
 //! (graph FLOPs, multiply-add = 2, over the median). `HPPS_BENCH_ITERS` sets the timed runs
-//! (default 10), `HPPS_BENCH_MODELS` a comma list (default `n,s`).
+//! (default 10), `HPPS_BENCH_MODELS` a comma list (default `n,s`); `HPPS_BENCH_PROFILE=1` adds
+//! the ten slowest ops from timestamp queries.
 use hpps_cli::models::yolov5::{synth, Yolov5};
 use hpps_cli::models::Network;
 use hpps_cli::runtime::{Gpu, Shape, Weights};
@@ -51,6 +52,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 exe.const_bytes as f64 / (1 << 20) as f64,
                 compile
             );
+            if std::env::var_os("HPPS_BENCH_PROFILE").is_some() {
+                print_profile(exe)?;
+            }
             println!("  {}", net.describe());
         }
         Ok(())
@@ -64,4 +68,25 @@ fn synth_variant(v: &str) -> Result<&'static (&'static str, f64, f64), String> {
         .iter()
         .find(|x| x.0 == v)
         .ok_or_else(|| format!("HPPS_BENCH_MODELS: unknown variant `{v}` (n, s, m, l, x)"))
+}
+
+/// The ten slowest ops of one profiled pass, with their share and GFLOP/s.
+fn print_profile(exe: &hpps_cli::runtime::Executable) -> Result<(), Box<dyn std::error::Error>> {
+    let Some(mut ops) = exe.profile()? else {
+        println!("  (no timestamp queries on this adapter)");
+        return Ok(());
+    };
+    let total: f64 = ops.iter().map(|o| o.seconds).sum();
+    ops.sort_by(|a, b| b.seconds.total_cmp(&a.seconds));
+    println!("  GPU time of all ops {:.1} ms; slowest:", total * 1e3);
+    for o in ops.iter().take(10) {
+        println!(
+            "    {:<22} {:8.2} ms {:5.1} % {:7.1} GFLOP/s",
+            o.label,
+            o.seconds * 1e3,
+            100.0 * o.seconds / total.max(1e-12),
+            o.flops / o.seconds.max(1e-12) / 1e9
+        );
+    }
+    Ok(())
 }
