@@ -7,12 +7,16 @@ use hpps_cli::cmd::DeviceArgs;
 use std::path::PathBuf;
 
 fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/goldens")
+        .join(name)
 }
 
 fn picture(name: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let img = image::RgbaImage::from_fn(320, 240, |x, y| image::Rgba([(x % 256) as u8, (y % 256) as u8, ((x * y) % 256) as u8, 255]));
+    let img = image::RgbaImage::from_fn(320, 240, |x, y| {
+        image::Rgba([(x % 256) as u8, (y % 256) as u8, ((x * y) % 256) as u8, 255])
+    });
     img.save(&p).unwrap();
     p
 }
@@ -39,7 +43,13 @@ fn keypoints_command_draws_keypoints_and_orientation() {
     let src = picture("kp_cli_in.png");
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("kp_cli_out.png");
     let _ = std::fs::remove_file(&out);
-    run(args(src.clone(), &["20,20,120,220", "150, 50, 300, 200"], Some(out.clone()), false)).unwrap();
+    run(args(
+        src.clone(),
+        &["20,20,120,220", "150, 50, 300, 200"],
+        Some(out.clone()),
+        false,
+    ))
+    .unwrap();
     let a = image::open(&src).unwrap().to_rgba8();
     let b = image::open(&out).unwrap().to_rgba8();
     assert_eq!(a.dimensions(), b.dimensions());
@@ -48,7 +58,9 @@ fn keypoints_command_draws_keypoints_and_orientation() {
     // The arrow colour is present: the orientation was drawn.
     assert!(b.pixels().any(|p| p.0 == [255, 220, 0, 255]));
     // Not overwritten without --force; overwritten with it.
-    let e = run(args(src.clone(), &["20,20,120,220"], Some(out.clone()), false)).unwrap_err().to_string();
+    let e = run(args(src.clone(), &["20,20,120,220"], Some(out.clone()), false))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("already exists"), "{e}");
     run(args(src, &["20,20,120,220"], Some(out), true)).unwrap();
 }

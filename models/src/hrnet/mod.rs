@@ -87,7 +87,10 @@ impl PoseModel {
     /// The graph for input `images` of shape `s`.
     pub fn build(&self, variant: ConvVariant, s: Shape, opt: &GraphOptions) -> Result<Graph> {
         if s.c != 3 {
-            return Err(Error::invalid(format!("`images` must have 3 channels (RGB), got {}", s.c)));
+            return Err(Error::invalid(format!(
+                "`images` must have 3 channels (RGB), got {}",
+                s.c
+            )));
         }
         let mut g = Graph::new(variant);
         let x = g.input("images", s);
@@ -118,7 +121,9 @@ impl PoseModel {
             }
             None => None,
         };
-        let out = self.backbone.record(&mut g, x, slots.as_ref().map(|(_, v)| v.as_slice()))?;
+        let out = self
+            .backbone
+            .record(&mut g, x, slots.as_ref().map(|(_, v)| v.as_slice()))?;
         let mut outputs = vec![];
         if opt.heatmaps {
             outputs.push(("heatmaps".to_string(), out.heatmaps));
@@ -164,7 +169,16 @@ impl Hrnet {
             gpu,
             "images",
             Box::new(move |s, intermediates| {
-                m.build(variant, s, &GraphOptions { intermediates, heatmaps: true, orientation: false, decode: false })
+                m.build(
+                    variant,
+                    s,
+                    &GraphOptions {
+                        intermediates,
+                        heatmaps: true,
+                        orientation: false,
+                        decode: false,
+                    },
+                )
             }),
         );
         Ok(Hrnet { model, runner })
