@@ -11,8 +11,16 @@ use std::sync::Arc;
 use std::time::Instant;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let iters: usize = std::env::var("HPPS_BENCH_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10).max(1);
-    let models = std::env::var("HPPS_BENCH_MODELS").unwrap_or_else(|_| "n,s".into());
+    // `cargo bench` passes --bench; under `cargo test` the bench only checks that it still
+    // runs: yolov5n at 128x128, once.
+    let full = std::env::args().any(|a| a == "--bench");
+    let iters: usize = if full {
+        std::env::var("HPPS_BENCH_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10).max(1)
+    } else {
+        1
+    };
+    let models = if full { std::env::var("HPPS_BENCH_MODELS").unwrap_or_else(|_| "n,s".into()) } else { "n".into() };
+    let side = if full { 640 } else { 128 };
     let gpu = Arc::new(Gpu::new(None)?);
     println!("{}", gpu.describe());
     println!("conv kernel: {:?}; {iters} timed runs after one warm-up", gpu.conv_variant());
@@ -25,7 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             synth::write(&path, gd, gw, 80, 2026)?;
             let weights = Weights::open(&path)?;
             let mut net = Yolov5::new(&gpu, &weights)?;
-            let s = Shape::new(1, 3, 640, 640);
+            let s = Shape::new(1, 3, side, side);
             let t = Instant::now();
             let exe = net.executable(s)?;
             let compile = t.elapsed().as_secs_f64();
@@ -41,7 +49,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             times.sort_by(f64::total_cmp);
             let median = times[times.len() / 2];
             println!(
-                "yolov5{v} 640x640 b1: median {:.1} ms (min {:.1}, max {:.1}), {:.2} GFLOP / pass, {:.1} GFLOP/s; {} ops, activations {:.1} MiB, weights {:.1} MiB, compile {:.2} s",
+                "yolov5{v} {side}x{side} b1: median {:.1} ms (min {:.1}, max {:.1}), {:.2} GFLOP / pass, {:.1} GFLOP/s; {} ops, activations {:.1} MiB, weights {:.1} MiB, compile {:.2} s",
                 median * 1e3,
                 times[0] * 1e3,
                 times[times.len() - 1] * 1e3,
