@@ -42,8 +42,8 @@ pub fn run(args: Args) -> CliResult {
         "risk-rrt" => vec![PlannerKind::RiskRrt],
         other => return Err(format!("--planner: unknown planner `{other}` (use both, multi-risk-rrt or risk-rrt)").into()),
     };
-    if args.runs == 0 {
-        return Err("--runs must be at least 1".into());
+    if args.runs == 0 || args.seed.checked_add(args.runs).is_none() {
+        return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
     let scenarios: Vec<Scenario> = args.scenario.iter().map(|p| Scenario::load(p)).collect::<Result<_, _>>()?;
     let summary_path = args.out.join("summary.json");

@@ -291,7 +291,7 @@ fn parse_pgm(b: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
         return Err(format!("PGM header: unsupported size {w}×{h} or maxval {maxval}"));
     }
     let scale = |v: usize| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
-    let n = w * h;
+    let n = w.checked_mul(h).filter(|&n| n <= 1 << 28).ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
     if binary {
         pos += 1; // single whitespace after maxval
         let bpp = if maxval > 255 { 2 } else { 1 };

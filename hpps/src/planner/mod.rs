@@ -2,8 +2,28 @@
 //! Risk-RRT over unicycle controls, Multi-Risk-RRT's heuristic sub-trees and
 //! Gaussian-mixture sampling on top, ROS `map_server` maps, the grasp-pose goal
 //! and a Kanayama tracker. See `../shared/reference/robotics.md` §2 for the
-//! algorithms and what their papers leave open; the choices made here are
-//! documented on [`PlannerParams`] and [`MultiParams`].
+//! algorithms; the choices made where the papers are silent are parameters on
+//! [`PlannerParams`], [`MultiParams`] and [`RiskParams`]:
+//!
+//! - Risk-RRT picks the node to extend by its cost to the final goal (as the
+//!   reference code does); Multi-Risk-RRT scores nodes against the sample.
+//! - Costs are normalised by the root–goal distance (reference), not by each
+//!   node's distance to the goal (paper).
+//! - Sub-trees grow geometrically with straight collision-checked segments; a
+//!   uniform sample within λ of the rooted tree extends it, within λ of a
+//!   sub-tree joins it, otherwise seeds a new one. A random sub-tree that meets
+//!   the rooted tree lends one heuristic sample and is deleted; the goal tree
+//!   gives the heuristic path (root → meeting node → goal, shortened by
+//!   shortcuts) and is then restarted (`refresh_goal_tree`).
+//! - With a heuristic path, progress is measured along it, one segment at a
+//!   time, so no node "sees" the goal through a wall.
+//! - Added safety the papers do not have: a trajectory may only end where the
+//!   robot can brake and then stand for `hold` seconds below the threshold;
+//!   when standing still is itself unsafe the planner takes the path that stays
+//!   safe longest; a robot already inside an obstacle margin may move if it does
+//!   not get closer.
+//! - `iterations` counts rooted-tree extensions per cycle, not wall-clock time,
+//!   so a seed fully determines the plan.
 pub mod goal;
 pub mod kinematics;
 pub mod map;
