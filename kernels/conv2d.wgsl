@@ -43,6 +43,14 @@ fn pixel(q: u32) -> Px {
     return r;
 }
 
+// (index of channel 0 at tap (ky, kx), 1 if inside the image else 0); the index is 0 outside.
+fn tap(px: Px, ky: u32, kx: u32) -> vec2<u32> {
+    let iy = px.iy0 + i32(ky * p.dh);
+    let ix = px.ix0 + i32(kx * p.dw);
+    let ok = px.ok & (iy >= 0) & (iy < i32(p.h)) & (ix >= 0) & (ix < i32(p.w));
+    return vec2<u32>(select(0u, px.base + u32(iy) * p.w + u32(ix), ok), select(0u, 1u, ok));
+}
+
 fn load(px: Px, c: u32, ky: u32, kx: u32) -> f32 {
     let iy = px.iy0 + i32(ky * p.dh);
     let ix = px.ix0 + i32(kx * p.dw);

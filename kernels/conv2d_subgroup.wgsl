@@ -30,16 +30,33 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>,
     var a1_0 = b; var a1_1 = b; var a1_2 = b; var a1_3 = b; var a1_4 = b; var a1_5 = b; var a1_6 = b; var a1_7 = b;
     var a2_0 = b; var a2_1 = b; var a2_2 = b; var a2_3 = b; var a2_4 = b; var a2_5 = b; var a2_6 = b; var a2_7 = b;
     var a3_0 = b; var a3_1 = b; var a3_2 = b; var a3_3 = b; var a3_4 = b; var a3_5 = b; var a3_6 = b; var a3_7 = b;
-    var kk = min(ocb, cout4 - 1u) * p.k;
-    for (var c = 0u; c < p.cin; c++) {
-        for (var ky = 0u; ky < p.kh; ky++) {
-            for (var kx = 0u; kx < p.kw; kx++) {
+    // Taps outermost: a tap's input offset and padding test are the same for every channel,
+    // so the channel loop inside only steps the offsets (llvmpipe pays per instruction).
+    let hw = p.h * p.w;
+    let taps = p.kh * p.kw;
+    let wbase = min(ocb, cout4 - 1u) * p.k;
+    for (var ky = 0u; ky < p.kh; ky++) {
+        for (var kx = 0u; kx < p.kw; kx++) {
+            let t0 = tap(px0, ky, kx);
+            var i0 = t0.x;
+            let t1 = tap(px1, ky, kx);
+            var i1 = t1.x;
+            let t2 = tap(px2, ky, kx);
+            var i2 = t2.x;
+            let t3 = tap(px3, ky, kx);
+            var i3 = t3.x;
+            var kk = wbase + ky * p.kw + kx;
+            for (var c = 0u; c < p.cin; c++) {
                 let wv = wt[kk];
-                kk++;
-                let v0 = load(px0, c, ky, kx);
-                let v1 = load(px1, c, ky, kx);
-                let v2 = load(px2, c, ky, kx);
-                let v3 = load(px3, c, ky, kx);
+                kk += taps;
+                let v0 = select(0.0, x[i0], t0.y == 1u);
+                i0 += hw;
+                let v1 = select(0.0, x[i1], t1.y == 1u);
+                i1 += hw;
+                let v2 = select(0.0, x[i2], t2.y == 1u);
+                i2 += hw;
+                let v3 = select(0.0, x[i3], t3.y == 1u);
+                i3 += hw;
                 a0_0 = fma(vec4<f32>(subgroupBroadcast(v0, 0u)), wv, a0_0);
                 a0_1 = fma(vec4<f32>(subgroupBroadcast(v0, 1u)), wv, a0_1);
                 a0_2 = fma(vec4<f32>(subgroupBroadcast(v0, 2u)), wv, a0_2);
@@ -223,3 +240,4 @@ fn gemm1x1(@builtin(workgroup_id) wg: vec3<u32>,
     store(q0 + 30u, oc0, a7_2);
     store(q0 + 31u, oc0, a7_3);
 }
+
