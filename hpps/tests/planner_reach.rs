@@ -1,8 +1,8 @@
 //! Straight-line reachability and seeded determinism of both planners.
 mod planner_support;
-use planner_support::*;
 use hpps::planner::*;
 use hpps::pose::Pose2;
+use planner_support::*;
 
 #[test]
 fn straight_line_goal_is_reached_on_a_straight_path() {
@@ -19,16 +19,27 @@ fn straight_line_goal_is_reached_on_a_straight_path() {
         assert!(max_dev < 0.35, "{kind:?} strayed {max_dev} m from the straight line");
         // 8 m at ≤ 0.8 m/s: at least 10 s, and it should not dawdle either.
         let t = last.t - states[0].t;
-        assert!(t >= 10.0 && t < 20.0, "{kind:?} took {t} s");
+        assert!((10.0..20.0).contains(&t), "{kind:?} took {t} s");
     }
 }
 
 #[test]
 fn same_seed_gives_the_same_plan() {
     let map = open_map(12.0, 6.0);
-    let peds = vec![PedestrianTrack { x: 5.0, y: 1.0, vx: 0.0, vy: 0.8, radius: 0.25 }];
+    let peds = vec![PedestrianTrack {
+        x: 5.0,
+        y: 1.0,
+        vx: 0.0,
+        vy: 0.8,
+        radius: 0.25,
+    }];
     let risk = scene(&map, peds);
-    let start = RobotState { pose: Pose2::new(1.0, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
+    let start = RobotState {
+        pose: Pose2::new(1.0, 3.0, 0.0),
+        v: 0.0,
+        w: 0.0,
+        t: 0.0,
+    };
     for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
         let run = |seed| {
             let mut p = Planner::new(kind, PlannerParams::default(), RobotLimits::default(), seed).unwrap();

@@ -17,7 +17,14 @@ fn corridor(with_ped: bool) -> Scenario {
         wall && !(3.0..4.2).contains(&x)
     });
     let pedestrians = if with_ped {
-        vec![PedSpec { position: [3.6, 3.0 - 0.7 * 4.0], velocity: [0.0, 0.7], model: PedModel::Constant, waypoints: vec![], speed: 0.7, radius: 0.25 }]
+        vec![PedSpec {
+            position: [3.6, 3.0 - 0.7 * 4.0],
+            velocity: [0.0, 0.7],
+            model: PedModel::Constant,
+            waypoints: vec![],
+            speed: 0.7,
+            radius: 0.25,
+        }]
     } else {
         vec![]
     };
@@ -31,8 +38,18 @@ fn corridor(with_ped: bool) -> Scenario {
         robot_start: Pose2::new(0.9, 3.0, 0.0),
         trolley: Pose2::new(12.0, 3.0, 0.0),
         standoff: 0.55,
-        perception: PerceptionSpec { sigma_pos_near: 0.0, sigma_pos_far: 0.0, sigma_theta_near: 0.0, sigma_theta_far: 0.0, ..Default::default() },
-        jitter: JitterSpec { pedestrian_position: 0.0, pedestrian_speed: 0.0, robot_position: 0.0 },
+        perception: PerceptionSpec {
+            sigma_pos_near: 0.0,
+            sigma_pos_far: 0.0,
+            sigma_theta_near: 0.0,
+            sigma_theta_far: 0.0,
+            ..Default::default()
+        },
+        jitter: JitterSpec {
+            pedestrian_position: 0.0,
+            pedestrian_speed: 0.0,
+            robot_position: 0.0,
+        },
         pedestrians,
     }
 }
@@ -40,10 +57,26 @@ fn corridor(with_ped: bool) -> Scenario {
 #[test]
 fn robot_waits_for_a_crossing_pedestrian() {
     let scn = corridor(true);
-    let cfg = SimConfig { record: true, ..Default::default() };
+    let cfg = SimConfig {
+        record: true,
+        ..Default::default()
+    };
     // Control: a planner that cannot see the pedestrian runs into it.
-    let blind = run_episode(&scn, PlannerKind::MultiRiskRrt, 0, &SimConfig { blind_to_pedestrians: true, ..cfg.clone() }).unwrap();
-    assert_eq!(blind.outcome, Outcome::Collision, "the scenario does not force a conflict");
+    let blind = run_episode(
+        &scn,
+        PlannerKind::MultiRiskRrt,
+        0,
+        &SimConfig {
+            blind_to_pedestrians: true,
+            ..cfg.clone()
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        blind.outcome,
+        Outcome::Collision,
+        "the scenario does not force a conflict"
+    );
     let free = run_episode(&corridor(false), PlannerKind::MultiRiskRrt, 0, &cfg).unwrap();
     assert_eq!(free.outcome, Outcome::Success);
     for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
@@ -55,7 +88,11 @@ fn robot_waits_for_a_crossing_pedestrian() {
             for (k, p) in ep.robot_path.iter().enumerate() {
                 let t = (k + 1) as f64 * cfg.control_dt;
                 if (3.2..4.8).contains(&t) {
-                    assert!(p.x < 3.6 - 0.5, "{kind:?} seed {seed}: at t = {t:.1} s the robot is at x = {:.2}", p.x);
+                    assert!(
+                        p.x < 3.6 - 0.5,
+                        "{kind:?} seed {seed}: at t = {t:.1} s the robot is at x = {:.2}",
+                        p.x
+                    );
                 }
             }
             assert!(ep.exec_time > free.exec_time, "{kind:?}: waiting should cost time");
@@ -81,10 +118,18 @@ fn shipped_scenarios_load_and_bad_files_name_the_problem() {
     let dir = std::env::temp_dir().join(format!("hpps-plan-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n").unwrap();
+    std::fs::write(
+        &bad,
+        "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n",
+    )
+    .unwrap();
     let e = Scenario::load(&bad).unwrap_err().to_string();
     assert!(e.contains("bad.toml") && e.contains("line 4"), "{e}");
-    std::fs::write(&bad, "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0, 0.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n").unwrap();
+    std::fs::write(
+        &bad,
+        "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0, 0.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n",
+    )
+    .unwrap();
     let e = Scenario::load(&bad).unwrap_err().to_string();
     assert!(e.contains("nowhere.yaml"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
@@ -94,10 +139,22 @@ fn shipped_scenarios_load_and_bad_files_name_the_problem() {
 fn multi_risk_rrt_finds_a_heuristic_path_through_the_opening() {
     let s = Scenario::load(&scenario_dir().join("static-hall.toml")).unwrap();
     let lim = RobotLimits::default();
-    let risk = SceneRisk { map: &s.map, boxes: vec![], pedestrians: vec![], now: 0.0, robot_radius: lim.radius(), params: RiskParams::default() };
+    let risk = SceneRisk {
+        map: &s.map,
+        boxes: vec![],
+        pedestrians: vec![],
+        now: 0.0,
+        robot_radius: lim.radius(),
+        params: RiskParams::default(),
+    };
     let mut p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 2).unwrap();
     p.set_goal(grasp_pose(&s.trolley, &hpps::TrolleyModel::default(), s.standoff));
-    let st = RobotState { pose: s.robot_start, v: 0.0, w: 0.0, t: 0.0 };
+    let st = RobotState {
+        pose: s.robot_start,
+        v: 0.0,
+        w: 0.0,
+        t: 0.0,
+    };
     for _ in 0..40 {
         p.plan(&st, &risk);
         if p.heuristic().is_some() {
@@ -106,7 +163,11 @@ fn multi_risk_rrt_finds_a_heuristic_path_through_the_opening() {
     }
     let h = p.heuristic().expect("the goal tree never met the rooted tree");
     // The partition at x ∈ [9, 9.3] is open only above y = 6.
-    let crossing = h.pts.windows(2).find(|w| (w[0][0] - 9.15) * (w[1][0] - 9.15) <= 0.0).expect("heuristic does not cross x = 9.15");
+    let crossing = h
+        .pts
+        .windows(2)
+        .find(|w| (w[0][0] - 9.15) * (w[1][0] - 9.15) <= 0.0)
+        .expect("heuristic does not cross x = 9.15");
     let f = (9.15 - crossing[0][0]) / (crossing[1][0] - crossing[0][0]);
     let y = crossing[0][1] + f * (crossing[1][1] - crossing[0][1]);
     assert!(y > 6.0, "heuristic crosses the partition at y = {y}");

@@ -40,12 +40,18 @@ pub fn run(args: Args) -> CliResult {
         "both" => vec![PlannerKind::MultiRiskRrt, PlannerKind::RiskRrt],
         "multi-risk-rrt" => vec![PlannerKind::MultiRiskRrt],
         "risk-rrt" => vec![PlannerKind::RiskRrt],
-        other => return Err(format!("--planner: unknown planner `{other}` (use both, multi-risk-rrt or risk-rrt)").into()),
+        other => {
+            return Err(format!("--planner: unknown planner `{other}` (use both, multi-risk-rrt or risk-rrt)").into())
+        }
     };
     if args.runs == 0 || args.seed.checked_add(args.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
-    let scenarios: Vec<Scenario> = args.scenario.iter().map(|p| Scenario::load(p)).collect::<Result<_, _>>()?;
+    let scenarios: Vec<Scenario> = args
+        .scenario
+        .iter()
+        .map(|p| Scenario::load(p))
+        .collect::<Result<_, _>>()?;
     let summary_path = args.out.join("summary.json");
     let mut outputs = vec![summary_path.clone()];
     outputs.extend(scenarios.iter().map(|s| args.out.join(format!("{}.png", s.name))));
@@ -102,7 +108,11 @@ pub fn run(args: Args) -> CliResult {
         println!("{}", s.row(name, kind.name()));
     }
     for &kind in &kinds {
-        let eps: Vec<Episode> = all.iter().filter(|(_, k, _)| *k == kind).flat_map(|(_, _, e)| e.iter().cloned()).collect();
+        let eps: Vec<Episode> = all
+            .iter()
+            .filter(|(_, k, _)| *k == kind)
+            .flat_map(|(_, _, e)| e.iter().cloned())
+            .collect();
         println!("{}", summarize(&eps).row("ALL", kind.name()));
     }
     let json: Vec<serde_json::Value> = rows
@@ -116,7 +126,12 @@ pub fn run(args: Args) -> CliResult {
             })
         })
         .collect();
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?).map_err(|e| format!("{}: {e}", summary_path.display()))?;
-    println!("wrote {} and one PNG per scenario in {}", summary_path.display(), args.out.display());
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
+        .map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    println!(
+        "wrote {} and one PNG per scenario in {}",
+        summary_path.display(),
+        args.out.display()
+    );
     Ok(())
 }

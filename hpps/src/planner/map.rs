@@ -30,7 +30,13 @@ pub struct OccupancyMap {
 
 impl OccupancyMap {
     /// Builds a map from a predicate `blocked(x, y)` evaluated at cell centres.
-    pub fn from_fn(width: usize, height: usize, resolution: f64, origin: [f64; 2], blocked: impl Fn(f64, f64) -> bool) -> Self {
+    pub fn from_fn(
+        width: usize,
+        height: usize,
+        resolution: f64,
+        origin: [f64; 2],
+        blocked: impl Fn(f64, f64) -> bool,
+    ) -> Self {
         let mut cells = vec![Cell::Free; width * height];
         for j in 0..height {
             for i in 0..width {
@@ -47,7 +53,14 @@ impl OccupancyMap {
     /// Builds a map from thresholded cells (row 0 = bottom).
     pub fn from_cells(width: usize, height: usize, resolution: f64, origin: [f64; 2], cells: Vec<Cell>) -> Self {
         assert_eq!(cells.len(), width * height, "cell count must be width × height");
-        let mut m = OccupancyMap { width, height, resolution, origin, cells, clearance: Vec::new() };
+        let mut m = OccupancyMap {
+            width,
+            height,
+            resolution,
+            origin,
+            cells,
+            clearance: Vec::new(),
+        };
         m.clearance = clearance_field(&m);
         m
     }
@@ -73,7 +86,13 @@ impl OccupancyMap {
                 cells[(h - 1 - r) * w + c] = cell; // image top row = highest y
             }
         }
-        Ok(Self::from_cells(w, h, meta.resolution, [meta.origin[0], meta.origin[1]], cells))
+        Ok(Self::from_cells(
+            w,
+            h,
+            meta.resolution,
+            [meta.origin[0], meta.origin[1]],
+            cells,
+        ))
     }
 
     /// World extents `[x_min, y_min, x_max, y_max]`.
@@ -99,7 +118,8 @@ impl OccupancyMap {
 
     /// State of the cell containing (x, y); outside is `Occupied`.
     pub fn cell(&self, x: f64, y: f64) -> Cell {
-        self.cell_of(x, y).map_or(Cell::Occupied, |(i, j)| self.cells[j * self.width + i])
+        self.cell_of(x, y)
+            .map_or(Cell::Occupied, |(i, j)| self.cells[j * self.width + i])
     }
 
     /// Whether cell (i, j) is blocked (occupied or unknown).
@@ -109,7 +129,8 @@ impl OccupancyMap {
 
     /// Clearance (m) from (x, y) to the nearest obstacle; 0 outside the map.
     pub fn clearance(&self, x: f64, y: f64) -> f64 {
-        self.cell_of(x, y).map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
+        self.cell_of(x, y)
+            .map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
     }
 
     /// Whether a disc of `radius` can move straight from `a` to `b` without
@@ -141,7 +162,16 @@ impl OccupancyMap {
             if (i, j) == g {
                 return true;
             }
-            for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1), (-1, 1), (1, -1)] {
+            for (di, dj) in [
+                (-1i64, 0i64),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (1, 1),
+                (-1, 1),
+                (1, -1),
+            ] {
                 let (ni, nj) = (i as i64 + di, j as i64 + dj);
                 if ni < 0 || nj < 0 || ni >= self.width as i64 || nj >= self.height as i64 {
                     continue;
@@ -249,12 +279,21 @@ fn edt_1d(f: &[f64], d: &mut [f64]) {
 /// Reads an 8-bit greyscale image: PGM (P2/P5, read here) or anything the
 /// `image` crate decodes (PNG), converted to luma.
 fn read_gray(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        return parse_pgm(&bytes).map_err(|msg| Error::Parse { path: path.to_path_buf(), msg });
+        return parse_pgm(&bytes).map_err(|msg| Error::Parse {
+            path: path.to_path_buf(),
+            msg,
+        });
     }
     let img = image::load_from_memory(&bytes)
-        .map_err(|e| Error::Parse { path: path.to_path_buf(), msg: format!("cannot decode map image: {e}") })?
+        .map_err(|e| Error::Parse {
+            path: path.to_path_buf(),
+            msg: format!("cannot decode map image: {e}"),
+        })?
         .to_luma8();
     Ok((img.width() as usize, img.height() as usize, img.into_raw()))
 }
@@ -291,18 +330,39 @@ fn parse_pgm(b: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
         return Err(format!("PGM header: unsupported size {w}×{h} or maxval {maxval}"));
     }
     let scale = |v: usize| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
-    let n = w.checked_mul(h).filter(|&n| n <= 1 << 28).ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
+    let n = w
+        .checked_mul(h)
+        .filter(|&n| n <= 1 << 28)
+        .ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
     if binary {
         pos += 1; // single whitespace after maxval
         let bpp = if maxval > 255 { 2 } else { 1 };
-        let data = b.get(pos..pos + n * bpp).ok_or_else(|| format!("PGM data truncated: need {} bytes", n * bpp))?;
-        Ok((w, h, (0..n).map(|k| scale(if bpp == 1 { data[k] as usize } else { (data[2 * k] as usize) << 8 | data[2 * k + 1] as usize })).collect()))
+        let data = b
+            .get(pos..pos + n * bpp)
+            .ok_or_else(|| format!("PGM data truncated: need {} bytes", n * bpp))?;
+        Ok((
+            w,
+            h,
+            (0..n)
+                .map(|k| {
+                    scale(if bpp == 1 {
+                        data[k] as usize
+                    } else {
+                        (data[2 * k] as usize) << 8 | data[2 * k + 1] as usize
+                    })
+                })
+                .collect(),
+        ))
     } else {
         let text = std::str::from_utf8(&b[pos..]).map_err(|_| "PGM (P2) data is not text".to_string())?;
         let vals: Vec<u8> = text
             .split_ascii_whitespace()
             .take(n)
-            .map(|t| t.parse::<usize>().map(scale).map_err(|_| format!("PGM value `{t}` is not a number")))
+            .map(|t| {
+                t.parse::<usize>()
+                    .map(scale)
+                    .map_err(|_| format!("PGM value `{t}` is not a number"))
+            })
             .collect::<std::result::Result<_, _>>()?;
         if vals.len() < n {
             return Err(format!("PGM data truncated: {} of {n} values", vals.len()));

@@ -35,11 +35,11 @@ pub mod subtrees;
 pub mod tracker;
 pub mod tree;
 
+pub use crate::rng::Rng;
 pub use goal::{grasp_pose, trolley_obstacle};
 pub use kinematics::{control_window, propagate, RobotLimits};
 pub use map::{Cell, OccupancyMap};
 pub use params::{MultiParams, PlannerKind, PlannerParams};
 pub use risk::{BoxObstacle, PedestrianTrack, RiskField, RiskParams, SceneRisk};
-pub use crate::rng::Rng;
 pub use rrt::{Plan, PlanStatus, Planner, RobotState, TrajPoint};
 pub use tracker::{track, TrackerGains};

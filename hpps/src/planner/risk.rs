@@ -47,7 +47,13 @@ pub struct RiskParams {
 
 impl Default for RiskParams {
     fn default() -> Self {
-        RiskParams { inflation: 0.5, sigma0: 0.25, sigma_rate: 0.1, ped_margin: 0.15, horizon: 15.0 }
+        RiskParams {
+            inflation: 0.5,
+            sigma0: 0.25,
+            sigma_rate: 0.1,
+            ped_margin: 0.15,
+            horizon: 15.0,
+        }
     }
 }
 
@@ -181,14 +187,31 @@ mod tests {
     #[test]
     fn combines_static_and_predicted_pedestrians() {
         let map = OccupancyMap::from_fn(100, 100, 0.1, [0.0, 0.0], |_, _| false);
-        let ped = PedestrianTrack { x: 2.0, y: 5.0, vx: 1.0, vy: 0.0, radius: 0.25 };
-        let r = SceneRisk { map: &map, boxes: vec![], pedestrians: vec![ped], now: 10.0, robot_radius: 0.3, params: RiskParams::default() };
+        let ped = PedestrianTrack {
+            x: 2.0,
+            y: 5.0,
+            vx: 1.0,
+            vy: 0.0,
+            radius: 0.25,
+        };
+        let r = SceneRisk {
+            map: &map,
+            boxes: vec![],
+            pedestrians: vec![ped],
+            now: 10.0,
+            robot_radius: 0.3,
+            params: RiskParams::default(),
+        };
         // Where the pedestrian will be in 3 s.
         assert!(r.risk(5.0, 5.0, 13.0) > 0.99);
         assert!(r.risk(5.0, 5.0, 10.0) < 1e-3);
         // Next to the map border (a wall): static risk 1.
         assert_eq!(r.risk(0.2, 5.0, 10.0), 1.0);
-        let b = BoxObstacle { pose: Pose2::new(5.0, 2.0, 0.5), half_length: 0.4, half_width: 0.25 };
+        let b = BoxObstacle {
+            pose: Pose2::new(5.0, 2.0, 0.5),
+            half_length: 0.4,
+            half_width: 0.25,
+        };
         assert_eq!(b.distance(5.0, 2.0), 0.0);
         assert!((b.distance(5.0 + 1.4 * 0.5f64.cos(), 2.0 + 1.4 * 0.5f64.sin()) - 1.0).abs() < 1e-9);
     }

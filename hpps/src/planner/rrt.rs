@@ -6,11 +6,11 @@
 use super::kinematics::{control_window, propagate, RobotLimits};
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::RiskField;
-use crate::rng::Rng;
 use super::subtrees::{Forest, Heuristic};
 use super::tree::{full_mask, motion_dir, Node, Tree};
 use crate::error::Result;
 use crate::pose::{angle_diff, Pose2};
+use crate::rng::Rng;
 
 /// The robot's measured state at the start of a cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -158,16 +158,21 @@ impl Planner {
     /// depend on the goal. Multi-Risk-RRT's goal tree restarts when the goal has
     /// moved by more than `multi.goal_moved`.
     pub fn set_goal(&mut self, goal: Pose2) {
-        let moved = self.goal.is_none_or(|g| g.distance(&goal) > 1e-6 || angle_diff(g.theta, goal.theta).abs() > 1e-6);
+        let moved = self
+            .goal
+            .is_none_or(|g| g.distance(&goal) > 1e-6 || angle_diff(g.theta, goal.theta).abs() > 1e-6);
         if !moved {
             return;
         }
         self.goal = Some(goal);
         // Re-check reachability (a flood fill) only when the goal moved noticeably.
-        if !(dist(self.reach_goal, xy(&goal)) <= 0.5 * self.params.goal_tol) {
+        let moved_by = dist(self.reach_goal, xy(&goal));
+        if moved_by.is_nan() || moved_by > 0.5 * self.params.goal_tol {
             self.reachable = None;
         }
-        let far = self.forest_goal.is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
+        let far = self
+            .forest_goal
+            .is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
         if self.kind == PlannerKind::MultiRiskRrt && far {
             self.forest = Forest::default();
             self.forest.reset_goal(xy(&goal));
@@ -179,13 +184,19 @@ impl Planner {
     /// Whether `pose` is within the goal tolerances.
     pub fn at_goal(&self, pose: &Pose2) -> bool {
         self.goal.is_some_and(|g| {
-            g.distance(pose) <= self.params.goal_tol && angle_diff(g.theta, pose.theta).abs() <= self.params.goal_tol_theta
+            g.distance(pose) <= self.params.goal_tol
+                && angle_diff(g.theta, pose.theta).abs() <= self.params.goal_tol_theta
         })
     }
 
     /// One planning cycle from the measured robot state.
     pub fn plan(&mut self, state: &RobotState, risk: &dyn RiskField) -> Plan {
-        let done = |status, tree_size| Plan { status, trajectory: vec![], tree_size, rerooted: false };
+        let done = |status, tree_size| Plan {
+            status,
+            trajectory: vec![],
+            tree_size,
+            rerooted: false,
+        };
         let Some(goal) = self.goal else {
             return done(PlanStatus::NoGoal, 0);
         };
@@ -193,7 +204,8 @@ impl Planner {
             return done(PlanStatus::Reached, self.tree.len());
         }
         if self.reachable.is_none() {
-            let ok = risk.static_risk(goal.x, goal.y) <= self.params.threshold && risk.reachable(xy(&state.pose), xy(&goal));
+            let ok =
+                risk.static_risk(goal.x, goal.y) <= self.params.threshold && risk.reachable(xy(&state.pose), xy(&goal));
             self.reachable = Some(ok);
             self.reach_goal = xy(&goal);
         }
@@ -236,7 +248,11 @@ impl Planner {
         let nc = self.params.nv * self.params.nw;
         let mut keep = false;
         let half = 0.5 * self.params.dt;
-        if let Some(&id) = self.path.iter().find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half) {
+        if let Some(&id) = self
+            .path
+            .iter()
+            .find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half)
+        {
             let n = &self.tree.nodes[id as usize];
             let on_track = n.pose.distance(&state.pose) < self.params.on_track_tol
                 && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5;
@@ -256,7 +272,11 @@ impl Planner {
         if !keep && self.path.len() == 1 && !self.tree.is_empty() {
             let r = &self.tree.nodes[0];
             let still = |v: f64, w: f64| v.abs() < 1e-6 && w.abs() < 1e-6;
-            if still(r.v, r.w) && still(state.v, state.w) && r.pose.distance(&state.pose) < 0.02 && angle_diff(r.pose.theta, state.pose.theta).abs() < 0.02 {
+            if still(r.v, r.w)
+                && still(state.v, state.w)
+                && r.pose.distance(&state.pose) < 0.02
+                && angle_diff(r.pose.theta, state.pose.theta).abs() < 0.02
+            {
                 let shift = state.t - r.t;
                 for n in self.tree.nodes.iter_mut() {
                     n.t += shift;
@@ -442,7 +462,12 @@ impl Planner {
         let c = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
         let b = risk.bounds();
         let w = self.params.window;
-        let win = [(c[0] - w).max(b[0]), (c[1] - w).max(b[1]), (c[0] + w).min(b[2]), (c[1] + w).min(b[3])];
+        let win = [
+            (c[0] - w).max(b[0]),
+            (c[1] - w).max(b[1]),
+            (c[0] + w).min(b[2]),
+            (c[1] + w).min(b[3]),
+        ];
         let x = self.uniform_in(win);
         self.extend(Target::Point(x), risk);
     }
@@ -468,7 +493,11 @@ impl Planner {
     fn grow_multi(&mut self, risk: &dyn RiskField) -> bool {
         let m = self.params.multi.clone();
         let u = self.rng.uniform();
-        let hr = if self.heuristic.is_some() { m.heuristic_prob } else { 0.0 };
+        let hr = if self.heuristic.is_some() {
+            m.heuristic_prob
+        } else {
+            0.0
+        };
         if u < hr {
             let from = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
             let x = match &self.heuristic {
@@ -540,7 +569,10 @@ impl Planner {
         if let Some((o, d)) = self.forest.nearest(p, Some(ts)) {
             if d < lambda && risk.segment_free(self.forest.nodes[o as usize].p, p) {
                 let to = self.forest.nodes[o as usize].tree;
-                let (gs, go) = (self.forest.trees[ts as usize].is_goal, self.forest.trees[to as usize].is_goal);
+                let (gs, go) = (
+                    self.forest.trees[ts as usize].is_goal,
+                    self.forest.trees[to as usize].is_goal,
+                );
                 let bigger_o = self.forest.trees[to as usize].size >= self.forest.trees[ts as usize].size;
                 if go || (!gs && bigger_o) {
                     self.forest.merge(o, s);
@@ -560,7 +592,12 @@ impl Planner {
         if self.forest.trees[tree as usize].is_goal {
             // Root → (rooted tree) → meeting node → (goal tree) → goal, so the
             // path starts where the robot is.
-            let mut pts: Vec<[f64; 2]> = self.tree.path_to(n).iter().map(|&i| xy(&self.tree.nodes[i as usize].pose)).collect();
+            let mut pts: Vec<[f64; 2]> = self
+                .tree
+                .path_to(n)
+                .iter()
+                .map(|&i| xy(&self.tree.nodes[i as usize].pose))
+                .collect();
             pts.extend(self.forest.chain_to_root(s));
             let h = Heuristic::new(pts, m.mean_spacing, m.shortcut, risk);
             let root = xy(&self.tree.nodes[0].pose);
@@ -672,7 +709,13 @@ impl Planner {
             if let Some(stay_t) = stay {
                 let mut all: Vec<(f64, usize)> = (1..self.tree.len())
                     .filter(|&i| self.tree.nodes[i].risk <= th)
-                    .map(|i| (p.risk_weight * self.tree.nodes[i].risk + self.goal_cost(&self.tree.nodes[i].pose, self.tree.nodes[i].dir), i))
+                    .map(|i| {
+                        (
+                            p.risk_weight * self.tree.nodes[i].risk
+                                + self.goal_cost(&self.tree.nodes[i].pose, self.tree.nodes[i].dir),
+                            i,
+                        )
+                    })
                     .collect();
                 all.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let mut best_t = stay_t;
@@ -695,16 +738,31 @@ impl Planner {
         self.best_pos = Some(xy(&self.tree.nodes[best].pose));
         let tree_size = self.tree.len();
         if best == 0 {
-            return Plan { status: PlanStatus::NoSafeTrajectory, trajectory: vec![], tree_size, rerooted: false };
+            return Plan {
+                status: PlanStatus::NoSafeTrajectory,
+                trajectory: vec![],
+                tree_size,
+                rerooted: false,
+            };
         }
         let trajectory = self
             .path
             .iter()
             .map(|&i| {
                 let n = &self.tree.nodes[i as usize];
-                TrajPoint { t: n.t, pose: n.pose, v: n.v, w: n.w }
+                TrajPoint {
+                    t: n.t,
+                    pose: n.pose,
+                    v: n.v,
+                    w: n.w,
+                }
             })
             .collect();
-        Plan { status: PlanStatus::Following, trajectory, tree_size, rerooted: false }
+        Plan {
+            status: PlanStatus::Following,
+            trajectory,
+            tree_size,
+            rerooted: false,
+        }
     }
 }

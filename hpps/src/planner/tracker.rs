@@ -19,7 +19,11 @@ impl Default for TrackerGains {
     fn default() -> Self {
         // Stiffer than the reference's 0.15 so that tracking errors stay well
         // below the 0.3 m re-rooting tolerance at 10 Hz.
-        TrackerGains { kx: 1.5, ky: 4.0, ktheta: 3.0 }
+        TrackerGains {
+            kx: 1.5,
+            ky: 4.0,
+            ktheta: 3.0,
+        }
     }
 }
 
@@ -38,7 +42,17 @@ pub fn reference_at(traj: &[TrajPoint], t: f64) -> Option<(Pose2, f64, f64)> {
 /// One control period: the command toward the reference at `t`, clamped to the
 /// velocity limits and to what the accelerations allow from `(v0, w0)` in `dt`.
 /// Without a trajectory (or past its end) the robot brakes to a stop.
-pub fn track(traj: &[TrajPoint], pose: &Pose2, v0: f64, w0: f64, t: f64, dt: f64, gains: &TrackerGains, lim: &RobotLimits) -> (f64, f64) {
+#[allow(clippy::too_many_arguments)] // the controller's inputs, kept flat for callers
+pub fn track(
+    traj: &[TrajPoint],
+    pose: &Pose2,
+    v0: f64,
+    w0: f64,
+    t: f64,
+    dt: f64,
+    gains: &TrackerGains,
+    lim: &RobotLimits,
+) -> (f64, f64) {
     let end = traj.last().map_or(f64::NEG_INFINITY, |p| p.t);
     let Some((r, vr, wr)) = reference_at(traj, t).filter(|_| t < end) else {
         return lim.clamp_command(v0, w0, 0.0, 0.0, dt);
@@ -59,8 +73,18 @@ mod tests {
         let lim = RobotLimits::default();
         let p0 = Pose2::new(0.0, 0.0, 0.0);
         let traj = vec![
-            TrajPoint { t: 0.0, pose: p0, v: 0.5, w: 0.0 },
-            TrajPoint { t: 0.3, pose: propagate(&p0, 0.5, 0.2, 0.3), v: 0.5, w: 0.2 },
+            TrajPoint {
+                t: 0.0,
+                pose: p0,
+                v: 0.5,
+                w: 0.0,
+            },
+            TrajPoint {
+                t: 0.3,
+                pose: propagate(&p0, 0.5, 0.2, 0.3),
+                v: 0.5,
+                w: 0.2,
+            },
         ];
         let (v, w) = track(&traj, &p0, 0.5, 0.2, 0.0, 0.1, &TrackerGains::default(), &lim);
         assert!((v - 0.5).abs() < 1e-9 && (w - 0.2).abs() < 1e-9, "{v} {w}");

@@ -29,7 +29,18 @@ pub struct Node {
 impl Node {
     /// A root node from the robot state.
     pub fn root(pose: Pose2, v: f64, w: f64, t: f64, n_controls: usize) -> Self {
-        let mut n = Node { pose, v, w, t, parent: NONE, depth: 0, own_risk: 0.0, risk: 0.0, open: full_mask(n_controls), dir: [1.0, 0.0] };
+        let mut n = Node {
+            pose,
+            v,
+            w,
+            t,
+            parent: NONE,
+            depth: 0,
+            own_risk: 0.0,
+            risk: 0.0,
+            open: full_mask(n_controls),
+            dir: [1.0, 0.0],
+        };
         n.dir = motion_dir(&pose, v);
         n
     }

@@ -5,8 +5,8 @@ use super::pedestrians::{step, Pedestrian};
 use super::scenario::Scenario;
 use crate::error::Result;
 use crate::planner::{
-    grasp_pose, propagate, track, trolley_obstacle, BoxObstacle, PlanStatus, Planner, PlannerKind, PlannerParams, RiskParams, RobotLimits,
-    RobotState, SceneRisk, TrackerGains, TrajPoint,
+    grasp_pose, propagate, track, trolley_obstacle, BoxObstacle, PlanStatus, Planner, PlannerKind, PlannerParams,
+    RiskParams, RobotLimits, RobotState, SceneRisk, TrackerGains, TrajPoint,
 };
 use crate::pose::{angle_diff, wrap_angle, Pose2};
 use crate::rng::Rng;
@@ -105,7 +105,11 @@ pub struct Episode {
 
 /// The robot body as a box obstacle (for distance queries).
 pub fn robot_box(pose: &Pose2, lim: &RobotLimits) -> BoxObstacle {
-    BoxObstacle { pose: *pose, half_length: 0.5 * lim.length, half_width: 0.5 * lim.width }
+    BoxObstacle {
+        pose: *pose,
+        half_length: 0.5 * lim.length,
+        half_width: 0.5 * lim.width,
+    }
 }
 
 /// Whether the robot body touches a blocked map cell or the trolley box.
@@ -198,7 +202,11 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             let risk = SceneRisk {
                 map: &scn.map,
                 boxes: vec![trolley_obstacle(&est, &cfg.trolley)],
-                pedestrians: if cfg.blind_to_pedestrians { vec![] } else { peds.iter().map(|p| p.track()).collect() },
+                pedestrians: if cfg.blind_to_pedestrians {
+                    vec![]
+                } else {
+                    peds.iter().map(|p| p.track()).collect()
+                },
                 now: t,
                 robot_radius: radius,
                 params: cfg.risk,
@@ -215,7 +223,8 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
                     ep.exec_time = t;
                     let e = (pose.distance(&grasp), angle_diff(grasp.theta, pose.theta).abs());
                     ep.final_error = e;
-                    let ok = e.0 <= cfg.planner.goal_tol + cfg.success_margin.0 && e.1 <= cfg.planner.goal_tol_theta + cfg.success_margin.1;
+                    let ok = e.0 <= cfg.planner.goal_tol + cfg.success_margin.0
+                        && e.1 <= cfg.planner.goal_tol_theta + cfg.success_margin.1;
                     ep.outcome = if ok { Outcome::Success } else { Outcome::Missed };
                     break;
                 }
@@ -238,7 +247,13 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
         let next = propagate(&pose, v, w, cfg.control_dt);
         ep.path_length += next.distance(&pose);
         pose = next;
-        step(&mut peds, cfg.control_dt, ([pose.x, pose.y], radius), &scn.map, scn.wrap);
+        step(
+            &mut peds,
+            cfg.control_dt,
+            ([pose.x, pose.y], radius),
+            &scn.map,
+            scn.wrap,
+        );
         if cfg.record {
             ep.robot_path.push(pose);
             ep.ped_paths.push(peds.iter().map(|p| p.p).collect());

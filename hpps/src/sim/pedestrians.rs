@@ -28,12 +28,26 @@ pub struct Pedestrian {
 
 impl Pedestrian {
     pub fn from_spec(s: &PedSpec) -> Self {
-        Pedestrian { p: s.position, v: s.velocity, radius: s.radius, model: s.model, waypoints: s.waypoints.clone(), next_wp: 0, speed: s.speed }
+        Pedestrian {
+            p: s.position,
+            v: s.velocity,
+            radius: s.radius,
+            model: s.model,
+            waypoints: s.waypoints.clone(),
+            next_wp: 0,
+            speed: s.speed,
+        }
     }
 
     /// What a tracker would report: position, velocity and size.
     pub fn track(&self) -> PedestrianTrack {
-        PedestrianTrack { x: self.p[0], y: self.p[1], vx: self.v[0], vy: self.v[1], radius: self.radius }
+        PedestrianTrack {
+            x: self.p[0],
+            y: self.p[1],
+            vx: self.v[0],
+            vy: self.v[1],
+            radius: self.radius,
+        }
     }
 }
 

@@ -70,7 +70,16 @@ impl Summary {
     pub fn header() -> String {
         format!(
             "{:<22} {:<15} {:>5} {:>8} {:>6} {:>8} {:>10} {:>9} {:>10} {:>9}",
-            "scenario", "planner", "runs", "success", "coll.", "timeout", "exec t (s)", "path (m)", "cycle med", "cycle p95"
+            "scenario",
+            "planner",
+            "runs",
+            "success",
+            "coll.",
+            "timeout",
+            "exec t (s)",
+            "path (m)",
+            "cycle med",
+            "cycle p95"
         )
     }
     /// One table row.
@@ -103,15 +112,27 @@ fn box_outline(p: &Pose2, hl: f64, hw: f64) -> Vec<(f64, f64)> {
 
 /// Draws the map, the trolley, the grasp pose, pedestrian tracks and each
 /// labelled robot trajectory into a PNG. Refuses to overwrite unless `force`.
-pub fn render_runs(scn: &Scenario, runs: &[(&str, &Episode)], trolley_half: (f64, f64), path: &Path, force: bool) -> Result<()> {
-    let mut fig = Figure::new(format!("{}: one run", scn.name)).x_label("x (m)").y_label("y (m)").equal_aspect(true);
+pub fn render_runs(
+    scn: &Scenario,
+    runs: &[(&str, &Episode)],
+    trolley_half: (f64, f64),
+    path: &Path,
+    force: bool,
+) -> Result<()> {
+    let mut fig = Figure::new(format!("{}: one run", scn.name))
+        .x_label("x (m)")
+        .y_label("y (m)")
+        .equal_aspect(true);
     let m = &scn.map;
     let stride = ((0.1 / m.resolution).round() as usize).max(1);
     let mut walls = vec![];
     for j in (0..m.height).step_by(stride) {
         for i in (0..m.width).step_by(stride) {
             if m.cells()[j * m.width + i] != Cell::Free {
-                walls.push((m.origin[0] + (i as f64 + 0.5) * m.resolution, m.origin[1] + (j as f64 + 0.5) * m.resolution));
+                walls.push((
+                    m.origin[0] + (i as f64 + 0.5) * m.resolution,
+                    m.origin[1] + (j as f64 + 0.5) * m.resolution,
+                ));
             }
         }
     }
@@ -119,7 +140,12 @@ pub fn render_runs(scn: &Scenario, runs: &[(&str, &Episode)], trolley_half: (f64
     fig = fig.x_range(b[0], b[2]).y_range(b[1], b[3]);
     fig.add("walls", walls, Style::Scatter, Some([90, 90, 90]));
     if let Some((_, ep)) = runs.first() {
-        fig.add("trolley", box_outline(&ep.trolley, trolley_half.0, trolley_half.1), Style::Line, Some([0, 0, 0]));
+        fig.add(
+            "trolley",
+            box_outline(&ep.trolley, trolley_half.0, trolley_half.1),
+            Style::Line,
+            Some([0, 0, 0]),
+        );
         let g = ep.grasp;
         let tip = (g.x + 0.4 * g.theta.cos(), g.y + 0.4 * g.theta.sin());
         fig.add("grasp pose", vec![(g.x, g.y), tip], Style::Line, Some([214, 39, 40]));
@@ -143,7 +169,12 @@ pub fn render_runs(scn: &Scenario, runs: &[(&str, &Episode)], trolley_half: (f64
     let colors = [[31, 119, 180], [255, 127, 14], [44, 160, 44], [148, 103, 189]];
     for (k, (name, ep)) in runs.iter().enumerate() {
         let pts: Vec<(f64, f64)> = ep.robot_path.iter().map(|p| (p.x, p.y)).collect();
-        fig.add(format!("{name} ({})", ep.outcome.name()), pts, Style::Line, Some(colors[k % colors.len()]));
+        fig.add(
+            format!("{name} ({})", ep.outcome.name()),
+            pts,
+            Style::Line,
+            Some(colors[k % colors.len()]),
+        );
     }
     fig.save_png(path, 900, 700, force)
 }

@@ -89,7 +89,11 @@ pub struct JitterSpec {
 
 impl Default for JitterSpec {
     fn default() -> Self {
-        JitterSpec { pedestrian_position: 0.3, pedestrian_speed: 0.1, robot_position: 0.2 }
+        JitterSpec {
+            pedestrian_position: 0.3,
+            pedestrian_speed: 0.1,
+            robot_position: 0.2,
+        }
     }
 }
 
@@ -161,7 +165,10 @@ impl Scenario {
     /// Loads a scenario TOML and the map it names (relative to the scenario file).
     pub fn load(path: &Path) -> Result<Self> {
         let text = read_text(path)?;
-        let f: ScenarioFile = toml::from_str(&text).map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
+        let f: ScenarioFile = toml::from_str(&text).map_err(|e| Error::Parse {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
         let map_path = path.parent().unwrap_or(Path::new(".")).join(&f.map);
         let map = OccupancyMap::load(&map_path)?;
         let s = Scenario {
@@ -178,7 +185,10 @@ impl Scenario {
             jitter: f.jitter,
             pedestrians: f.pedestrian,
         };
-        s.validate().map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
+        s.validate().map_err(|e| Error::Parse {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
         Ok(s)
     }
 
@@ -186,12 +196,18 @@ impl Scenario {
     pub fn validate(&self) -> Result<()> {
         let inside = |what: &str, x: f64, y: f64| -> Result<()> {
             if self.map.cell_of(x, y).is_none() {
-                return Err(Error::invalid(what, format!("({x}, {y}) is outside the map {:?}", self.map.bounds())));
+                return Err(Error::invalid(
+                    what,
+                    format!("({x}, {y}) is outside the map {:?}", self.map.bounds()),
+                ));
             }
             Ok(())
         };
         for (f, v) in [
-            ("robot.start", [self.robot_start.x, self.robot_start.y, self.robot_start.theta]),
+            (
+                "robot.start",
+                [self.robot_start.x, self.robot_start.y, self.robot_start.theta],
+            ),
             ("trolley.pose", [self.trolley.x, self.trolley.y, self.trolley.theta]),
         ] {
             if v.iter().any(|x| !x.is_finite()) {
@@ -217,13 +233,26 @@ impl Scenario {
                 return Err(Error::invalid(f, "must be ≥ 0"));
             }
         }
-        if !(p.range > 0.0) || !(0.0..1.0).contains(&p.correlation) {
+        let range_ok = p.range.is_finite() && p.range > 0.0;
+        if !range_ok || !(0.0..1.0).contains(&p.correlation) {
             return Err(Error::invalid("perception", "need range > 0 and 0 ≤ correlation < 1"));
         }
         for (i, ped) in self.pedestrians.iter().enumerate() {
-            let all = ped.position.iter().chain(&ped.velocity).chain(ped.waypoints.iter().flatten());
-            if all.into_iter().any(|v| !v.is_finite()) || !(ped.radius > 0.0) || !(ped.speed >= 0.0) {
-                return Err(Error::invalid(format!("pedestrian[{i}]"), "positions, velocity and waypoints must be finite; radius > 0; speed ≥ 0"));
+            let all = ped
+                .position
+                .iter()
+                .chain(&ped.velocity)
+                .chain(ped.waypoints.iter().flatten());
+            if all.into_iter().any(|v| !v.is_finite())
+                || ped.radius.is_nan()
+                || ped.radius <= 0.0
+                || ped.speed.is_nan()
+                || ped.speed < 0.0
+            {
+                return Err(Error::invalid(
+                    format!("pedestrian[{i}]"),
+                    "positions, velocity and waypoints must be finite; radius > 0; speed ≥ 0",
+                ));
             }
         }
         Ok(())
