@@ -34,6 +34,17 @@ pub struct Yolov5 {
 impl Yolov5 {
     pub fn new(gpu: &Arc<Gpu>, weights: &Weights) -> Result<Yolov5> {
         let model = Arc::new(load::load(weights)?);
+        // Extra tensors are reported, not fatal: official checkpoints carry training leftovers.
+        let unused: Vec<String> =
+            weights.unused().into_iter().filter(|n| !n.ends_with("num_batches_tracked")).collect();
+        if !unused.is_empty() {
+            eprintln!(
+                "note: {}: {} tensor(s) not used by YOLOv5: {}",
+                weights.path().display(),
+                unused.len(),
+                unused.iter().take(5).cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
         let variant = gpu.conv_variant();
         let m = model.clone();
         let runner = Runner::new(gpu, "images", Box::new(move |s, inter| graph::build(&m, variant, s, inter)));
