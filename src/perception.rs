@@ -56,14 +56,15 @@ fn open(path: &Path, what: &str) -> Result<Weights, Box<dyn std::error::Error>> 
 }
 
 impl Perception {
-    /// Load the three networks and compile (and warm up) everything for up to `MAX_IDLE`
+    /// Load the networks (a keypoint HRNet plus an orientation network, or one MEBOW-style
+    /// network giving both when `orientation` is None) and compile (and warm up) everything for up to `MAX_IDLE`
     /// crops, so the first frame runs at steady-state speed.
     #[allow(clippy::too_many_arguments)]
     pub fn load(
         gpu: &Arc<Gpu>,
         detector: &Path,
         keypoints: &Path,
-        orientation: &Path,
+        orientation: Option<&Path>,
         setup: CameraSetup,
         model: TrolleyModel,
         size: usize,
@@ -71,9 +72,16 @@ impl Perception {
     ) -> Result<Perception, Box<dyn std::error::Error>> {
         let det_w = open(detector, "detector")?;
         let kp_w = open(keypoints, "keypoint")?;
-        let or_w = open(orientation, "orientation")?;
+        let or_w = orientation.map(|p| open(p, "orientation")).transpose()?;
         let mut detector = Yolov5::new(gpu, &det_w)?;
-        let poser = PoseEstimator::new(gpu, &kp_w, Some(&or_w))?;
+        let poser = PoseEstimator::new(gpu, &kp_w, or_w.as_ref())?;
+        if poser.bins().is_none() {
+            return Err(format!(
+                "{} has no orientation head and no --orientation network was given; HPPS needs the yaw",
+                keypoints.display()
+            )
+            .into());
+        }
         let names = detector.names().to_vec();
         let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
         let warm = Image::new(8, 8, vec![128; 256])?;
@@ -129,5 +137,16 @@ impl Perception {
             .collect();
         let geometry_ms = t2.elapsed().as_secs_f64() * 1e3;
         Ok(FrameResult { detections, idle, detect_ms, pose_ms, geometry_ms })
+    }
+}
+
+/// The bundled separate orientation network, when the user named none and it exists.
+pub fn default_orientation_path(given: &Option<std::path::PathBuf>) -> Option<std::path::PathBuf> {
+    match given {
+        Some(p) => Some(p.clone()),
+        None => {
+            let p = std::path::PathBuf::from("models/weights/orientation.safetensors");
+            p.exists().then_some(p)
+        }
     }
 }

@@ -45,8 +45,10 @@ pub struct Args {
     pub detector: PathBuf,
     #[arg(long, default_value = "models/weights/keypoints.safetensors")]
     pub keypoints: PathBuf,
-    #[arg(long, default_value = "models/weights/orientation.safetensors")]
-    pub orientation: PathBuf,
+    /// Separate orientation network; by default models/weights/orientation.safetensors when it
+    /// exists, else the keypoint network must carry the orientation head.
+    #[arg(long)]
+    pub orientation: Option<PathBuf>,
     /// Detector input size (multiple of 32).
     #[arg(long, default_value_t = 320)]
     pub size: usize,
@@ -68,7 +70,7 @@ impl Default for Args {
             out: PathBuf::from("out/demo"),
             detector: PathBuf::from("models/weights/detector.safetensors"),
             keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
-            orientation: PathBuf::from("models/weights/orientation.safetensors"),
+            orientation: None,
             size: 320,
             conf: 0.25,
             quiet: false,
@@ -134,7 +136,7 @@ pub fn run(a: Args) -> CliResult {
         &gpu,
         &a.detector,
         &a.keypoints,
-        &a.orientation,
+        crate::perception::default_orientation_path(&a.orientation).as_deref(),
         cfg.setup.clone(),
         cfg.model.clone(),
         a.size,

@@ -37,8 +37,10 @@ pub struct Args {
     pub detector: PathBuf,
     #[arg(long, default_value = "models/weights/keypoints.safetensors")]
     pub keypoints: PathBuf,
-    #[arg(long, default_value = "models/weights/orientation.safetensors")]
-    pub orientation: PathBuf,
+    /// Separate orientation network; by default models/weights/orientation.safetensors when it
+    /// exists, else the keypoint network must carry the orientation head.
+    #[arg(long)]
+    pub orientation: Option<PathBuf>,
     #[arg(long, default_value_t = 320)]
     pub size: usize,
     #[command(flatten)]
@@ -105,7 +107,7 @@ pub fn run(a: Args) -> CliResult {
         &gpu,
         &a.detector,
         &a.keypoints,
-        &a.orientation,
+        crate::perception::default_orientation_path(&a.orientation).as_deref(),
         setup,
         model,
         a.size,
