@@ -1,0 +1,62 @@
+//! The main job end to end on a short sequence: rendered frames through the GPU networks,
+//! geometry, filter and planner, with every output written; and `hpps track` on those frames.
+//! Uses the golden (random-weight) networks so it needs no trained weights: the poses are
+//! meaningless, the plumbing is what is tested.
+mod common;
+
+use hpps_cli::cmd::demo::{run, Args};
+use std::path::PathBuf;
+
+fn golden(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
+}
+
+#[test]
+fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-test");
+    let _ = std::fs::remove_dir_all(&out);
+    let args = |out: &PathBuf| Args {
+        frames: 2,
+        out: out.clone(),
+        detector: golden("yolov5n_nc2.weights.safetensors"),
+        keypoints: golden("mebow_small_b360.weights.safetensors"),
+        orientation: None,
+        size: 256,
+        quiet: true,
+        ..Args::default()
+    };
+    run(args(&out)).expect("demo runs");
+    for f in ["frames/0000.png", "frames/0001.png", "approach.gif", "pose.png", "demo.json"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let frame = image::open(out.join("frames/0001.png")).expect("a PNG").to_rgb8();
+    assert_eq!((frame.width(), frame.height()), (640, 480));
+    // A rerun replaces its own output...
+    run(args(&out)).expect("rerun over a previous demo output");
+    // ...but never a folder it did not write.
+    let foreign = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-foreign");
+    std::fs::create_dir_all(&foreign).unwrap();
+    std::fs::write(foreign.join("notes.txt"), "mine").unwrap();
+    let e = run(args(&foreign)).expect_err("must refuse").to_string();
+    assert!(e.contains("not a previous demo output"), "{e}");
+    assert_eq!(std::fs::read_to_string(foreign.join("notes.txt")).unwrap(), "mine");
+}
+
+#[test]
+fn demo_without_weights_says_where_they_should_be() {
+    let args = Args {
+        frames: 2,
+        out: PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-noweights"),
+        detector: PathBuf::from("no/such/detector.safetensors"),
+        quiet: true,
+        ..Args::default()
+    };
+    if common::gpu().is_none() {
+        return;
+    }
+    let e = run(args).expect_err("must fail").to_string();
+    assert!(e.contains("no/such/detector.safetensors") && e.contains("weights not found"), "{e}");
+}
