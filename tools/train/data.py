@@ -228,32 +228,35 @@ class CropSampler:
     """Keypoint/orientation samples from the visible boxes, with optional augmentation
     (centre shift, scale jitter, horizontal flip, HSV jitter). Images are cached in memory."""
 
-    def __init__(self, ds, augment, seed=0, cache=True):
-        self.ds, self.augment = ds, augment
-        self.items = ds.crop_items()
+    def __init__(self, datasets, augment, seed=0, cache=True):
+        """`datasets`: one SynthDataset or a list of them (e.g. renders of two renderer versions)."""
+        datasets = datasets if isinstance(datasets, (list, tuple)) else [datasets]
+        self.augment = augment
+        self.items = [(d, im, a) for d in datasets for im, a in d.crop_items()]
         if not self.items:
-            raise DataError(f"{ds.root}: no trolley with a visible box in the chosen split")
+            raise DataError(f"{', '.join(d.root for d in datasets)}: no trolley with a visible box in the chosen split")
         self.rng = np.random.default_rng(seed)
         self.cache = {} if cache else None
 
     def __len__(self):
         return len(self.items)
 
-    def image(self, im):
+    def image(self, ds, im):
         if self.cache is None:
-            return self.ds.load_rgb(im)
-        if im["id"] not in self.cache:
-            self.cache[im["id"]] = self.ds.load_rgb(im)
-        return self.cache[im["id"]]
+            return ds.load_rgb(im)
+        key = (ds.root, im["id"])
+        if key not in self.cache:
+            self.cache[key] = ds.load_rgb(im)
+        return self.cache[key]
 
     def sample(self, i):
         """(input [3,256,192], heatmaps [6,64,48], weights [6], alpha radians, meta dict)."""
-        im, a = self.items[i]
-        img = self.image(im)
+        ds, im, a = self.items[i]
+        img = self.image(ds, im)
         x, y, w, h = a["bbox"]
         center, scale = box_to_center_scale(x - 0.5, y - 0.5, x - 0.5 + w, y - 0.5 + h)
         src_w = scale[0] * 200.0
-        alpha = viewing_ray_yaw(a["pose_base"], self.ds.mount)
+        alpha = viewing_ray_yaw(a["pose_base"], ds.mount)
         kps = np.asarray(a["keypoints"], dtype=np.float64).reshape(-1, 3)
         flip = False
         if self.augment:

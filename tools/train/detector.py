@@ -90,7 +90,7 @@ def export(ema_model, path, imgsz, meta_extra):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True, help="a `hpps synth --count N` output folder")
+    ap.add_argument("--data", required=True, nargs="+", help="`hpps synth --count N` output folder(s)")
     ap.add_argument("--out", default="models/weights/detector.safetensors")
     ap.add_argument("--ckpt", default="target-train/detector.ckpt")
     ap.add_argument("--minutes", type=float, default=25.0, help="wall-time budget for training")
@@ -126,11 +126,15 @@ def main():
         log(f"wrote {args.out}")
         return
 
-    try:
-        ds = SynthDataset(args.data, splits=("train",))
-    except DataError as e:
-        raise SystemExit(f"error: {e}")
-    imgs, labels = load_detection_set(ds, args.imgsz)
+    imgs, labels = [], []
+    for d in args.data:
+        try:
+            i, lb = load_detection_set(SynthDataset(d, splits=("train",)), args.imgsz)
+        except DataError as e:
+            raise SystemExit(f"error: {e}")
+        imgs.append(i)
+        labels += lb
+    imgs = np.concatenate(imgs)
     n = len(imgs)
     log(f"{n} training images, {sum(len(b) for b in labels)} boxes, imgsz {args.imgsz}")
     loss_fn = YoloLoss(model, args.imgsz)

@@ -41,10 +41,20 @@ POSE_CFG = dict(
 )
 
 
-def joints_mse(pred, target, weight):
-    """HRNet JointsMSELoss: mean over joints of 0.5 * MSE(pred_j * w_j, gt_j * w_j)."""
+def joints_mse(pred, target, weight, fg=0.0):
+    """HRNet JointsMSELoss: mean over joints of 0.5 * MSE(pred_j * w_j, gt_j * w_j); with fg > 0
+    each pixel's squared error is also weighted by 1 + fg * target, so that a net trained from
+    scratch leaves the all-zero plateau sooner (the Gaussian covers ~1 % of the map)."""
     w = weight[:, :, None, None]
-    return 0.5 * ((pred * w - target * w) ** 2).mean()
+    err = (pred * w - target * w) ** 2
+    if fg > 0:
+        err = err * (1.0 + fg * target)
+    return 0.5 * err.mean()
+
+
+def ce_to_target(probs, psi):
+    q = psi / psi.sum(1, keepdim=True)
+    return -(q * torch.log(probs.clamp_min(1e-12))).sum(1).mean()
 
 
 def batch(sampler, idx):
@@ -82,7 +92,7 @@ def export(model, out_kp, out_or, meta_extra):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--data", required=True, help="a `hpps synth --count N` output folder")
+    ap.add_argument("--data", required=True, nargs="+", help="`hpps synth --count N` output folder(s)")
     ap.add_argument("--out-keypoints", default="models/weights/keypoints.safetensors")
     ap.add_argument("--out-orientation", default="models/weights/orientation.safetensors")
     ap.add_argument("--ckpt", default="target-train/pose.ckpt")
@@ -92,6 +102,13 @@ def main():
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--sigma-deg", type=float, default=6.0, help="sigma of the circular-Gaussian target")
     ap.add_argument("--orientation-weight", type=float, default=0.01, help="lambda in kp_mse + lambda * J")
+    ap.add_argument("--ce-weight", type=float, default=0.0,
+                    help="mu of an auxiliary cross-entropy to the normalised target (0 = the paper's loss only)")
+    ap.add_argument("--fg-weight", type=float, default=0.0, help="heatmap pixel weight 1 + fg * target")
+    ap.add_argument("--head-lr-mult", type=float, default=1.0, help="learning-rate factor of the orientation head")
+    ap.add_argument("--new-optimizer", action="store_true", help="on --resume, start a fresh optimiser")
+    ap.add_argument("--reinit-head", action="store_true",
+                    help="on --resume, re-initialise the orientation head (e.g. after its ReLUs died)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
@@ -103,23 +120,35 @@ def main():
         refuse_existing(p, args.force)
 
     model = PoseHighResolutionNet(**POSE_CFG)
-    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    head = [p for n, p in model.named_parameters() if n.startswith("hoe_")]
+    body = [p for n, p in model.named_parameters() if not n.startswith("hoe_")]
+    # The 360-way softmax head needs logits several units apart; at the body's rate that takes
+    # thousands of steps, so it learns --head-lr-mult times faster.
+    opt = torch.optim.Adam([{"params": body, "mult": 1.0}, {"params": head, "mult": args.head_lr_mult}], lr=args.lr)
     step, epoch, spent = 0, 0, 0.0
     if args.resume or args.export_only:
         ck = torch.load(args.ckpt, weights_only=False)
         model.load_state_dict(ck["model"])
-        opt.load_state_dict(ck["opt"])
+        if args.reinit_head:
+            fresh = PoseHighResolutionNet(**POSE_CFG).state_dict()
+            model.load_state_dict({k: (fresh[k] if k.startswith("hoe_") else v) for k, v in model.state_dict().items()})
+        if not args.new_optimizer:
+            opt.load_state_dict(ck["opt"])
+            for g, m in zip(opt.param_groups, (1.0, args.head_lr_mult)):
+                g["mult"] = m
         step, epoch, spent = ck["step"], ck["epoch"], ck["extra"].get("spent_s", 0.0)
         log(f"resumed {args.ckpt}: step {step}, epoch {epoch}, {spent / 60:.1f} min trained")
     meta = lambda: {"train_steps": str(step), "train_epochs": str(epoch), "train_minutes": f"{spent / 60:.1f}",  # noqa: E731
-                    "seed": str(args.seed), "sigma_deg": str(args.sigma_deg)}
+                    "seed": str(args.seed), "sigma_deg": str(args.sigma_deg),
+                    "orientation_loss": f"kp_mse + {args.orientation_weight} * J + {args.ce_weight} * CE",
+                    "fg_weight": str(args.fg_weight), "head_lr_mult": str(args.head_lr_mult)}
     if args.export_only:
         model.eval()
         export(model, args.out_keypoints, args.out_orientation, meta())
         log(f"wrote {args.out_keypoints} and {args.out_orientation}")
         return
     try:
-        sampler = CropSampler(SynthDataset(args.data, splits=("train",)), augment=True, seed=args.seed + 7 * epoch)
+        sampler = CropSampler([SynthDataset(d, splits=("train",)) for d in args.data], augment=True, seed=args.seed + 7 * epoch)
     except DataError as e:
         raise SystemExit(f"error: {e}")
     n = len(sampler)
@@ -137,12 +166,18 @@ def main():
             if not budget.left():
                 break
             for g in opt.param_groups:
-                g["lr"] = args.lr * lr_factor((spent + budget.elapsed()) / total)
+                g["lr"] = args.lr * g.get("mult", 1.0) * lr_factor((spent + budget.elapsed()) / total)
             x, t, w, alpha = batch(sampler, perm[s:s + args.batch])
             heat, probs, _ = model(x)
-            lk = joints_mse(heat, t, w)
-            lo = paper_loss(probs, circular_gaussian_target(BINS, alpha, args.sigma_deg))
+            lk = joints_mse(heat, t, w, args.fg_weight)
+            psi = circular_gaussian_target(BINS, alpha, args.sigma_deg)
+            lo = paper_loss(probs, psi)
             loss = lk + args.orientation_weight * lo
+            if args.ce_weight > 0:
+                # From a near-uniform softmax over 360 bins, J's gradient is ~1/360 of the target's
+                # and the head barely moves in a CPU-sized run; the cross-entropy to psi / sum(psi)
+                # has the same minimiser direction and starts it.
+                loss = loss + args.ce_weight * ce_to_target(probs, psi)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
