@@ -6,6 +6,7 @@ pub mod nms;
 pub mod hrnet;
 pub mod keypoints;
 pub mod mebow;
+pub mod convbn;
 pub mod runner;
 pub mod yolov5;
 

@@ -1,7 +1,7 @@
 //! Reading convolutions, BatchNorms and ResNet blocks by their official tensor names, with
 //! every shape checked against what the surrounding structure implies, so a file with
 //! inconsistent channels fails at load with the file and the tensor named.
-use hpps_runtime::{Act, BatchNorm, Conv2d, Error, Graph, Residual, Result, TensorId, Weights};
+use hpps_runtime::{Act, Conv2d, Error, Graph, Residual, Result, TensorId, Weights};
 
 /// BN eps of HRNet and MEBOW (the PyTorch default; not stored in the state_dict).
 pub const BN_EPS: f64 = 1e-5;
@@ -9,23 +9,7 @@ pub const BN_EPS: f64 = 1e-5;
 /// `{conv}.weight` [cout, cin, k, k] (cout read from the file, cin and k checked), folded
 /// with the BatchNorm at `bn`.
 pub fn conv_bn(w: &Weights, conv: &str, bn: &str, cin: usize, k: usize, stride: usize, act: Act) -> Result<Conv2d> {
-    let name = format!("{conv}.weight");
-    let shape = w.shape(&name)?;
-    if shape.len() != 4 || shape[1] != cin || shape[2] != k || shape[3] != k || shape[0] == 0 {
-        let cout = shape.first().copied().unwrap_or(0);
-        return Err(w.shape_error(&name, &[cout, cin, k, k], &shape));
-    }
-    let cout = shape[0];
-    let weight = w.get(&name)?;
-    let vec = |field: &str| -> Result<Vec<f32>> { Ok(w.get_shaped(&format!("{bn}.{field}"), &[cout])?.data) };
-    let norm = BatchNorm {
-        gamma: vec("weight")?,
-        beta: vec("bias")?,
-        mean: vec("running_mean")?,
-        var: vec("running_var")?,
-        eps: BN_EPS,
-    };
-    Conv2d::new(weight, None, stride, k / 2, act)?.fold_bn(&norm)
+    crate::convbn::conv_bn(w, &format!("{conv}.weight"), bn, cin, k, stride, k / 2, act, BN_EPS)
 }
 
 /// A ResNet block as HRNet and MEBOW use them; the residual joins before the final ReLU.

@@ -3,7 +3,7 @@
 //! safetensors metadata. Every shape is checked against the layer it feeds, so a damaged or
 //! foreign file fails here with the tensor named, not later inside a kernel.
 use super::arch::{self, Layer, BN_EPS, DETECT, HEADS, LAYERS, STRIDES, VARIANTS};
-use hpps_runtime::{Act, BatchNorm, Conv2d, Error, Result, Weights};
+use hpps_runtime::{Act, Conv2d, Error, Result, Weights};
 
 /// A layer with its BatchNorms folded.
 #[derive(Clone, Debug)]
@@ -88,23 +88,7 @@ fn not_yolo(w: &Weights, missing: &str) -> Error {
 /// Conv2d + BatchNorm (eps 1e-3) + SiLU at `prefix` (`model.2.cv1`), checked against the input
 /// channels `cin` and kernel size `k`.
 fn conv_bn(w: &Weights, prefix: &str, cin: usize, k: usize, stride: usize, pad: usize) -> Result<Conv2d> {
-    let name = format!("{prefix}.conv.weight");
-    let shape = w.shape(&name)?;
-    if shape.len() != 4 || shape[1] != cin || shape[2] != k || shape[3] != k || shape[0] == 0 {
-        let cout = shape.first().copied().unwrap_or(0);
-        return Err(w.shape_error(&name, &[cout, cin, k, k], &shape));
-    }
-    let cout = shape[0];
-    let weight = w.get(&name)?;
-    let bn = |field: &str| -> Result<Vec<f32>> { Ok(w.get_shaped(&format!("{prefix}.bn.{field}"), &[cout])?.data) };
-    let bn = BatchNorm {
-        gamma: bn("weight")?,
-        beta: bn("bias")?,
-        mean: bn("running_mean")?,
-        var: bn("running_var")?,
-        eps: BN_EPS,
-    };
-    Conv2d::new(weight, None, stride, pad, Act::Silu)?.fold_bn(&bn)
+    crate::convbn::conv_bn(w, &format!("{prefix}.conv.weight"), &format!("{prefix}.bn"), cin, k, stride, pad, Act::Silu, BN_EPS)
 }
 
 fn c3(w: &Weights, i: usize, cin: usize, shortcut: bool) -> Result<Block> {
