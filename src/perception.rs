@@ -8,7 +8,7 @@ use hpps_models::keypoints::{Keypoint, PoseEstimator};
 use hpps_models::nms::{Detection, NmsConfig};
 use hpps_models::yolov5::Yolov5;
 use hpps_runtime::{Gpu, Image, Weights};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -140,13 +140,50 @@ impl Perception {
     }
 }
 
-/// The bundled separate orientation network, when the user named none and it exists.
-pub fn default_orientation_path(given: &Option<std::path::PathBuf>) -> Option<std::path::PathBuf> {
-    match given {
-        Some(p) => Some(p.clone()),
-        None => {
-            let p = std::path::PathBuf::from("models/weights/orientation.safetensors");
-            p.exists().then_some(p)
+/// The networks' command-line options, shared by `demo` and `track`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct NetworkArgs {
+    #[arg(long, default_value = "models/weights/detector.safetensors")]
+    pub detector: PathBuf,
+    #[arg(long, default_value = "models/weights/keypoints.safetensors")]
+    pub keypoints: PathBuf,
+    /// Separate orientation network; by default models/weights/orientation.safetensors when it
+    /// exists, else the keypoint network must carry the orientation head.
+    #[arg(long)]
+    pub orientation: Option<PathBuf>,
+    /// Detector input size (multiple of 32).
+    #[arg(long, default_value_t = 320)]
+    pub size: usize,
+}
+
+impl Default for NetworkArgs {
+    fn default() -> Self {
+        NetworkArgs {
+            detector: PathBuf::from("models/weights/detector.safetensors"),
+            keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
+            orientation: None,
+            size: 320,
         }
+    }
+}
+
+impl NetworkArgs {
+    /// The orientation network to load: the one named, else the bundled one if present.
+    pub fn orientation_path(&self) -> Option<PathBuf> {
+        self.orientation.clone().or_else(|| {
+            let p = PathBuf::from("models/weights/orientation.safetensors");
+            p.exists().then_some(p)
+        })
+    }
+
+    pub fn load(
+        &self,
+        gpu: &Arc<Gpu>,
+        setup: CameraSetup,
+        model: TrolleyModel,
+        nms: NmsConfig,
+    ) -> Result<Perception, Box<dyn std::error::Error>> {
+        let orientation = self.orientation_path();
+        Perception::load(gpu, &self.detector, &self.keypoints, orientation.as_deref(), setup, model, self.size, nms)
     }
 }

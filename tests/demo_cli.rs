@@ -5,10 +5,21 @@
 mod common;
 
 use hpps_cli::cmd::demo::{run, Args};
+use hpps_cli::perception::NetworkArgs;
 use std::path::PathBuf;
 
 fn golden(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
+}
+
+/// The golden detector and the golden MEBOW (keypoints and orientation in one network).
+fn nets() -> NetworkArgs {
+    NetworkArgs {
+        detector: golden("yolov5n_nc2.weights.safetensors"),
+        keypoints: golden("mebow_small_b360.weights.safetensors"),
+        orientation: Some(golden("mebow_small_b360.weights.safetensors")),
+        size: 256,
+    }
 }
 
 #[test]
@@ -21,10 +32,7 @@ fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {
     let args = |out: &PathBuf| Args {
         frames: 2,
         out: out.clone(),
-        detector: golden("yolov5n_nc2.weights.safetensors"),
-        keypoints: golden("mebow_small_b360.weights.safetensors"),
-        orientation: None,
-        size: 256,
+        nets: nets(),
         quiet: true,
         ..Args::default()
     };
@@ -50,7 +58,7 @@ fn demo_without_weights_says_where_they_should_be() {
     let args = Args {
         frames: 2,
         out: PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-noweights"),
-        detector: PathBuf::from("no/such/detector.safetensors"),
+        nets: NetworkArgs { detector: PathBuf::from("no/such/detector.safetensors"), ..nets() },
         quiet: true,
         ..Args::default()
     };
@@ -85,10 +93,7 @@ fn track_writes_one_json_line_per_frame() {
         odometry: None,
         out: Some(out.clone()),
         force: false,
-        detector: golden("yolov5n_nc2.weights.safetensors"),
-        keypoints: golden("mebow_small_b360.weights.safetensors"),
-        orientation: None,
-        size: 256,
+        nets: nets(),
         device: Default::default(),
     };
     hpps_cli::cmd::track::run(args()).expect("track runs");

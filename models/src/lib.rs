@@ -34,8 +34,8 @@ pub fn load(kind: &str, gpu: &Arc<Gpu>, weights: &Weights) -> Result<Box<dyn Net
     let _ = (gpu, weights);
     match kind {
         "yolov5" => Ok(Box::new(yolov5::Yolov5::new(gpu, weights)?)),
-        "hrnet" => Ok(Box::new(hrnet::Hrnet::load(gpu, weights)?)),
-        "mebow" => Ok(Box::new(mebow::Mebow::load(gpu, weights)?)),
+        "hrnet" => Ok(Box::new(hrnet::PoseNetwork::load(gpu, weights, false)?)),
+        "mebow" => Ok(Box::new(hrnet::PoseNetwork::load(gpu, weights, true)?)),
         // Each model module adds its arm here.
         _ => Err(Error::invalid(format!("unknown model kind `{kind}`; expected one of {}", KINDS.join(", ")))),
     }

@@ -3,10 +3,7 @@
 //! average pool, `hoe_fc` to B bins and a softmax. B and every width come from the weights
 //! (72 bins in MEBOW, 360 in the HPPS paper).
 use crate::hrnet::blocks::{layer_cout, load_layer, record_layer, Block};
-use crate::hrnet::{GraphOptions, PoseModel};
-use crate::{Network, Runner};
-use hpps_runtime::{Act, Gpu, Graph, HostTensor, Result, TensorId, Weights};
-use std::sync::Arc;
+use hpps_runtime::{Act, Graph, Result, TensorId, Weights};
 
 /// The orientation head (`hoe_*` tensors).
 #[derive(Clone, Debug)]
@@ -75,59 +72,5 @@ impl OrientationHead {
             widths.join("/"),
             self.bins()
         )
-    }
-}
-
-/// `Network` kind "mebow": outputs `heatmaps`, `orientation` [N, bins], then (with
-/// intermediates) `stage{S}.0` and `hoe_layer{L}` as in the goldens.
-pub struct Mebow {
-    model: Arc<PoseModel>,
-    runner: Runner,
-}
-
-impl Mebow {
-    pub fn load(gpu: &Arc<Gpu>, w: &Weights) -> Result<Mebow> {
-        let model = Arc::new(PoseModel::load(w, true)?);
-        let m = model.clone();
-        let variant = gpu.conv_variant();
-        let runner = Runner::new(
-            gpu,
-            "images",
-            Box::new(move |s, intermediates| {
-                m.build(
-                    variant,
-                    s,
-                    &GraphOptions {
-                        intermediates,
-                        heatmaps: true,
-                        orientation: true,
-                        decode: false,
-                    },
-                )
-            }),
-        );
-        Ok(Mebow { model, runner })
-    }
-
-    pub fn model(&self) -> &Arc<PoseModel> {
-        &self.model
-    }
-}
-
-impl Network for Mebow {
-    fn kind(&self) -> &'static str {
-        "mebow"
-    }
-    fn describe(&self) -> String {
-        self.model.describe()
-    }
-    fn forward(&mut self, images: &HostTensor, intermediates: bool) -> Result<Vec<(String, HostTensor)>> {
-        let mut out = self.runner.run(images, intermediates)?;
-        for (name, t) in &mut out {
-            if name == "orientation" {
-                t.shape.truncate(2);
-            }
-        }
-        Ok(out)
     }
 }

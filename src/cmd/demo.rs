@@ -11,7 +11,7 @@
 //! People positions for the planner come from the scene (HPPS detects trolleys only).
 use super::{CliResult, DeviceArgs};
 use crate::annotate::{self, CliError};
-use crate::perception::Perception;
+use crate::perception::NetworkArgs;
 use hpps::filter::{MmafParams, WorldFilter};
 use hpps::planner::goal::{grasp_pose, trolley_obstacle};
 use hpps::planner::kinematics::RobotLimits;
@@ -41,17 +41,8 @@ pub struct Args {
     /// Output folder (a previous demo output there is replaced; anything else is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
-    #[arg(long, default_value = "models/weights/detector.safetensors")]
-    pub detector: PathBuf,
-    #[arg(long, default_value = "models/weights/keypoints.safetensors")]
-    pub keypoints: PathBuf,
-    /// Separate orientation network; by default models/weights/orientation.safetensors when it
-    /// exists, else the keypoint network must carry the orientation head.
-    #[arg(long)]
-    pub orientation: Option<PathBuf>,
-    /// Detector input size (multiple of 32).
-    #[arg(long, default_value_t = 320)]
-    pub size: usize,
+    #[command(flatten)]
+    pub nets: NetworkArgs,
     /// Detection confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
@@ -68,10 +59,7 @@ impl Default for Args {
             frames: 20,
             seed: 7,
             out: PathBuf::from("out/demo"),
-            detector: PathBuf::from("models/weights/detector.safetensors"),
-            keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
-            orientation: None,
-            size: 320,
+            nets: NetworkArgs::default(),
             conf: 0.25,
             quiet: false,
             device: DeviceArgs::default(),
@@ -132,16 +120,7 @@ pub fn run(a: Args) -> CliResult {
     let t_load = Instant::now();
     let cfg = SynthConfig::default();
     let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
-    let mut perception = Perception::load(
-        &gpu,
-        &a.detector,
-        &a.keypoints,
-        crate::perception::default_orientation_path(&a.orientation).as_deref(),
-        cfg.setup.clone(),
-        cfg.model.clone(),
-        a.size,
-        nms,
-    )?;
+    let mut perception = a.nets.load(&gpu, cfg.setup, cfg.model.clone(), nms)?;
     eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
 
     prepare_out(&a.out)?;
@@ -285,7 +264,7 @@ pub fn run(a: Args) -> CliResult {
     print_table(&rows, &gpu.summary.name);
     let summary = serde_json::json!({
         "adapter": gpu.summary.name, "frames": rows.len(), "seed": a.seed,
-        "detector": a.detector, "keypoints": a.keypoints, "orientation": a.orientation,
+        "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
         "frames_with_pose": rows.iter().filter(|r| r.filtered.is_some()).count(),
     });
     std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;

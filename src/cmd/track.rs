@@ -8,7 +8,7 @@
 //! robot base pose in a fixed world frame.
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
-use crate::perception::Perception;
+use crate::perception::NetworkArgs;
 use hpps::tracker::{Tracker, TrackerParams};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_models::nms::NmsConfig;
@@ -33,16 +33,8 @@ pub struct Args {
     pub out: Option<PathBuf>,
     #[arg(long)]
     pub force: bool,
-    #[arg(long, default_value = "models/weights/detector.safetensors")]
-    pub detector: PathBuf,
-    #[arg(long, default_value = "models/weights/keypoints.safetensors")]
-    pub keypoints: PathBuf,
-    /// Separate orientation network; by default models/weights/orientation.safetensors when it
-    /// exists, else the keypoint network must carry the orientation head.
-    #[arg(long)]
-    pub orientation: Option<PathBuf>,
-    #[arg(long, default_value_t = 320)]
-    pub size: usize,
+    #[command(flatten)]
+    pub nets: NetworkArgs,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -103,16 +95,7 @@ pub fn run(a: Args) -> CliResult {
         None => Box::new(std::io::stdout()),
     };
     let gpu = a.device.open()?;
-    let mut perception = Perception::load(
-        &gpu,
-        &a.detector,
-        &a.keypoints,
-        crate::perception::default_orientation_path(&a.orientation).as_deref(),
-        setup,
-        model,
-        a.size,
-        NmsConfig::default(),
-    )?;
+    let mut perception = a.nets.load(&gpu, setup, model, NmsConfig::default())?;
     let params = TrackerParams::default();
     let mut tracker = Tracker::new(params);
     for (k, path) in frames.iter().enumerate() {

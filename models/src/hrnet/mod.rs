@@ -153,35 +153,29 @@ impl PoseModel {
     }
 }
 
-/// `Network` kind "hrnet": outputs `heatmaps` [N, K, H/4, W/4], then (with intermediates)
-/// `stem`, `layer1` and every `stage{s}.{b}` branch output, as in the goldens.
-pub struct Hrnet {
+/// `Network` kinds "hrnet" and "mebow" (the same backbone, with MEBOW's orientation head
+/// when `orientation`). Outputs `heatmaps` [N, K, H/4, W/4], then for "mebow" `orientation`
+/// [N, bins], then (with intermediates) the golden taps: `stem`, `layer1`, `stage{s}.{b}`,
+/// and `hoe_layer{L}` for the head.
+pub struct PoseNetwork {
     model: Arc<PoseModel>,
     runner: Runner,
+    orientation: bool,
 }
 
-impl Hrnet {
-    pub fn load(gpu: &Arc<Gpu>, w: &Weights) -> Result<Hrnet> {
-        let model = Arc::new(PoseModel::load(w, false)?);
+impl PoseNetwork {
+    pub fn load(gpu: &Arc<Gpu>, w: &Weights, orientation: bool) -> Result<PoseNetwork> {
+        let model = Arc::new(PoseModel::load(w, orientation)?);
         let m = model.clone();
         let variant = gpu.conv_variant();
         let runner = Runner::new(
             gpu,
             "images",
             Box::new(move |s, intermediates| {
-                m.build(
-                    variant,
-                    s,
-                    &GraphOptions {
-                        intermediates,
-                        heatmaps: true,
-                        orientation: false,
-                        decode: false,
-                    },
-                )
+                m.build(variant, s, &GraphOptions { intermediates, heatmaps: true, orientation, decode: false })
             }),
         );
-        Ok(Hrnet { model, runner })
+        Ok(PoseNetwork { model, runner, orientation })
     }
 
     pub fn model(&self) -> &Arc<PoseModel> {
@@ -189,14 +183,25 @@ impl Hrnet {
     }
 }
 
-impl Network for Hrnet {
+impl Network for PoseNetwork {
     fn kind(&self) -> &'static str {
-        "hrnet"
+        if self.orientation {
+            "mebow"
+        } else {
+            "hrnet"
+        }
     }
     fn describe(&self) -> String {
         self.model.describe()
     }
     fn forward(&mut self, images: &HostTensor, intermediates: bool) -> Result<Vec<(String, HostTensor)>> {
-        self.runner.run(images, intermediates)
+        let mut out = self.runner.run(images, intermediates)?;
+        // The graph keeps vectors as [N, C, 1, 1]; PyTorch's orientation is [N, bins].
+        for (name, t) in &mut out {
+            if name == "orientation" {
+                t.shape.truncate(2);
+            }
+        }
+        Ok(out)
     }
 }
