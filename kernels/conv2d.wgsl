@@ -1,6 +1,7 @@
 // Shared part of the direct convolution kernels: parameters, bindings and the pixel
-// addressing. The host prepends act.wgsl and appends one variant's entry point
-// (conv2d_direct.wgsl or conv2d_subgroup.wgsl), so both variants share one host binding.
+// addressing. The host prepends act.wgsl and a weight-storage part (binding 1 and
+// wload(), e.g. conv_weights_f32.wgsl), and appends one variant's entry point
+// (conv2d_direct.wgsl or conv2d_subgroup.wgsl), so all variants share one host binding.
 //
 // Layout: NCHW f32. Pixels are flattened over batch x OH x OW so small late layers still
 // fill workgroups. Input, output and residual are channel views (ctot, coff) into larger
@@ -19,7 +20,6 @@ struct P {
 }
 
 @group(0) @binding(0) var<storage, read_write> x: array<f32>;
-@group(0) @binding(1) var<storage, read> wt: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> bias: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read_write> y: array<f32>;
 @group(0) @binding(4) var<storage, read_write> res: array<f32>;

@@ -20,7 +20,7 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
     for (var c = 0u; c < p.cin; c++) {
         for (var ky = 0u; ky < p.kh; ky++) {
             for (var kx = 0u; kx < p.kw; kx++) {
-                let wv = wt[kk];
+                let wv = wload(kk);
                 kk++;
                 a0 = fma(vec4<f32>(load(px0, c, ky, kx)), wv, a0);
                 a1 = fma(vec4<f32>(load(px1, c, ky, kx)), wv, a1);

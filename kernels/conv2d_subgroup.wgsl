@@ -47,7 +47,7 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>,
             var i3 = t3.x;
             var kk = wbase + ky * p.kw + kx;
             for (var c = 0u; c < p.cin; c++) {
-                let wv = wt[kk];
+                let wv = wload(kk);
                 kk += taps;
                 let v0 = select(0.0, x[i0], t0.y == 1u);
                 i0 += hw;
@@ -161,7 +161,7 @@ fn gemm1x1(@builtin(workgroup_id) wg: vec3<u32>,
     var a7_0 = b; var a7_1 = b; var a7_2 = b; var a7_3 = b;
     var kk = min(ocb, cout4 - 1u) * p.k;
     for (var c = 0u; c < p.cin; c++) {
-        let wv = wt[kk];
+        let wv = wload(kk);
         kk++;
         let v = select(vec4<f32>(0.0), xv[base4 + c * hw4], ok);
         let v0 = subgroupBroadcast(v, 0u);

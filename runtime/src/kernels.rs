@@ -18,6 +18,7 @@ pub enum Kernel {
 
 const ACT: &str = include_str!("../../kernels/act.wgsl");
 const CONV: &str = include_str!("../../kernels/conv2d.wgsl");
+const CONV_W_F32: &str = include_str!("../../kernels/conv_weights_f32.wgsl");
 const CONV_DIRECT: &str = include_str!("../../kernels/conv2d_direct.wgsl");
 const CONV_SUBGROUP: &str = include_str!("../../kernels/conv2d_subgroup.wgsl");
 const ELEMENTWISE: &str = include_str!("../../kernels/elementwise.wgsl");
@@ -42,8 +43,8 @@ impl Kernel {
     /// The files that make up this kernel, in order.
     pub fn parts(self) -> &'static [&'static str] {
         match self {
-            Kernel::ConvDirect => &[ACT, CONV, CONV_DIRECT],
-            Kernel::ConvSubgroup => &[ACT, CONV, CONV_SUBGROUP],
+            Kernel::ConvDirect => &[ACT, CONV_W_F32, CONV, CONV_DIRECT],
+            Kernel::ConvSubgroup => &[ACT, CONV_W_F32, CONV, CONV_SUBGROUP],
             Kernel::Elementwise => &[ACT, ELEMENTWISE],
             Kernel::Pool => &[POOL],
             Kernel::Linear => &[ACT, LINEAR],
