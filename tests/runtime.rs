@@ -127,6 +127,59 @@ fn memory_plan_reuses_buffers_and_runs_are_repeatable() {
     assert!(rel_l2(&a.data, &want.data) < 1e-5);
 }
 
+fn chain_reference(x: &[f32], s: Shape, convs: &[Conv2d]) -> Vec<f64> {
+    let mut want = Tensor::new(s, x.iter().map(|&v| v as f64).collect());
+    for c in convs {
+        want = cpu::conv2d(&want, c, None);
+    }
+    want.data
+}
+
+#[test]
+fn executables_on_one_device_share_activation_memory() {
+    if gpu().is_none() {
+        return;
+    }
+    // A device of its own, so other tests' executables do not count.
+    let gpu = std::sync::Arc::new(hpps_cli::runtime::Gpu::new(None).unwrap());
+    let mut rng = Rng::new(21);
+    let (small_g, small_convs) = chain(gpu.conv_variant(), &mut rng, 4);
+    let small = Executable::compile(&gpu, small_g).unwrap();
+    let after_small = gpu.arena_bytes();
+    // A second network with 4x larger activations, compiled later: the arena grows and the
+    // first network's bind groups must follow the new buffers.
+    let mut g = Graph::new(gpu.conv_variant());
+    let big_shape = Shape::new(1, 8, 32, 32);
+    let mut x = g.input("x", big_shape);
+    let mut big_convs = vec![];
+    for i in 0..6 {
+        let w = HostTensor::new(vec![8, 8, 3, 3], rng.vec(8 * 8 * 9, 0.2));
+        let c = Conv2d::new(w, Some(rng.vec(8, 0.1)), 1, 1, Act::Silu).unwrap();
+        x = g.conv(&format!("b{i}"), x, &c, None, None).unwrap();
+        big_convs.push(c);
+    }
+    g.output("y", x);
+    let big = Executable::compile(&gpu, g).unwrap();
+    let shared = gpu.arena_bytes();
+    let big_slots = big.activation_bytes - (big_shape.numel() * 4) as u64;
+    assert!(shared > after_small, "the arena did not grow for the larger network");
+    assert_eq!(shared, big_slots, "two networks should need no more than the larger one's slots");
+
+    let xs: Vec<f32> = rng.vec(8 * 16 * 16, 1.0);
+    let xb: Vec<f32> = rng.vec(big_shape.numel(), 1.0);
+    let want_s = chain_reference(&xs, Shape::new(1, 8, 16, 16), &small_convs);
+    let want_b = chain_reference(&xb, big_shape, &big_convs);
+    // Inputs written first, then both run in turn: each run must see only its own data.
+    small.write_input("x", &xs).unwrap();
+    big.write_input("x", &xb).unwrap();
+    for _ in 0..2 {
+        let s = small.run(&[]).unwrap().remove(0).1;
+        let b = big.run(&[]).unwrap().remove(0).1;
+        assert!(rel_l2(&s.data, &want_s) < 1e-5, "small network wrong after sharing");
+        assert!(rel_l2(&b.data, &want_b) < 1e-5, "large network wrong after sharing");
+    }
+}
+
 #[test]
 fn pipelines_are_shared_across_layers_and_models() {
     let Some(gpu) = gpu() else { return };

@@ -126,6 +126,7 @@ pub struct Gpu {
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
     pub(crate) pipelines: PipelineCache,
+    arena: std::sync::Mutex<crate::arena::Arena>,
 }
 
 impl Gpu {
@@ -178,7 +179,25 @@ impl Gpu {
             eprintln!("hpps: uncaptured GPU error: {}", error_chain(&e));
         }));
         let subgroup8 = features.contains(wgpu::Features::SUBGROUP) && summary.subgroup_size.0 >= 8;
-        Ok(Gpu { device, queue, summary, features, limits, subgroup8, pipelines: PipelineCache::default() })
+        Ok(Gpu {
+            device,
+            queue,
+            summary,
+            features,
+            limits,
+            subgroup8,
+            pipelines: PipelineCache::default(),
+            arena: std::sync::Mutex::new(crate::arena::Arena::new()),
+        })
+    }
+
+    pub(crate) fn arena(&self) -> std::sync::MutexGuard<'_, crate::arena::Arena> {
+        self.arena.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Activation memory shared by all executables on this device (see `arena`).
+    pub fn arena_bytes(&self) -> u64 {
+        self.arena().bytes()
     }
 
     /// Compiled pipelines so far (one per kernel entry point, shared by all layers).

@@ -1,31 +1,42 @@
 //! Turning a [`Graph`] into GPU objects once, and running it.
 //!
 //! `compile` plans activation memory by liveness (a buffer is reused as soon as the last
-//! reader of its tensor has run), uploads the constants, writes every op's uniforms into
+//! reader of its tensor has run) in slots of the device's shared [`Arena`], uploads the constants, writes every op's uniforms into
 //! one buffer, creates all bind groups and pipelines, and runs one warm-up pass so that
 //! drivers that compile lazily (lavapipe JIT-compiles on first dispatch) do it at load.
 //! `run` then allocates nothing: it writes the inputs, records every dispatch into one
 //! compute pass of one command encoder, submits once and reads the outputs back.
+use crate::arena::{storage_buffer, Arena};
 use crate::device::Gpu;
 use crate::error::{Error, Result};
 use crate::graph::{Bind, Graph, Shape, TensorId};
 use crate::weights::HostTensor;
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 struct Recorded {
     pipeline: Arc<wgpu::ComputePipeline>,
-    bind_group: wgpu::BindGroup,
+    layout: wgpu::BindGroupLayout,
+    binds: Vec<(u32, Bind)>,
+    /// Byte range of this op's parameters in the uniform buffer.
+    params: (u64, u64),
     groups: [u32; 3],
     label: String,
     flops: f64,
+}
+
+/// Where a tensor lives: an arena slot, or a buffer of this executable's own (inputs).
+#[derive(Clone, Copy)]
+enum Loc {
+    Arena(usize),
+    Private(usize),
 }
 
 struct OutputCopy {
     name: String,
     shape: Vec<usize>,
     /// (source buffer, source offset, staging offset, bytes) per contiguous run.
-    runs: Vec<(usize, u64, u64, u64)>,
+    runs: Vec<(Loc, u64, u64, u64)>,
     staging_offset: u64,
     numel: usize,
 }
@@ -41,35 +52,32 @@ pub struct OpTiming {
 /// A compiled graph, ready to run.
 pub struct Executable {
     gpu: Arc<Gpu>,
-    pool: Vec<wgpu::Buffer>,
-    /// Pool buffer and root of every tensor.
-    tensor_buf: Vec<usize>,
+    private: Vec<wgpu::Buffer>,
+    /// Buffer and root of every tensor.
+    tensor_buf: Vec<Loc>,
     tensor_shape: Vec<Shape>,
     tensor_coff: Vec<usize>,
     root_ctot: Vec<usize>,
     tensor_root: Vec<usize>,
-    _consts: Vec<wgpu::Buffer>,
-    _uniforms: wgpu::Buffer,
+    consts: Vec<wgpu::Buffer>,
+    dummy: wgpu::Buffer,
+    uniforms: wgpu::Buffer,
     ops: Vec<Recorded>,
+    /// Bind groups for the arena generation they were made for.
+    bound: Mutex<(u64, Vec<wgpu::BindGroup>)>,
     inputs: HashMap<String, TensorId>,
     outputs: Vec<OutputCopy>,
     staging: wgpu::Buffer,
     staging_size: u64,
-    /// Bytes of activation buffers and of constants (weights).
+    /// Bytes of the activation slots this graph needs (its share of the arena, plus its
+    /// inputs) and of constants (weights).
     pub activation_bytes: u64,
+    /// Bytes of the input buffers (the part of `activation_bytes` outside the arena).
+    pub input_bytes: u64,
     pub const_bytes: u64,
     /// Bytes of the largest set of tensors alive at once.
     pub peak_live_bytes: u64,
     pub flops: f64,
-}
-
-fn storage_buffer(device: &wgpu::Device, label: &str, bytes: u64) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(label),
-        size: bytes.max(16).div_ceil(16) * 16,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC,
-        mapped_at_creation: false,
-    })
 }
 
 impl Executable {
@@ -108,7 +116,17 @@ impl Executable {
             }
         }
 
-        // Greedy best-fit assignment of roots to pool slots in op order.
+        // Inputs get buffers of their own; the rest are assigned to slots greedily (best
+        // fit, in op order).
+        let mut private_of = vec![usize::MAX; nroots];
+        let mut private = vec![];
+        for (name, t) in &graph.inputs {
+            let r = graph.tensors[t.0].root;
+            if private_of[r] == usize::MAX {
+                private_of[r] = private.len();
+                private.push(storage_buffer(device, &format!("input {name}"), graph.roots[r].numel() as u64 * 4));
+            }
+        }
         let mut slot_size: Vec<u64> = vec![];
         let mut free: Vec<usize> = vec![];
         let mut root_slot = vec![usize::MAX; nroots];
@@ -125,6 +143,9 @@ impl Executable {
             for &r in &by_first[i] {
                 let need = graph.roots[r].numel() as u64 * 4;
                 live += need;
+                if private_of[r] != usize::MAX {
+                    continue;
+                }
                 let fit = free
                     .iter()
                     .enumerate()
@@ -147,12 +168,14 @@ impl Executable {
             peak = peak.max(live);
             for &r in &by_last[i] {
                 live -= graph.roots[r].numel() as u64 * 4;
-                free.push(root_slot[r]);
+                if private_of[r] == usize::MAX {
+                    free.push(root_slot[r]);
+                }
             }
         }
-        let pool: Vec<wgpu::Buffer> =
-            slot_size.iter().enumerate().map(|(i, &s)| storage_buffer(device, &format!("act{i}"), s)).collect();
-        let activation_bytes: u64 = pool.iter().map(|b| b.size()).sum();
+        let arena_slot = gpu.arena().lease(device, &slot_size);
+        let input_bytes: u64 = private.iter().map(|b| b.size()).sum();
+        let activation_bytes = slot_size.iter().map(|s| s.max(&16).div_ceil(16) * 16).sum::<u64>() + input_bytes;
 
         let consts: Vec<wgpu::Buffer> = graph
             .consts
@@ -188,7 +211,14 @@ impl Executable {
         }
         gpu.queue.write_buffer(&uniforms, 0, &bytes);
 
-        let tensor_buf: Vec<usize> = graph.tensors.iter().map(|t| root_slot[t.root]).collect();
+        let tensor_buf: Vec<Loc> = graph
+            .tensors
+            .iter()
+            .map(|t| match private_of[t.root] {
+                usize::MAX => Loc::Arena(arena_slot.get(root_slot[t.root]).copied().unwrap_or(0)),
+                k => Loc::Private(k),
+            })
+            .collect();
         let mut ops = Vec::with_capacity(nops);
         for (i, op) in graph.ops.iter().enumerate() {
             if op.kernel.needs_subgroups() && !gpu.subgroup8 {
@@ -196,29 +226,15 @@ impl Executable {
             }
             let pipeline = gpu.pipelines.get(device, op.kernel, op.entry);
             let layout = pipeline.get_bind_group_layout(0);
-            let entries: Vec<wgpu::BindGroupEntry> = op
-                .binds
-                .iter()
-                .map(|(binding, b)| {
-                    let resource = match b {
-                        Bind::Tensor(t) => pool[tensor_buf[t.0]].as_entire_binding(),
-                        Bind::Const(c) => consts[*c].as_entire_binding(),
-                        Bind::Dummy => dummy.as_entire_binding(),
-                        Bind::Params => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &uniforms,
-                            offset: offsets[i],
-                            size: wgpu::BufferSize::new(op.params.len() as u64 * 4),
-                        }),
-                    };
-                    wgpu::BindGroupEntry { binding: *binding, resource }
-                })
-                .collect();
-            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some(&op.label),
-                layout: &layout,
-                entries: &entries,
+            ops.push(Recorded {
+                pipeline,
+                layout,
+                binds: op.binds.clone(),
+                params: (offsets[i], op.params.len() as u64 * 4),
+                groups: op.groups,
+                label: op.label.clone(),
+                flops: op.flops,
             });
-            ops.push(Recorded { pipeline, bind_group, groups: op.groups, label: op.label.clone(), flops: op.flops });
         }
 
         // Output readback plan: one staging buffer for all outputs.
@@ -253,20 +269,23 @@ impl Executable {
 
         let exe = Executable {
             gpu: gpu.clone(),
-            pool,
+            private,
             tensor_buf,
             tensor_shape: graph.tensors.iter().map(|t| t.shape).collect(),
             tensor_coff: graph.tensors.iter().map(|t| t.coff).collect(),
             root_ctot: graph.roots.iter().map(|r| r.ctot).collect(),
             tensor_root: graph.tensors.iter().map(|t| t.root).collect(),
-            _consts: consts,
-            _uniforms: uniforms,
+            consts,
+            dummy,
+            uniforms,
             ops,
+            bound: Mutex::new((u64::MAX, vec![])),
             inputs: graph.inputs.iter().cloned().collect(),
             outputs,
             staging,
             staging_size,
             activation_bytes,
+            input_bytes,
             const_bytes,
             peak_live_bytes: peak,
             flops: graph.flops(),
@@ -284,7 +303,53 @@ impl Executable {
     /// The buffer behind input `name`, for pre-processing kernels that write into it.
     pub fn input_buffer(&self, name: &str) -> Result<&wgpu::Buffer> {
         let t = self.input_id(name)?;
-        Ok(&self.pool[self.tensor_buf[t.0]])
+        match self.tensor_buf[t.0] {
+            Loc::Private(k) => Ok(&self.private[k]),
+            Loc::Arena(_) => Err(Error::invalid(format!("internal: input `{name}` is not in its own buffer"))),
+        }
+    }
+
+    fn buffer<'a>(&'a self, arena: &'a Arena, loc: Loc) -> &'a wgpu::Buffer {
+        match loc {
+            Loc::Arena(k) => arena.buffer(k),
+            Loc::Private(k) => &self.private[k],
+        }
+    }
+
+    /// Bind groups for the arena as it is now (made again only after the arena grew).
+    fn bind_groups<'a>(&self, arena: &Arena, bound: &'a mut (u64, Vec<wgpu::BindGroup>)) -> &'a [wgpu::BindGroup] {
+        if bound.0 != arena.generation {
+            bound.1 = self
+                .ops
+                .iter()
+                .map(|op| {
+                    let entries: Vec<wgpu::BindGroupEntry> = op
+                        .binds
+                        .iter()
+                        .map(|(binding, b)| {
+                            let resource = match b {
+                                Bind::Tensor(t) => self.buffer(arena, self.tensor_buf[t.0]).as_entire_binding(),
+                                Bind::Const(c) => self.consts[*c].as_entire_binding(),
+                                Bind::Dummy => self.dummy.as_entire_binding(),
+                                Bind::Params => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                                    buffer: &self.uniforms,
+                                    offset: op.params.0,
+                                    size: wgpu::BufferSize::new(op.params.1),
+                                }),
+                            };
+                            wgpu::BindGroupEntry { binding: *binding, resource }
+                        })
+                        .collect();
+                    self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                        label: Some(&op.label),
+                        layout: &op.layout,
+                        entries: &entries,
+                    })
+                })
+                .collect();
+            bound.0 = arena.generation;
+        }
+        &bound.1
     }
 
     fn input_id(&self, name: &str) -> Result<TensorId> {
@@ -308,38 +373,37 @@ impl Executable {
                 data.len()
             )));
         }
-        self.gpu.queue.write_buffer(&self.pool[self.tensor_buf[t.0]], 0, bytemuck::cast_slice(data));
+        self.gpu.queue.write_buffer(self.input_buffer(name)?, 0, bytemuck::cast_slice(data));
         Ok(())
     }
 
-    fn record(&self, pass: &mut wgpu::ComputePass<'_>, op: &Recorded) {
+    fn record(&self, pass: &mut wgpu::ComputePass<'_>, op: &Recorded, group: &wgpu::BindGroup) {
         pass.set_pipeline(&op.pipeline);
-        pass.set_bind_group(0, &op.bind_group, &[]);
+        pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(op.groups[0], op.groups[1], op.groups[2]);
     }
 
     fn submit(&self, prelude: impl FnOnce(&mut wgpu::CommandEncoder), readback: bool) -> Result<()> {
+        let arena = self.gpu.arena();
+        let mut bound = self.bound.lock().unwrap_or_else(|e| e.into_inner());
+        let groups = self.bind_groups(&arena, &mut bound);
         let mut enc = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
         prelude(&mut enc);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
-            for op in &self.ops {
-                self.record(&mut pass, op);
+            for (op, g) in self.ops.iter().zip(groups) {
+                self.record(&mut pass, op, g);
             }
         }
         if readback {
-            self.copy_outputs(&mut enc);
+            for o in &self.outputs {
+                for &(loc, src, dst, bytes) in &o.runs {
+                    enc.copy_buffer_to_buffer(self.buffer(&arena, loc), src, &self.staging, dst, bytes);
+                }
+            }
         }
         self.gpu.queue.submit([enc.finish()]);
         Ok(())
-    }
-
-    fn copy_outputs(&self, enc: &mut wgpu::CommandEncoder) {
-        for o in &self.outputs {
-            for &(buf, src, dst, bytes) in &o.runs {
-                enc.copy_buffer_to_buffer(&self.pool[buf], src, &self.staging, dst, bytes);
-            }
-        }
     }
 
     fn read_staging(&self) -> Result<Vec<(String, HostTensor)>> {
@@ -407,19 +471,23 @@ impl Executable {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
+        let arena = self.gpu.arena();
+        let mut bound = self.bound.lock().unwrap_or_else(|e| e.into_inner());
+        let groups = self.bind_groups(&arena, &mut bound);
         let mut enc = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
-        for (i, op) in self.ops.iter().enumerate() {
+        for (i, (op, g)) in self.ops.iter().zip(groups).enumerate() {
             let tw = (i < n).then(|| wgpu::ComputePassTimestampWrites {
                 query_set: &qs,
                 beginning_of_pass_write_index: Some((2 * i) as u32),
                 end_of_pass_write_index: Some((2 * i + 1) as u32),
             });
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&op.label), timestamp_writes: tw });
-            self.record(&mut pass, op);
+            self.record(&mut pass, op, g);
         }
         enc.resolve_query_set(&qs, 0..(2 * n) as u32, &resolve, 0);
         enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, bytes);
         self.gpu.queue.submit([enc.finish()]);
+        drop((bound, arena));
         let slice = read.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {

@@ -6,8 +6,10 @@
 //! * [`Graph`] is a network as a list of dispatches over NCHW f32 tensors (channel views, so
 //!   Concat is free); [`Executable`] is that graph compiled: liveness-planned buffers, all
 //!   pipelines created and warmed at load, one encoder and one submit per forward pass.
+//!   All executables on a device share one activation arena.
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
 //! * [`reference`] holds plain f64 CPU versions of every kernel, for tests.
+mod arena;
 pub mod device;
 pub mod error;
 pub mod executor;

@@ -146,7 +146,8 @@ pub fn run(a: Args) -> CliResult {
     let (median, p90) = (percentile(&times, 0.5), percentile(&times, 0.9));
     let flops: f64 = nets.iter().map(|n| n.exe.flops).sum();
     let weights_b: u64 = nets.iter().map(|n| n.exe.const_bytes).sum();
-    let act_b: u64 = nets.iter().map(|n| n.exe.activation_bytes).sum();
+    // The networks share the device's activation arena; inputs have buffers of their own.
+    let act_b: u64 = gpu.arena_bytes() + nets.iter().map(|n| n.exe.input_bytes).sum::<u64>();
     let live_b: u64 = nets.iter().map(|n| n.exe.peak_live_bytes).max().unwrap_or(0);
     let load_s: f64 = nets.iter().map(|n| n.load_s).sum();
     let mut layers = vec![];
