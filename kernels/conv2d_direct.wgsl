@@ -14,7 +14,7 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
     let px1 = pixel(q0 + 1u);
     let px2 = pixel(q0 + 2u);
     let px3 = pixel(q0 + 3u);
-    let b = bias[ocb];
+    let b = acc4(bias[ocb]);
     var a0 = b; var a1 = b; var a2 = b; var a3 = b;
     var kk = ocb * p.k;
     for (var c = 0u; c < p.cin; c++) {
@@ -22,16 +22,16 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
             for (var kx = 0u; kx < p.kw; kx++) {
                 let wv = wload(kk);
                 kk++;
-                a0 = fma(vec4<f32>(load(px0, c, ky, kx)), wv, a0);
-                a1 = fma(vec4<f32>(load(px1, c, ky, kx)), wv, a1);
-                a2 = fma(vec4<f32>(load(px2, c, ky, kx)), wv, a2);
-                a3 = fma(vec4<f32>(load(px3, c, ky, kx)), wv, a3);
+                a0 = fma(splat(load(px0, c, ky, kx)), wv, a0);
+                a1 = fma(splat(load(px1, c, ky, kx)), wv, a1);
+                a2 = fma(splat(load(px2, c, ky, kx)), wv, a2);
+                a3 = fma(splat(load(px3, c, ky, kx)), wv, a3);
             }
         }
     }
     let oc0 = ocb * 4u;
-    store(q0, oc0, a0);
-    store(q0 + 1u, oc0, a1);
-    store(q0 + 2u, oc0, a2);
-    store(q0 + 3u, oc0, a3);
+    store(q0, oc0, vec4<f32>(a0));
+    store(q0 + 1u, oc0, vec4<f32>(a1));
+    store(q0 + 2u, oc0, vec4<f32>(a2));
+    store(q0 + 3u, oc0, vec4<f32>(a3));
 }

@@ -8,11 +8,14 @@ fn every_kernel_parses_and_validates() {
         let src = k.source();
         let module = naga::front::wgsl::parse_str(&src)
             .unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
-        let caps = if k.needs_subgroups() {
-            naga::valid::Capabilities::SUBGROUP
-        } else {
-            naga::valid::Capabilities::empty()
-        };
+        // pack/unpack2x16float: wgpu grants this on every Vulkan device (a downlevel flag).
+        let mut caps = naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32;
+        if k.needs_subgroups() {
+            caps |= naga::valid::Capabilities::SUBGROUP;
+        }
+        if k.needs_f16() {
+            caps |= naga::valid::Capabilities::SHADER_FLOAT16;
+        }
         let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
         v.subgroup_stages(naga::valid::ShaderStages::COMPUTE);
         v.subgroup_operations(naga::valid::SubgroupOperationSet::all());
@@ -26,10 +29,10 @@ fn every_kernel_parses_and_validates() {
 
 #[test]
 fn portable_kernels_need_no_subgroups() {
-    for k in Kernel::ALL.into_iter().filter(|k| !k.needs_subgroups()) {
+    for k in Kernel::ALL.into_iter().filter(|k| !k.needs_subgroups() && !k.needs_f16()) {
         let src = k.source();
         let module = naga::front::wgsl::parse_str(&src).expect("parses");
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32)
             .validate(&module)
             .unwrap_or_else(|e| panic!("{} must validate without subgroups: {}", k.name(), e.emit_to_string(&src)));
     }
@@ -39,6 +42,7 @@ fn portable_kernels_need_no_subgroups() {
 fn every_wgsl_file_is_part_of_a_kernel() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("kernels");
     let all: String = Kernel::ALL.iter().map(|k| k.source()).collect();
+    assert!(Kernel::ALL.iter().any(|k| k.needs_f16()), "no kernel exercises the f16 part");
     for entry in std::fs::read_dir(&dir).expect("kernels/ exists") {
         let path = entry.expect("readable").path();
         if path.extension().and_then(|e| e.to_str()) == Some("wgsl") {

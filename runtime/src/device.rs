@@ -12,6 +12,37 @@ const WANTED_FEATURES: &[(wgpu::Features, &str)] = &[
     (wgpu::Features::TIMESTAMP_QUERY, "timestamps"),
 ];
 
+/// Numeric precision of convolution weights and arithmetic; activations stay f32.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Precision {
+    /// f32 everywhere (the default; what the parity tests hold to 1e-4).
+    F32,
+    /// Weights stored as f16, f32 arithmetic. Works on every adapter.
+    F16Storage,
+    /// Weights stored as f16 and, where the adapter has shader-f16, f16 accumulation in the
+    /// kernels that support it (the portable direct kernel); f16 storage elsewhere.
+    F16,
+}
+
+impl Precision {
+    pub fn parse(s: &str) -> Result<Precision> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "f16-storage" => Ok(Precision::F16Storage),
+            "f16" => Ok(Precision::F16),
+            _ => Err(Error::invalid(format!("precision `{s}`: expected f32, f16-storage or f16"))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F16Storage => "f16-storage",
+            Precision::F16 => "f16",
+        }
+    }
+}
+
 /// What `hpps devices` prints for one adapter.
 #[derive(Clone, Debug)]
 pub struct AdapterSummary {
@@ -125,6 +156,8 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
+    /// Precision of the executables compiled from now on (`HPPS_PRECISION`, `--precision`).
+    pub precision: Precision,
     pub(crate) pipelines: PipelineCache,
     arena: std::sync::Mutex<crate::arena::Arena>,
 }
@@ -159,6 +192,10 @@ impl Gpu {
 
     fn open(adapter: &wgpu::Adapter) -> Result<Gpu> {
         let summary = AdapterSummary::of(adapter);
+        let precision = match std::env::var("HPPS_PRECISION") {
+            Ok(s) if !s.is_empty() => Precision::parse(&s).map_err(|e| Error::invalid(format!("HPPS_PRECISION: {e}")))?,
+            _ => Precision::F32,
+        };
         let available = adapter.features();
         let mut features = wgpu::Features::empty();
         for (f, _) in WANTED_FEATURES {
@@ -186,6 +223,7 @@ impl Gpu {
             features,
             limits,
             subgroup8,
+            precision,
             pipelines: PipelineCache::default(),
             arena: std::sync::Mutex::new(crate::arena::Arena::new()),
         })
@@ -217,6 +255,17 @@ impl Gpu {
         }
     }
 
+    /// The conv weight format `precision` comes to on this adapter.
+    pub fn weight_format(&self) -> crate::kernels::WeightFormat {
+        use crate::kernels::WeightFormat;
+        match self.precision {
+            Precision::F32 => WeightFormat::F32,
+            Precision::F16Storage => WeightFormat::F16,
+            Precision::F16 if self.features.contains(wgpu::Features::SHADER_F16) => WeightFormat::F16Arith,
+            Precision::F16 => WeightFormat::F16,
+        }
+    }
+
     pub fn has_timestamps(&self) -> bool {
         self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
     }
@@ -225,6 +274,9 @@ impl Gpu {
     pub fn describe(&self) -> String {
         let s = &self.summary;
         let mut line = format!("adapter: {} ({}, {}, {})", s.name, s.device_type, s.backend, s.driver_info);
+        if self.precision != Precision::F32 {
+            line.push_str(&format!(", precision {} (conv weights {:?})", self.precision.name(), self.weight_format()));
+        }
         if s.is_software() {
             line.push_str(
                 "\nwarning: this is a software (CPU) Vulkan adapter; expect seconds per frame, not milliseconds",

@@ -10,6 +10,7 @@ use crate::arena::{storage_buffer, Arena};
 use crate::device::Gpu;
 use crate::error::{Error, Result};
 use crate::graph::{Bind, Graph, Shape, TensorId};
+use crate::kernels::{Kernel, WeightFormat};
 use crate::weights::HostTensor;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -177,13 +178,37 @@ impl Executable {
         let input_bytes: u64 = private.iter().map(|b| b.size()).sum();
         let activation_bytes = slot_size.iter().map(|s| s.max(&16).div_ceil(16) * 16).sum::<u64>() + input_bytes;
 
+        // Convolution kernels take the device's weight format; their weights (binding 1)
+        // are converted to match here, so graphs stay precision-agnostic.
+        let wfmt = gpu.weight_format();
+        let mut half = vec![false; graph.consts.len()];
+        let kernels: Vec<Kernel> = graph
+            .ops
+            .iter()
+            .map(|op| {
+                let k = op.kernel.with_weights(wfmt);
+                if k.weight_format().is_some_and(|f| f != WeightFormat::F32) {
+                    for (b, bind) in &op.binds {
+                        if let (1, Bind::Const(c)) = (b, bind) {
+                            half[*c] = true;
+                        }
+                    }
+                }
+                k
+            })
+            .collect();
         let consts: Vec<wgpu::Buffer> = graph
             .consts
             .iter()
             .enumerate()
             .map(|(i, c)| {
-                let b = storage_buffer(device, &format!("const{i}"), c.len() as u64 * 4);
-                gpu.queue.write_buffer(&b, 0, bytemuck::cast_slice(c));
+                let bytes: Vec<u8> = if half[i] {
+                    c.iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect()
+                } else {
+                    bytemuck::cast_slice(c).to_vec()
+                };
+                let b = storage_buffer(device, &format!("const{i}"), bytes.len() as u64);
+                gpu.queue.write_buffer(&b, 0, &bytes);
                 b
             })
             .collect();
@@ -220,11 +245,14 @@ impl Executable {
             })
             .collect();
         let mut ops = Vec::with_capacity(nops);
-        for (i, op) in graph.ops.iter().enumerate() {
-            if op.kernel.needs_subgroups() && !gpu.subgroup8 {
+        for (i, (op, &kernel)) in graph.ops.iter().zip(&kernels).enumerate() {
+            if kernel.needs_subgroups() && !gpu.subgroup8 {
                 return Err(Error::invalid(format!("{}: the subgroup kernel needs subgroups of 8 or more", op.label)));
             }
-            let pipeline = gpu.pipelines.get(device, op.kernel, op.entry);
+            if kernel.needs_f16() && !gpu.features.contains(wgpu::Features::SHADER_F16) {
+                return Err(Error::invalid(format!("{}: f16 arithmetic needs the shader-f16 feature", op.label)));
+            }
+            let pipeline = gpu.pipelines.get(device, kernel, op.entry);
             let layout = pipeline.get_bind_group_layout(0);
             ops.push(Recorded {
                 pipeline,

@@ -10,7 +10,7 @@
 //! allocation with `ctot` channels, so a producer can write straight into its slot of a
 //! concatenation and Concat costs nothing.
 use crate::error::{Error, Result};
-use crate::kernels::Kernel;
+use crate::kernels::{Kernel, WeightFormat};
 use crate::layers::{Act, Conv2d, Residual};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -251,12 +251,12 @@ impl Graph {
         let pixels = xs.n * oh * ow;
         let cout4 = conv.cout().div_ceil(4);
         let (kernel, px_tile, groups_y) = match self.conv_variant {
-            ConvVariant::Subgroup => (Kernel::ConvSubgroup, 32, cout4.div_ceil(8)),
-            ConvVariant::Direct => (Kernel::ConvDirect, 256, cout4),
+            ConvVariant::Subgroup => (Kernel::ConvSubgroup(WeightFormat::F32), 32, cout4.div_ceil(8)),
+            ConvVariant::Direct => (Kernel::ConvDirect(WeightFormat::F32), 256, cout4),
         };
         // A 1x1 stride-1 convolution over planes of a multiple of 4 pixels is a GEMM with
         // vec4 pixel loads (subgroup kernels only).
-        let gemm = kernel == Kernel::ConvSubgroup
+        let gemm = matches!(kernel, Kernel::ConvSubgroup(_))
             && (kh, kw) == (1, 1)
             && conv.stride == (1, 1)
             && conv.pad == (0, 0)

@@ -3,11 +3,40 @@
 //! WGSL has no include, so a kernel is a list of files concatenated in order: shared
 //! pieces (activations, a conv family's bindings) first, then the entry points.
 
+/// How convolution weights are stored and accumulated (see kernels/conv_weights_*.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum WeightFormat {
+    F32,
+    /// f16 storage, f32 arithmetic: any adapter.
+    F16,
+    /// f16 storage and f16 accumulation: adapters with shader-f16.
+    F16Arith,
+}
+
+impl WeightFormat {
+    fn part(self) -> &'static str {
+        match self {
+            WeightFormat::F32 => CONV_W_F32,
+            WeightFormat::F16 => CONV_W_F16,
+            WeightFormat::F16Arith => CONV_W_F16_ARITH,
+        }
+    }
+
+    fn suffix(self) -> &'static str {
+        match self {
+            WeightFormat::F32 => "",
+            WeightFormat::F16 => "_f16",
+            WeightFormat::F16Arith => "_f16arith",
+        }
+    }
+}
+
 /// One compilable kernel module and its entry points.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Kernel {
-    ConvDirect,
-    ConvSubgroup,
+    ConvDirect(WeightFormat),
+    /// Subgroup broadcasts carry f32 values, so this one has no f16-arithmetic form.
+    ConvSubgroup(WeightFormat),
     Elementwise,
     Pool,
     Linear,
@@ -19,6 +48,8 @@ pub enum Kernel {
 const ACT: &str = include_str!("../../kernels/act.wgsl");
 const CONV: &str = include_str!("../../kernels/conv2d.wgsl");
 const CONV_W_F32: &str = include_str!("../../kernels/conv_weights_f32.wgsl");
+const CONV_W_F16: &str = include_str!("../../kernels/conv_weights_f16.wgsl");
+const CONV_W_F16_ARITH: &str = include_str!("../../kernels/conv_weights_f16_arith.wgsl");
 const CONV_DIRECT: &str = include_str!("../../kernels/conv2d_direct.wgsl");
 const CONV_SUBGROUP: &str = include_str!("../../kernels/conv2d_subgroup.wgsl");
 const ELEMENTWISE: &str = include_str!("../../kernels/elementwise.wgsl");
@@ -29,9 +60,12 @@ const DETECT: &str = include_str!("../../kernels/detect.wgsl");
 const HEATMAP: &str = include_str!("../../kernels/heatmap.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 8] = [
-        Kernel::ConvDirect,
-        Kernel::ConvSubgroup,
+    pub const ALL: [Kernel; 11] = [
+        Kernel::ConvDirect(WeightFormat::F32),
+        Kernel::ConvDirect(WeightFormat::F16),
+        Kernel::ConvDirect(WeightFormat::F16Arith),
+        Kernel::ConvSubgroup(WeightFormat::F32),
+        Kernel::ConvSubgroup(WeightFormat::F16),
         Kernel::Elementwise,
         Kernel::Pool,
         Kernel::Linear,
@@ -41,16 +75,16 @@ impl Kernel {
     ];
 
     /// The files that make up this kernel, in order.
-    pub fn parts(self) -> &'static [&'static str] {
+    pub fn parts(self) -> Vec<&'static str> {
         match self {
-            Kernel::ConvDirect => &[ACT, CONV_W_F32, CONV, CONV_DIRECT],
-            Kernel::ConvSubgroup => &[ACT, CONV_W_F32, CONV, CONV_SUBGROUP],
-            Kernel::Elementwise => &[ACT, ELEMENTWISE],
-            Kernel::Pool => &[POOL],
-            Kernel::Linear => &[ACT, LINEAR],
-            Kernel::Preprocess => &[PREPROCESS],
-            Kernel::Detect => &[DETECT],
-            Kernel::Heatmap => &[HEATMAP],
+            Kernel::ConvDirect(f) => vec![f.part(), ACT, CONV, CONV_DIRECT],
+            Kernel::ConvSubgroup(f) => vec![f.part(), ACT, CONV, CONV_SUBGROUP],
+            Kernel::Elementwise => vec![ACT, ELEMENTWISE],
+            Kernel::Pool => vec![POOL],
+            Kernel::Linear => vec![ACT, LINEAR],
+            Kernel::Preprocess => vec![PREPROCESS],
+            Kernel::Detect => vec![DETECT],
+            Kernel::Heatmap => vec![HEATMAP],
         }
     }
 
@@ -58,28 +92,51 @@ impl Kernel {
         self.parts().join("\n")
     }
 
-    pub fn name(self) -> &'static str {
+    pub fn name(self) -> String {
         match self {
-            Kernel::ConvDirect => "conv2d_direct",
-            Kernel::ConvSubgroup => "conv2d_subgroup",
-            Kernel::Elementwise => "elementwise",
-            Kernel::Pool => "pool",
-            Kernel::Linear => "linear",
-            Kernel::Preprocess => "preprocess",
-            Kernel::Detect => "detect",
-            Kernel::Heatmap => "heatmap",
+            Kernel::ConvDirect(f) => format!("conv2d_direct{}", f.suffix()),
+            Kernel::ConvSubgroup(f) => format!("conv2d_subgroup{}", f.suffix()),
+            Kernel::Elementwise => "elementwise".into(),
+            Kernel::Pool => "pool".into(),
+            Kernel::Linear => "linear".into(),
+            Kernel::Preprocess => "preprocess".into(),
+            Kernel::Detect => "detect".into(),
+            Kernel::Heatmap => "heatmap".into(),
         }
     }
 
     /// Whether the module needs `Features::SUBGROUP`.
     pub fn needs_subgroups(self) -> bool {
-        matches!(self, Kernel::ConvSubgroup)
+        matches!(self, Kernel::ConvSubgroup(_))
+    }
+
+    /// Whether the module needs `Features::SHADER_F16`.
+    pub fn needs_f16(self) -> bool {
+        self.weight_format() == Some(WeightFormat::F16Arith)
+    }
+
+    /// The weight format of a convolution kernel; `None` for other kernels.
+    pub fn weight_format(self) -> Option<WeightFormat> {
+        match self {
+            Kernel::ConvDirect(f) | Kernel::ConvSubgroup(f) => Some(f),
+            _ => None,
+        }
+    }
+
+    /// This kernel with weights in `f` (the closest form it has); other kernels unchanged.
+    pub fn with_weights(self, f: WeightFormat) -> Kernel {
+        match self {
+            Kernel::ConvDirect(_) => Kernel::ConvDirect(f),
+            Kernel::ConvSubgroup(_) if f == WeightFormat::F16Arith => Kernel::ConvSubgroup(WeightFormat::F16),
+            Kernel::ConvSubgroup(_) => Kernel::ConvSubgroup(f),
+            k => k,
+        }
     }
 
     pub fn entry_points(self) -> &'static [&'static str] {
         match self {
-            Kernel::ConvDirect => &["main"],
-            Kernel::ConvSubgroup => &["main", "gemm1x1"],
+            Kernel::ConvDirect(_) => &["main"],
+            Kernel::ConvSubgroup(_) => &["main", "gemm1x1"],
             Kernel::Elementwise => &["upsample", "add_act", "unary"],
             Kernel::Pool => &["maxpool", "global_avg"],
             Kernel::Linear => &["linear", "softmax"],

@@ -22,7 +22,7 @@ impl PipelineCache {
             mods.entry(kernel)
                 .or_insert_with(|| {
                     Arc::new(device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                        label: Some(kernel.name()),
+                        label: Some(&kernel.name()),
                         source: wgpu::ShaderSource::Wgsl(kernel.source().into()),
                     }))
                 })

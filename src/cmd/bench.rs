@@ -162,7 +162,8 @@ pub fn run(a: Args) -> CliResult {
     if a.json {
         let report = json!({
             "device": {"name": s.name, "type": s.device_type, "backend": s.backend, "driver": s.driver,
-                       "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant())},
+                       "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant()),
+                       "precision": gpu.precision.name()},
             "model": a.model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
             "gflop_per_frame": flops / 1e9,
             "load_s": load_s, "first_frame_s": first, "median_s": median, "p90_s": p90, "runs": a.runs,
@@ -174,7 +175,14 @@ pub fn run(a: Args) -> CliResult {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("device: {} ({}, {}), conv kernel {:?}", s.name, s.device_type, s.driver_info, gpu.conv_variant());
+    println!(
+        "device: {} ({}, {}), conv kernel {:?}, precision {}",
+        s.name,
+        s.device_type,
+        s.driver_info,
+        gpu.conv_variant(),
+        gpu.precision.name()
+    );
     for n in &nets {
         println!("network: {} — {:.2} GFLOP, {} dispatches, loaded and warmed in {:.2} s", n.label, n.exe.flops / 1e9, n.exe.num_ops(), n.load_s);
     }

@@ -21,12 +21,19 @@ pub struct DeviceArgs {
     /// Adapter to use: a case-insensitive substring of its name (see `hpps devices`).
     #[arg(long, env = "HPPS_ADAPTER")]
     pub adapter: Option<String>,
+    /// Convolution precision: f32 (default), f16-storage (f16 weights, f32 arithmetic) or
+    /// f16 (also f16 arithmetic where the adapter and kernel support it). Also HPPS_PRECISION.
+    #[arg(long, value_parser = ["f32", "f16-storage", "f16"])]
+    pub precision: Option<String>,
 }
 
 impl DeviceArgs {
     /// Open the adapter and say on stderr which one runs (and whether it is software).
     pub fn open(&self) -> Result<std::sync::Arc<hpps_runtime::Gpu>, hpps_runtime::Error> {
-        let gpu = hpps_runtime::Gpu::new(self.adapter.as_deref())?;
+        let mut gpu = hpps_runtime::Gpu::new(self.adapter.as_deref())?;
+        if let Some(p) = &self.precision {
+            gpu.precision = hpps_runtime::Precision::parse(p)?;
+        }
         eprintln!("{}", gpu.describe());
         Ok(std::sync::Arc::new(gpu))
     }
