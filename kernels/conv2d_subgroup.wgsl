@@ -241,3 +241,152 @@ fn gemm1x1(@builtin(workgroup_id) wg: vec3<u32>,
     store(q0 + 31u, oc0, a7_3);
 }
 
+
+// Narrow layers (cout <= 16, e.g. the YOLOv5 stem and small C3 branches): the 32-channel
+// tile above would leave half its lanes idle. Here lanes run over pixels instead: lane l
+// owns pixels q0 + l + 8g (g < 8) and all 16 channels, loads its own inputs, and lanes 0-3
+// load one vec4 of weights each that every lane takes by broadcast. 64 px x 16 oc per
+// workgroup; per reduction step 8 + 1 loads feed 32 vec4 FMAs, all of them useful.
+@compute @workgroup_size(8, 1, 1)
+fn narrow(@builtin(workgroup_id) wg: vec3<u32>,
+          @builtin(local_invocation_id) lid: vec3<u32>,
+          @builtin(subgroup_invocation_id) sl: u32) {
+    let tile = wg.x + wg.z * p.tiles_x;
+    let total = p.n * p.oh * p.ow;
+    if (tile * 64u >= total) { return; }
+    let q0 = tile * 64u + lid.x;
+    let cout4 = (p.cout + 3u) / 4u;
+    let px0 = pixel(q0 + 0u);
+    let px1 = pixel(q0 + 8u);
+    let px2 = pixel(q0 + 16u);
+    let px3 = pixel(q0 + 24u);
+    let px4 = pixel(q0 + 32u);
+    let px5 = pixel(q0 + 40u);
+    let px6 = pixel(q0 + 48u);
+    let px7 = pixel(q0 + 56u);
+    let b0 = acc4(bias[min(0u, cout4 - 1u)]);
+    let b1 = acc4(bias[min(1u, cout4 - 1u)]);
+    let b2 = acc4(bias[min(2u, cout4 - 1u)]);
+    let b3 = acc4(bias[min(3u, cout4 - 1u)]);
+    var a0_0 = b0; var a0_1 = b1; var a0_2 = b2; var a0_3 = b3;
+    var a1_0 = b0; var a1_1 = b1; var a1_2 = b2; var a1_3 = b3;
+    var a2_0 = b0; var a2_1 = b1; var a2_2 = b2; var a2_3 = b3;
+    var a3_0 = b0; var a3_1 = b1; var a3_2 = b2; var a3_3 = b3;
+    var a4_0 = b0; var a4_1 = b1; var a4_2 = b2; var a4_3 = b3;
+    var a5_0 = b0; var a5_1 = b1; var a5_2 = b2; var a5_3 = b3;
+    var a6_0 = b0; var a6_1 = b1; var a6_2 = b2; var a6_3 = b3;
+    var a7_0 = b0; var a7_1 = b1; var a7_2 = b2; var a7_3 = b3;
+    let hw = p.h * p.w;
+    let taps = p.kh * p.kw;
+    // Lane l < 4 loads the weights of channels 4l..4l+3 (others repeat the last block).
+    let wbase = min(sl, cout4 - 1u) * p.k;
+    for (var ky = 0u; ky < p.kh; ky++) {
+        for (var kx = 0u; kx < p.kw; kx++) {
+            let t0 = tap(px0, ky, kx);
+            var i0 = t0.x;
+            let t1 = tap(px1, ky, kx);
+            var i1 = t1.x;
+            let t2 = tap(px2, ky, kx);
+            var i2 = t2.x;
+            let t3 = tap(px3, ky, kx);
+            var i3 = t3.x;
+            let t4 = tap(px4, ky, kx);
+            var i4 = t4.x;
+            let t5 = tap(px5, ky, kx);
+            var i5 = t5.x;
+            let t6 = tap(px6, ky, kx);
+            var i6 = t6.x;
+            let t7 = tap(px7, ky, kx);
+            var i7 = t7.x;
+            var kk = wbase + ky * p.kw + kx;
+            for (var c = 0u; c < p.cin; c++) {
+                let wv = wload(kk);
+                kk += taps;
+                let w0 = subgroupBroadcast(wv, 0u);
+                let w1 = subgroupBroadcast(wv, 1u);
+                let w2 = subgroupBroadcast(wv, 2u);
+                let w3 = subgroupBroadcast(wv, 3u);
+                let v0 = splat(select(0.0, x[i0], t0.y == 1u));
+                i0 += hw;
+                a0_0 = fma(v0, w0, a0_0);
+                a0_1 = fma(v0, w1, a0_1);
+                a0_2 = fma(v0, w2, a0_2);
+                a0_3 = fma(v0, w3, a0_3);
+                let v1 = splat(select(0.0, x[i1], t1.y == 1u));
+                i1 += hw;
+                a1_0 = fma(v1, w0, a1_0);
+                a1_1 = fma(v1, w1, a1_1);
+                a1_2 = fma(v1, w2, a1_2);
+                a1_3 = fma(v1, w3, a1_3);
+                let v2 = splat(select(0.0, x[i2], t2.y == 1u));
+                i2 += hw;
+                a2_0 = fma(v2, w0, a2_0);
+                a2_1 = fma(v2, w1, a2_1);
+                a2_2 = fma(v2, w2, a2_2);
+                a2_3 = fma(v2, w3, a2_3);
+                let v3 = splat(select(0.0, x[i3], t3.y == 1u));
+                i3 += hw;
+                a3_0 = fma(v3, w0, a3_0);
+                a3_1 = fma(v3, w1, a3_1);
+                a3_2 = fma(v3, w2, a3_2);
+                a3_3 = fma(v3, w3, a3_3);
+                let v4 = splat(select(0.0, x[i4], t4.y == 1u));
+                i4 += hw;
+                a4_0 = fma(v4, w0, a4_0);
+                a4_1 = fma(v4, w1, a4_1);
+                a4_2 = fma(v4, w2, a4_2);
+                a4_3 = fma(v4, w3, a4_3);
+                let v5 = splat(select(0.0, x[i5], t5.y == 1u));
+                i5 += hw;
+                a5_0 = fma(v5, w0, a5_0);
+                a5_1 = fma(v5, w1, a5_1);
+                a5_2 = fma(v5, w2, a5_2);
+                a5_3 = fma(v5, w3, a5_3);
+                let v6 = splat(select(0.0, x[i6], t6.y == 1u));
+                i6 += hw;
+                a6_0 = fma(v6, w0, a6_0);
+                a6_1 = fma(v6, w1, a6_1);
+                a6_2 = fma(v6, w2, a6_2);
+                a6_3 = fma(v6, w3, a6_3);
+                let v7 = splat(select(0.0, x[i7], t7.y == 1u));
+                i7 += hw;
+                a7_0 = fma(v7, w0, a7_0);
+                a7_1 = fma(v7, w1, a7_1);
+                a7_2 = fma(v7, w2, a7_2);
+                a7_3 = fma(v7, w3, a7_3);
+            }
+        }
+    }
+    store(q0 + 0u, 0u, vec4<f32>(a0_0));
+    if (cout4 > 1u) { store(q0 + 0u, 4u, vec4<f32>(a0_1)); }
+    if (cout4 > 2u) { store(q0 + 0u, 8u, vec4<f32>(a0_2)); }
+    if (cout4 > 3u) { store(q0 + 0u, 12u, vec4<f32>(a0_3)); }
+    store(q0 + 8u, 0u, vec4<f32>(a1_0));
+    if (cout4 > 1u) { store(q0 + 8u, 4u, vec4<f32>(a1_1)); }
+    if (cout4 > 2u) { store(q0 + 8u, 8u, vec4<f32>(a1_2)); }
+    if (cout4 > 3u) { store(q0 + 8u, 12u, vec4<f32>(a1_3)); }
+    store(q0 + 16u, 0u, vec4<f32>(a2_0));
+    if (cout4 > 1u) { store(q0 + 16u, 4u, vec4<f32>(a2_1)); }
+    if (cout4 > 2u) { store(q0 + 16u, 8u, vec4<f32>(a2_2)); }
+    if (cout4 > 3u) { store(q0 + 16u, 12u, vec4<f32>(a2_3)); }
+    store(q0 + 24u, 0u, vec4<f32>(a3_0));
+    if (cout4 > 1u) { store(q0 + 24u, 4u, vec4<f32>(a3_1)); }
+    if (cout4 > 2u) { store(q0 + 24u, 8u, vec4<f32>(a3_2)); }
+    if (cout4 > 3u) { store(q0 + 24u, 12u, vec4<f32>(a3_3)); }
+    store(q0 + 32u, 0u, vec4<f32>(a4_0));
+    if (cout4 > 1u) { store(q0 + 32u, 4u, vec4<f32>(a4_1)); }
+    if (cout4 > 2u) { store(q0 + 32u, 8u, vec4<f32>(a4_2)); }
+    if (cout4 > 3u) { store(q0 + 32u, 12u, vec4<f32>(a4_3)); }
+    store(q0 + 40u, 0u, vec4<f32>(a5_0));
+    if (cout4 > 1u) { store(q0 + 40u, 4u, vec4<f32>(a5_1)); }
+    if (cout4 > 2u) { store(q0 + 40u, 8u, vec4<f32>(a5_2)); }
+    if (cout4 > 3u) { store(q0 + 40u, 12u, vec4<f32>(a5_3)); }
+    store(q0 + 48u, 0u, vec4<f32>(a6_0));
+    if (cout4 > 1u) { store(q0 + 48u, 4u, vec4<f32>(a6_1)); }
+    if (cout4 > 2u) { store(q0 + 48u, 8u, vec4<f32>(a6_2)); }
+    if (cout4 > 3u) { store(q0 + 48u, 12u, vec4<f32>(a6_3)); }
+    store(q0 + 56u, 0u, vec4<f32>(a7_0));
+    if (cout4 > 1u) { store(q0 + 56u, 4u, vec4<f32>(a7_1)); }
+    if (cout4 > 2u) { store(q0 + 56u, 8u, vec4<f32>(a7_2)); }
+    if (cout4 > 3u) { store(q0 + 56u, 12u, vec4<f32>(a7_3)); }
+}

@@ -262,7 +262,16 @@ impl Graph {
             && conv.pad == (0, 0)
             && (xs.h * xs.w) % 4 == 0
             && std::env::var("HPPS_CONV_GEMM").as_deref() != Ok("0");
-        let entry = if gemm { "gemm1x1" } else { "main" };
+        // At most 16 output channels: the pixel-major tile keeps every lane busy.
+        let narrow = matches!(kernel, Kernel::ConvSubgroup(_))
+            && conv.cout() <= 16
+            && std::env::var("HPPS_CONV_NARROW").as_deref() != Ok("0");
+        let (entry, px_tile, groups_y) = match (narrow, gemm) {
+            (true, _) => ("narrow", 64, 1),
+            (false, true) => ("gemm1x1", px_tile, groups_y),
+            (false, false) => ("main", px_tile, groups_y),
+        };
+        let gemm = gemm && !narrow;
         let (gx, gz, tiles_x) = fold(pixels.div_ceil(px_tile));
         let (res_t, res_mode) = match residual {
             Some((r, m)) => (Some(r), m as u32),

@@ -136,7 +136,7 @@ impl Kernel {
     pub fn entry_points(self) -> &'static [&'static str] {
         match self {
             Kernel::ConvDirect(_) => &["main"],
-            Kernel::ConvSubgroup(_) => &["main", "gemm1x1"],
+            Kernel::ConvSubgroup(_) => &["main", "gemm1x1", "narrow"],
             Kernel::Elementwise => &["upsample", "add_act", "unary"],
             Kernel::Pool => &["maxpool", "global_avg"],
             Kernel::Linear => &["linear", "softmax"],
