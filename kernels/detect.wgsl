@@ -20,25 +20,32 @@ fn anchor(a: u32) -> vec2<f32> {
     return v.zw;
 }
 
-@compute @workgroup_size(256, 1, 1)
+// One invocation per (image, anchor, cell), looping over its `no` outputs: the index
+// arithmetic (integer division is a per-lane loop on llvmpipe) is done once per row, not
+// once per value; lanes read neighbouring cells, so the loads stay contiguous.
+@compute @workgroup_size(64, 1, 1)
 fn detect(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 256u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
     let cells = p.ny * p.nx;
-    if (i >= p.n * p.na * p.no * cells) { return; }
+    if (i >= p.n * p.na * cells) { return; }
     let cell = i % cells;
     let t = i / cells;
-    let j = t % p.no;
-    let t2 = t / p.no;
-    let a = t2 % p.na;
-    let n = t2 / p.na;
+    let a = t % p.na;
+    let n = t / p.na;
     let gx = f32(cell % p.nx);
     let gy = f32(cell / p.nx);
-    let v = x[(n * p.x_ctot + p.x_coff + a * p.no + j) * cells + cell];
-    let s = 1.0 / (1.0 + exp(-v));
-    var o = s;
-    if (j == 0u) { o = (s * 2.0 - 0.5 + gx) * p.stride; }
-    else if (j == 1u) { o = (s * 2.0 - 0.5 + gy) * p.stride; }
-    else if (j == 2u) { o = 4.0 * s * s * anchor(a).x; }
-    else if (j == 3u) { o = 4.0 * s * s * anchor(a).y; }
-    y[(n * p.a_total + p.a_base + a * cells + cell) * p.no + j] = o;
+    let anc = anchor(a);
+    var src = (n * p.x_ctot + p.x_coff + a * p.no) * cells + cell;
+    var dst = (n * p.a_total + p.a_base + a * cells + cell) * p.no;
+    for (var j = 0u; j < p.no; j++) {
+        let s = 1.0 / (1.0 + exp(-x[src]));
+        var o = s;
+        if (j == 0u) { o = (s * 2.0 - 0.5 + gx) * p.stride; }
+        else if (j == 1u) { o = (s * 2.0 - 0.5 + gy) * p.stride; }
+        else if (j == 2u) { o = 4.0 * s * s * anc.x; }
+        else if (j == 3u) { o = 4.0 * s * s * anc.y; }
+        y[dst] = o;
+        src += cells;
+        dst += 1u;
+    }
 }

@@ -564,7 +564,7 @@ impl Graph {
             anc[2 * i] = *w;
             anc[2 * i + 1] = *h;
         }
-        let (gx, gz, tiles_x) = fold(xs.n * xs.c * xs.h * xs.w / 256 + 1);
+        let (gx, gz, tiles_x) = fold((xs.n * na * xs.h * xs.w).div_ceil(64));
         let mut params = vec![
             xs.n as u32,
             na as u32,
