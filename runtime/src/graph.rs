@@ -10,7 +10,8 @@
 //! allocation with `ctot` channels, so a producer can write straight into its slot of a
 //! concatenation and Concat costs nothing.
 use crate::error::{Error, Result};
-use crate::kernels::{Kernel, WeightFormat};
+use crate::conv_algo::{self, ConvKey, ConvOp};
+use crate::kernels::Kernel;
 use crate::layers::{Act, Conv2d, Residual};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -97,14 +98,14 @@ pub(crate) struct Dispatch {
 /// 1-D grids are folded into x and z and the kernels rebuild the index from `tiles_x`.
 pub const MAX_GROUPS: u32 = 65535;
 
-fn fold(groups: usize) -> (u32, u32, u32) {
+pub(crate) fn fold(groups: usize) -> (u32, u32, u32) {
     let g = groups.max(1) as u64;
     let x = g.min(MAX_GROUPS as u64);
     let z = g.div_ceil(x);
     (x as u32, z as u32, x as u32)
 }
 
-fn pad4(mut v: Vec<u32>) -> Vec<u32> {
+pub(crate) fn pad4(mut v: Vec<u32>) -> Vec<u32> {
     while v.len() % 4 != 0 {
         v.push(0);
     }
@@ -125,6 +126,8 @@ pub struct Graph {
     pub(crate) ops: Vec<Dispatch>,
     pub(crate) inputs: Vec<(String, TensorId)>,
     pub(crate) outputs: Vec<(String, TensorId)>,
+    /// Every convolution (op index, layer), so that compile can swap its algorithm.
+    pub(crate) conv_ops: Vec<(usize, ConvOp)>,
     pub conv_variant: ConvVariant,
 }
 
@@ -137,6 +140,7 @@ impl Graph {
             ops: vec![],
             inputs: vec![],
             outputs: vec![],
+            conv_ops: vec![],
             conv_variant,
         }
     }
@@ -247,53 +251,43 @@ impl Graph {
             }
         }
         let (kh, kw) = conv.kernel();
-        let k = conv.cin() * kh * kw;
-        let pixels = xs.n * oh * ow;
-        let cout4 = conv.cout().div_ceil(4);
-        let (kernel, px_tile, groups_y) = match self.conv_variant {
-            ConvVariant::Subgroup => (Kernel::ConvSubgroup(WeightFormat::F32), 32, cout4.div_ceil(8)),
-            ConvVariant::Direct => (Kernel::ConvDirect(WeightFormat::F32), 256, cout4),
+        let u = |v: usize| v as u32;
+        let key = ConvKey {
+            n: u(xs.n),
+            cin: u(xs.c),
+            h: u(xs.h),
+            w: u(xs.w),
+            cout: u(conv.cout()),
+            kh: u(kh),
+            kw: u(kw),
+            sh: u(conv.stride.0),
+            sw: u(conv.stride.1),
+            ph: u(conv.pad.0),
+            pw: u(conv.pad.1),
+            dh: u(conv.dilation.0),
+            dw: u(conv.dilation.1),
         };
-        // A 1x1 stride-1 convolution over planes of a multiple of 4 pixels is a GEMM with
-        // vec4 pixel loads (subgroup kernels only).
-        let gemm = matches!(kernel, Kernel::ConvSubgroup(_))
-            && (kh, kw) == (1, 1)
-            && conv.stride == (1, 1)
-            && conv.pad == (0, 0)
-            && (xs.h * xs.w) % 4 == 0
-            && std::env::var("HPPS_CONV_GEMM").as_deref() != Ok("0");
-        // At most 16 output channels: the pixel-major tile keeps every lane busy.
-        let narrow = matches!(kernel, Kernel::ConvSubgroup(_))
-            && conv.cout() <= 16
-            && std::env::var("HPPS_CONV_NARROW").as_deref() != Ok("0");
-        let (entry, px_tile, groups_y) = match (narrow, gemm) {
-            (true, _) => ("narrow", 64, 1),
-            (false, true) => ("gemm1x1", px_tile, groups_y),
-            (false, false) => ("main", px_tile, groups_y),
-        };
-        let gemm = gemm && !narrow;
-        let (gx, gz, tiles_x) = fold(pixels.div_ceil(px_tile));
         let (res_t, res_mode) = match residual {
             Some((r, m)) => (Some(r), m as u32),
             None => (None, 0),
         };
-        let params = pad4(vec![
-            xs.n as u32,
-            xs.c as u32,
-            xs.h as u32,
-            xs.w as u32,
-            conv.cout() as u32,
-            oh as u32,
-            ow as u32,
-            k as u32,
-            kh as u32,
-            kw as u32,
-            conv.stride.0 as u32,
-            conv.stride.1 as u32,
-            conv.pad.0 as u32,
-            conv.pad.1 as u32,
-            conv.dilation.0 as u32,
-            conv.dilation.1 as u32,
+        let params = vec![
+            key.n,
+            key.cin,
+            key.h,
+            key.w,
+            key.cout,
+            u(oh),
+            u(ow),
+            u(conv.cin() * kh * kw),
+            key.kh,
+            key.kw,
+            key.sh,
+            key.sw,
+            key.ph,
+            key.pw,
+            key.dh,
+            key.dw,
             self.ctot(x),
             self.coff(x),
             self.ctot(y),
@@ -302,31 +296,20 @@ impl Graph {
             res_t.map(|r| self.coff(r)).unwrap_or(0),
             conv.act as u32,
             res_mode,
-            tiles_x,
-        ]);
-        let wi = self.add_const(conv.packed_weights());
-        let bi = self.add_const(conv.packed_bias());
-        let mut reads = vec![x];
-        reads.extend(res_t);
-        let mut binds = vec![
-            (1, Bind::Const(wi)),
-            (2, Bind::Const(bi)),
-            (3, Bind::Tensor(y)),
-            (4, res_t.map(Bind::Tensor).unwrap_or(Bind::Dummy)),
-            (5, Bind::Params),
         ];
-        binds.push(if gemm { (6, Bind::Tensor(x)) } else { (0, Bind::Tensor(x)) });
-        self.ops.push(Dispatch {
-            kernel,
-            entry,
-            label: label.to_string(),
+        let op = ConvOp {
+            key,
             params,
-            binds,
-            reads,
-            writes: vec![y],
-            groups: [gx, groups_y as u32, gz],
+            x,
+            y,
+            res: res_t,
+            weights: self.add_const(conv.packed_weights()),
+            bias: self.add_const(conv.packed_bias()),
             flops: conv.flops(xs.n, oh, ow),
-        });
+        };
+        let algo = conv_algo::rule(self.conv_variant, &key);
+        self.ops.push(conv_algo::dispatch(label, &op, algo));
+        self.conv_ops.push((self.ops.len() - 1, op));
         Ok(y)
     }
 

@@ -10,6 +10,7 @@
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
 //! * [`reference`] holds plain f64 CPU versions of every kernel, for tests.
 mod arena;
+pub mod conv_algo;
 pub mod device;
 pub mod error;
 pub mod executor;
