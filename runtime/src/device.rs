@@ -160,6 +160,7 @@ pub struct Gpu {
     pub precision: Precision,
     pub(crate) pipelines: PipelineCache,
     arena: std::sync::Mutex<crate::arena::Arena>,
+    tuner: Option<std::sync::Mutex<crate::tune::Tuner>>,
 }
 
 impl Gpu {
@@ -226,7 +227,31 @@ impl Gpu {
             precision,
             pipelines: PipelineCache::default(),
             arena: std::sync::Mutex::new(crate::arena::Arena::new()),
+            tuner: None,
         })
+        .map(|mut g| {
+            if std::env::var("HPPS_AUTOTUNE").as_deref() == Ok("1") {
+                g.enable_autotune(None);
+            }
+            g
+        })
+    }
+
+    /// Time every applicable conv algorithm per new layer shape when graphs are compiled,
+    /// and keep the fastest, cached in `path` (default: `tune::default_path()`).
+    pub fn enable_autotune(&mut self, path: Option<std::path::PathBuf>) {
+        let path = path.unwrap_or_else(crate::tune::default_path);
+        self.tuner = Some(std::sync::Mutex::new(crate::tune::Tuner::open(path, crate::tune::device_id(self))));
+    }
+
+    pub(crate) fn tuner(&self) -> Option<&std::sync::Mutex<crate::tune::Tuner>> {
+        self.tuner.as_ref()
+    }
+
+    /// With autotune on: (cache file, layer shapes measured, layer shapes taken from the cache).
+    pub fn autotune_stats(&self) -> Option<(std::path::PathBuf, usize, usize)> {
+        let t = self.tuner.as_ref()?.lock().unwrap_or_else(|e| e.into_inner());
+        Some((t.path().to_path_buf(), t.measured, t.reused))
     }
 
     pub(crate) fn arena(&self) -> std::sync::MutexGuard<'_, crate::arena::Arena> {

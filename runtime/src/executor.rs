@@ -82,7 +82,15 @@ pub struct Executable {
 }
 
 impl Executable {
-    pub fn compile(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
+    /// Compile `graph`; with autotune on, its convolutions first get the fastest algorithm
+    /// for their shapes on this adapter.
+    pub fn compile(gpu: &Arc<Gpu>, mut graph: Graph) -> Result<Executable> {
+        crate::tune::apply(gpu, &mut graph)?;
+        Self::compile_as_is(gpu, graph)
+    }
+
+    /// Compile with the algorithms the graph already has.
+    pub(crate) fn compile_as_is(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
         gpu.checked("compiling the graph", || Self::compile_unchecked(gpu, graph))
     }
 

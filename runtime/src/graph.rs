@@ -200,7 +200,7 @@ impl Graph {
         self.tensors[t.0].coff as u32
     }
 
-    fn add_const(&mut self, data: Vec<f32>) -> usize {
+    pub(crate) fn add_const(&mut self, data: Vec<f32>) -> usize {
         self.consts.push(data);
         self.consts.len() - 1
     }

@@ -20,6 +20,7 @@ pub mod layers;
 mod pipelines;
 pub mod preprocess;
 pub mod reference;
+pub mod tune;
 pub mod weights;
 
 pub use device::{list_adapters, AdapterSummary, Gpu, Precision};

@@ -163,7 +163,8 @@ pub fn run(a: Args) -> CliResult {
         let report = json!({
             "device": {"name": s.name, "type": s.device_type, "backend": s.backend, "driver": s.driver,
                        "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant()),
-                       "precision": gpu.precision.name()},
+                       "precision": gpu.precision.name(),
+                       "autotune": gpu.autotune_stats().map(|(p, m, r)| json!({"cache": p, "measured": m, "reused": r}))},
             "model": a.model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
             "gflop_per_frame": flops / 1e9,
             "load_s": load_s, "first_frame_s": first, "median_s": median, "p90_s": p90, "runs": a.runs,
@@ -195,6 +196,9 @@ pub fn run(a: Args) -> CliResult {
         a.runs,
         flops / median / 1e9
     );
+    if let Some((path, measured, reused)) = gpu.autotune_stats() {
+        println!("autotune: {measured} layer shapes measured, {reused} taken from {}", path.display());
+    }
     let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
     println!(
         "memory: weights {:.1} MiB, activations {:.1} MiB ({:.2}x the largest live set of {:.1} MiB)",

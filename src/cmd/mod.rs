@@ -25,6 +25,10 @@ pub struct DeviceArgs {
     /// f16 (also f16 arithmetic where the adapter and kernel support it). Also HPPS_PRECISION.
     #[arg(long, value_parser = ["f32", "f16-storage", "f16"])]
     pub precision: Option<String>,
+    /// Time every conv algorithm on each new layer shape once and keep the fastest, cached
+    /// per adapter in $HPPS_CACHE_DIR (default ~/.cache/hpps)/autotune.json. Also HPPS_AUTOTUNE=1.
+    #[arg(long)]
+    pub autotune: bool,
 }
 
 impl DeviceArgs {
@@ -33,6 +37,9 @@ impl DeviceArgs {
         let mut gpu = hpps_runtime::Gpu::new(self.adapter.as_deref())?;
         if let Some(p) = &self.precision {
             gpu.precision = hpps_runtime::Precision::parse(p)?;
+        }
+        if self.autotune && gpu.autotune_stats().is_none() {
+            gpu.enable_autotune(None);
         }
         eprintln!("{}", gpu.describe());
         Ok(std::sync::Arc::new(gpu))
