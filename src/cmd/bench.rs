@@ -197,7 +197,7 @@ pub fn run(a: Args) -> CliResult {
         flops / median / 1e9
     );
     if let Some((path, measured, reused)) = gpu.autotune_stats() {
-        println!("autotune: {measured} layer shapes measured, {reused} taken from {}", path.display());
+        println!("autotune: {measured} layer shapes measured, {reused} layers chosen from {}", path.display());
     }
     let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
     println!(
