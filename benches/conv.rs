@@ -33,7 +33,7 @@ fn main() {
     } else {
         &[("smoke 3x3 8->8 16x16", 8, 16, 16, 8, 3, 1)]
     };
-    let mut variants = vec![ConvVariant::Direct];
+    let mut variants = vec![ConvVariant::Direct, ConvVariant::Tiled];
     if gpu.subgroup8 {
         variants.push(ConvVariant::Subgroup);
     }

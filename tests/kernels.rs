@@ -21,8 +21,10 @@ fn rand_conv(rng: &mut Rng, cin: usize, cout: usize, k: (usize, usize), stride: 
     c
 }
 
+/// Every conv kernel this adapter can run. The tiled kernel needs only workgroup memory, so
+/// lavapipe checks its correctness too, though it is never chosen there.
 fn variants(gpu: &hpps_cli::runtime::Gpu) -> Vec<ConvVariant> {
-    let mut v = vec![ConvVariant::Direct];
+    let mut v = vec![ConvVariant::Direct, ConvVariant::Tiled];
     if gpu.subgroup8 {
         v.push(ConvVariant::Subgroup);
     }
@@ -79,6 +81,35 @@ fn conv2d_matches_reference_over_many_shapes() {
             let got = run_conv(&gpu, variant, &x, &conv, None);
             let e = rel_l2(&got, &want.data);
             assert!(e <= TOL, "{variant:?} case {i} {:?}: rel err {e}", (n, cin, h, w, cout, k, s, p));
+        }
+    }
+}
+
+#[test]
+fn conv2d_handles_dilation_anisotropic_strides_and_many_tiles() {
+    let Some(gpu) = gpu() else { return };
+    let mut rng = Rng::new(8);
+    // (n, cin, h, w, cout, k, stride, pad, dilation): reductions that are not a multiple of
+    // the tiled kernel's step, several 64-channel and 64-pixel blocks, partial last blocks.
+    type Case = (usize, usize, usize, usize, usize, (usize, usize), (usize, usize), (usize, usize), (usize, usize));
+    let cases: &[Case] = &[
+        (1, 3, 15, 17, 6, (3, 3), (1, 1), (2, 2), (2, 2)),
+        (2, 5, 12, 19, 9, (3, 5), (1, 2), (1, 2), (1, 1)),
+        (1, 37, 11, 13, 130, (3, 3), (2, 1), (1, 1), (1, 2)),
+        (3, 20, 9, 10, 70, (1, 1), (1, 1), (0, 0), (1, 1)),
+        (1, 7, 14, 9, 17, (2, 3), (2, 2), (0, 1), (3, 1)),
+    ];
+    for variant in variants(&gpu) {
+        for (i, &(n, cin, h, w, cout, k, s, p, d)) in cases.iter().enumerate() {
+            let mut conv = rand_conv(&mut rng, cin, cout, k, 1, 0, [Act::Silu, Act::Relu][i % 2]);
+            conv.stride = s;
+            conv.pad = p;
+            conv.dilation = d;
+            let x = rand_tensor(&mut rng, Shape::new(n, cin, h, w));
+            let want = cpu::conv2d(&x, &conv, None);
+            let got = run_conv(&gpu, variant, &x, &conv, None);
+            let e = rel_l2(&got, &want.data);
+            assert!(e <= TOL, "{variant:?} case {i}: rel err {e}");
         }
     }
 }

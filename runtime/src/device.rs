@@ -3,6 +3,7 @@
 //! Order of preference: discrete GPU, integrated GPU, virtual GPU, CPU (lavapipe). A
 //! substring of the adapter name (`--adapter` or `HPPS_ADAPTER`) overrides the order.
 use crate::error::{Error, Result};
+use crate::graph::ConvVariant;
 use crate::pipelines::PipelineCache;
 
 /// The device features this runtime asks for when the adapter has them.
@@ -26,6 +27,10 @@ pub struct AdapterSummary {
     pub max_buffer: u64,
     pub max_workgroups_per_dim: u32,
     pub max_invocations: u32,
+    pub max_workgroup_storage: u32,
+    /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
+    pub subgroup8: bool,
+    kind: wgpu::DeviceType,
 }
 
 impl AdapterSummary {
@@ -34,6 +39,9 @@ impl AdapterSummary {
         let feats = adapter.features();
         let limits = adapter.limits();
         AdapterSummary {
+            subgroup8: feats.contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size >= 8,
+            kind: info.device_type,
+            max_workgroup_storage: limits.max_compute_workgroup_storage_size,
             name: info.name.clone(),
             backend: format!("{:?}", info.backend),
             device_type: device_type_name(info.device_type).to_string(),
@@ -50,6 +58,53 @@ impl AdapterSummary {
 
     pub fn is_software(&self) -> bool {
         self.device_type == "cpu"
+    }
+
+    /// The conv kernel this adapter gets, `HPPS_CONV` included; an invalid override is an error.
+    pub fn conv_variant(&self) -> Result<ConvVariant> {
+        let tiled_fits = self.max_invocations >= TILED_INVOCATIONS && self.max_workgroup_storage >= TILED_SHARED_BYTES;
+        let wanted = std::env::var("HPPS_CONV").ok();
+        conv_rule(self.kind, self.subgroup8, tiled_fits, wanted.as_deref())
+    }
+}
+
+/// What the tiled conv kernel (kernels/conv2d_tiled.wgsl) asks of the adapter.
+const TILED_INVOCATIONS: u32 = 256;
+const TILED_SHARED_BYTES: u32 = (256 + 272) * 16;
+
+/// The conv kernel rule, kept free of any device so it can be tested without one.
+///
+/// GPUs (discrete, integrated, virtual) get the shared-memory tiled kernel: wide subgroups
+/// and fast shared memory are what it is built for. CPU adapters (lavapipe) get the subgroup
+/// kernel when an 8-lane workgroup is one subgroup (shared memory and barriers cost 3-5x
+/// there), else the portable direct kernel; so do adapters of unknown type and adapters whose
+/// limits are below the tiled kernel's (`tiled_fits`). `wanted` is `HPPS_CONV`
+/// (`direct|subgroup|tiled`); an empty value means no override.
+pub fn conv_rule(
+    device_type: wgpu::DeviceType,
+    subgroup8: bool,
+    tiled_fits: bool,
+    wanted: Option<&str>,
+) -> Result<ConvVariant> {
+    use wgpu::DeviceType as T;
+    let cpu_rule = if subgroup8 { ConvVariant::Subgroup } else { ConvVariant::Direct };
+    match wanted.map(str::trim).filter(|w| !w.is_empty()) {
+        None => Ok(match device_type {
+            T::DiscreteGpu | T::IntegratedGpu | T::VirtualGpu if tiled_fits => ConvVariant::Tiled,
+            _ => cpu_rule,
+        }),
+        Some("direct") => Ok(ConvVariant::Direct),
+        Some("subgroup") if subgroup8 => Ok(ConvVariant::Subgroup),
+        Some("subgroup") => Err(Error::invalid(
+            "HPPS_CONV=subgroup: this adapter has no 8-lane subgroups (the subgroup kernel needs them); \
+             use HPPS_CONV=direct or tiled",
+        )),
+        Some("tiled") if tiled_fits => Ok(ConvVariant::Tiled),
+        Some("tiled") => Err(Error::invalid(format!(
+            "HPPS_CONV=tiled: this adapter allows fewer than {TILED_INVOCATIONS} invocations or \
+             {TILED_SHARED_BYTES} bytes of shared memory per workgroup; use HPPS_CONV=direct"
+        ))),
+        Some(other) => Err(Error::invalid(format!("HPPS_CONV={other:?} is not one of direct, subgroup, tiled"))),
     }
 }
 
@@ -125,6 +180,7 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
+    conv: ConvVariant,
     pub(crate) pipelines: PipelineCache,
 }
 
@@ -177,8 +233,9 @@ impl Gpu {
         device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
             eprintln!("hpps: uncaptured GPU error: {}", error_chain(&e));
         }));
-        let subgroup8 = features.contains(wgpu::Features::SUBGROUP) && summary.subgroup_size.0 >= 8;
-        Ok(Gpu { device, queue, summary, features, limits, subgroup8, pipelines: PipelineCache::default() })
+        let subgroup8 = summary.subgroup8 && features.contains(wgpu::Features::SUBGROUP);
+        let conv = summary.conv_variant()?;
+        Ok(Gpu { device, queue, summary, features, limits, subgroup8, conv, pipelines: PipelineCache::default() })
     }
 
     /// Compiled pipelines so far (one per kernel entry point, shared by all layers).
@@ -186,16 +243,9 @@ impl Gpu {
         self.pipelines.count()
     }
 
-    /// The conv kernel for this adapter: subgroup broadcast where an 8-lane workgroup is one
-    /// subgroup, the portable direct kernel elsewhere. `HPPS_CONV=direct|subgroup` overrides.
-    pub fn conv_variant(&self) -> crate::graph::ConvVariant {
-        use crate::graph::ConvVariant;
-        match std::env::var("HPPS_CONV").as_deref() {
-            Ok("direct") => ConvVariant::Direct,
-            Ok("subgroup") if self.subgroup8 => ConvVariant::Subgroup,
-            _ if self.subgroup8 => ConvVariant::Subgroup,
-            _ => ConvVariant::Direct,
-        }
+    /// The conv kernel for this adapter, fixed when it was opened: see [`conv_rule`].
+    pub fn conv_variant(&self) -> ConvVariant {
+        self.conv
     }
 
     pub fn has_timestamps(&self) -> bool {
@@ -205,7 +255,10 @@ impl Gpu {
     /// One line naming the adapter, for every command to print before it runs.
     pub fn describe(&self) -> String {
         let s = &self.summary;
-        let mut line = format!("adapter: {} ({}, {}, {})", s.name, s.device_type, s.backend, s.driver_info);
+        let mut line = format!(
+            "adapter: {} ({}, {}, {}), conv kernel {:?}",
+            s.name, s.device_type, s.backend, s.driver_info, self.conv
+        );
         if s.is_software() {
             line.push_str(
                 "\nwarning: this is a software (CPU) Vulkan adapter; expect seconds per frame, not milliseconds",
@@ -231,5 +284,44 @@ impl Gpu {
     pub fn wait(&self) -> Result<()> {
         self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| Error::Gpu(e.to_string()))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use wgpu::DeviceType as T;
+
+    #[test]
+    fn gpus_get_tiled_and_cpus_subgroup_or_direct() {
+        for t in [T::DiscreteGpu, T::IntegratedGpu, T::VirtualGpu] {
+            for sg in [false, true] {
+                assert_eq!(conv_rule(t, sg, true, None).unwrap(), ConvVariant::Tiled, "{t:?} subgroup8={sg}");
+                // A GPU whose limits are below the tiled kernel's falls back like a CPU adapter.
+                let fallback = if sg { ConvVariant::Subgroup } else { ConvVariant::Direct };
+                assert_eq!(conv_rule(t, sg, false, None).unwrap(), fallback, "{t:?} small limits");
+            }
+        }
+        for t in [T::Cpu, T::Other] {
+            assert_eq!(conv_rule(t, true, true, None).unwrap(), ConvVariant::Subgroup, "{t:?}");
+            assert_eq!(conv_rule(t, false, true, None).unwrap(), ConvVariant::Direct, "{t:?}");
+        }
+        // An empty HPPS_CONV is no override.
+        assert_eq!(conv_rule(T::Cpu, true, true, Some("")).unwrap(), ConvVariant::Subgroup);
+    }
+
+    #[test]
+    fn hpps_conv_overrides_the_rule_and_rejects_what_cannot_run() {
+        for t in [T::DiscreteGpu, T::Cpu] {
+            assert_eq!(conv_rule(t, true, true, Some("direct")).unwrap(), ConvVariant::Direct);
+            assert_eq!(conv_rule(t, true, true, Some("subgroup")).unwrap(), ConvVariant::Subgroup);
+            assert_eq!(conv_rule(t, true, true, Some("tiled")).unwrap(), ConvVariant::Tiled);
+        }
+        let e = conv_rule(T::DiscreteGpu, false, true, Some("subgroup")).unwrap_err().to_string();
+        assert!(e.contains("HPPS_CONV=subgroup") && e.contains("8-lane"), "{e}");
+        let e = conv_rule(T::Cpu, true, false, Some("tiled")).unwrap_err().to_string();
+        assert!(e.contains("HPPS_CONV=tiled") && e.contains("256"), "{e}");
+        let e = conv_rule(T::Cpu, true, true, Some("fast")).unwrap_err().to_string();
+        assert!(e.contains("\"fast\"") && e.contains("direct, subgroup, tiled"), "{e}");
     }
 }

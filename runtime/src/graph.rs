@@ -114,8 +114,12 @@ fn pad4(mut v: Vec<u32>) -> Vec<u32> {
 /// Which conv entry point a graph uses. Chosen per adapter when the graph is built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvVariant {
+    /// Portable: no subgroups, no shared memory.
     Direct,
+    /// 8-lane subgroup broadcast, no shared memory: fastest on lavapipe.
     Subgroup,
+    /// Shared-memory tiled implicit GEMM (16x16 workgroups): for real GPUs.
+    Tiled,
 }
 
 pub struct Graph {
@@ -253,6 +257,7 @@ impl Graph {
         let (kernel, px_tile, groups_y) = match self.conv_variant {
             ConvVariant::Subgroup => (Kernel::ConvSubgroup, 32, cout4.div_ceil(8)),
             ConvVariant::Direct => (Kernel::ConvDirect, 256, cout4),
+            ConvVariant::Tiled => (Kernel::ConvTiled, 64, cout4.div_ceil(16)),
         };
         // A 1x1 stride-1 convolution over planes of a multiple of 4 pixels is a GEMM with
         // vec4 pixel loads (subgroup kernels only).

@@ -8,6 +8,7 @@
 pub enum Kernel {
     ConvDirect,
     ConvSubgroup,
+    ConvTiled,
     Elementwise,
     Pool,
     Linear,
@@ -21,6 +22,7 @@ const CONV: &str = include_str!("../../kernels/conv2d.wgsl");
 const CONV_W_F32: &str = include_str!("../../kernels/conv_weights_f32.wgsl");
 const CONV_DIRECT: &str = include_str!("../../kernels/conv2d_direct.wgsl");
 const CONV_SUBGROUP: &str = include_str!("../../kernels/conv2d_subgroup.wgsl");
+const CONV_TILED: &str = include_str!("../../kernels/conv2d_tiled.wgsl");
 const ELEMENTWISE: &str = include_str!("../../kernels/elementwise.wgsl");
 const POOL: &str = include_str!("../../kernels/pool.wgsl");
 const LINEAR: &str = include_str!("../../kernels/linear.wgsl");
@@ -29,9 +31,10 @@ const DETECT: &str = include_str!("../../kernels/detect.wgsl");
 const HEATMAP: &str = include_str!("../../kernels/heatmap.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 8] = [
+    pub const ALL: [Kernel; 9] = [
         Kernel::ConvDirect,
         Kernel::ConvSubgroup,
+        Kernel::ConvTiled,
         Kernel::Elementwise,
         Kernel::Pool,
         Kernel::Linear,
@@ -45,6 +48,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect => &[ACT, CONV_W_F32, CONV, CONV_DIRECT],
             Kernel::ConvSubgroup => &[ACT, CONV_W_F32, CONV, CONV_SUBGROUP],
+            Kernel::ConvTiled => &[ACT, CONV_W_F32, CONV, CONV_TILED],
             Kernel::Elementwise => &[ACT, ELEMENTWISE],
             Kernel::Pool => &[POOL],
             Kernel::Linear => &[ACT, LINEAR],
@@ -62,6 +66,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect => "conv2d_direct",
             Kernel::ConvSubgroup => "conv2d_subgroup",
+            Kernel::ConvTiled => "conv2d_tiled",
             Kernel::Elementwise => "elementwise",
             Kernel::Pool => "pool",
             Kernel::Linear => "linear",
@@ -80,6 +85,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect => &["main"],
             Kernel::ConvSubgroup => &["main", "gemm1x1"],
+            Kernel::ConvTiled => &["main"],
             Kernel::Elementwise => &["upsample", "add_act", "unary"],
             Kernel::Pool => &["maxpool", "global_avg"],
             Kernel::Linear => &["linear", "softmax"],

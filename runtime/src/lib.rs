@@ -19,7 +19,7 @@ pub mod preprocess;
 pub mod reference;
 pub mod weights;
 
-pub use device::{list_adapters, AdapterSummary, Gpu};
+pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu};
 pub use error::{Error, Result};
 pub use executor::{Executable, OpTiming};
 pub use graph::{ConvVariant, Graph, RootId, Shape, TensorId};

@@ -1,6 +1,6 @@
 //! `hpps devices`: every Vulkan adapter, with what decides how this runtime uses it.
 use super::CliResult;
-use hpps_runtime::{list_adapters, Error};
+use hpps_runtime::{list_adapters, AdapterSummary, Error};
 
 #[derive(clap::Args, Default)]
 pub struct Args {
@@ -26,6 +26,8 @@ pub fn run(args: Args) -> CliResult {
                     "max_buffer_size": a.max_buffer,
                     "max_compute_workgroups_per_dimension": a.max_workgroups_per_dim,
                     "max_compute_invocations_per_workgroup": a.max_invocations,
+                    "max_compute_workgroup_storage_size": a.max_workgroup_storage,
+                    "conv_kernel": conv_kernel(a),
                 })
             })
             .collect();
@@ -45,10 +47,19 @@ pub fn run(args: Args) -> CliResult {
             a.max_workgroups_per_dim,
             a.max_invocations
         );
+        println!("    conv kernel: {}", conv_kernel(a));
         if a.is_software() {
             println!("    note: software adapter (runs on the CPU)");
         }
     }
-    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING.");
+    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING; the conv kernel with HPPS_CONV=direct|subgroup|tiled.");
     Ok(())
+}
+
+/// The conv kernel `a` would run, or why the `HPPS_CONV` override cannot run there.
+fn conv_kernel(a: &AdapterSummary) -> String {
+    match a.conv_variant() {
+        Ok(v) => format!("{v:?}"),
+        Err(e) => format!("error: {e}"),
+    }
 }
