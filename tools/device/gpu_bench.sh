@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# The numbers for benches/RESULTS.md from a machine with a real GPU, in one run:
+#   tools/device/gpu_bench.sh [OUT_DIR]        (default bench-out/)
+# Writes, for the adapter hpps picks (HPPS_ADAPTER=SUBSTRING picks another):
+#   devices.txt, devices.json       `hpps devices`
+#   conv.txt                        `cargo bench --bench conv` (every conv kernel, layer shapes)
+#   <model>.<kernel>.json           `hpps bench --model <model> --json --per-layer` with
+#                                   HPPS_CONV=<kernel>, for yolov5n yolov5s hrnet-w32 hpps-frame
+#                                   and tiled subgroup direct
+#   <model>.<kernel>.log            its stderr (and the error, if the kernel cannot run there)
+# It refuses to start if any of those files exists, so earlier results are never replaced.
+# RUNS=N sets the timed runs per model (default 10); MODELS="..." and KERNELS="..." narrow the
+# lists. Send OUT_DIR back with the issue.
+set -euo pipefail
+
+out="${1:-bench-out}"
+runs="${RUNS:-10}"
+read -r -a models <<< "${MODELS:-yolov5n yolov5s hrnet-w32 hpps-frame}"
+read -r -a kernels <<< "${KERNELS:-tiled subgroup direct}"
+
+cd "$(dirname "$0")/../.."
+
+planned=(devices.txt devices.json conv.txt)
+for m in "${models[@]}"; do
+    for k in "${kernels[@]}"; do
+        planned+=("$m.$k.json" "$m.$k.log")
+    done
+done
+clash=()
+for f in "${planned[@]}"; do
+    if [ -e "$out/$f" ]; then clash+=("$out/$f"); fi
+done
+if [ "${#clash[@]}" -gt 0 ]; then
+    echo "gpu_bench.sh: refusing to overwrite ${clash[*]}" >&2
+    echo "gpu_bench.sh: move them away or name another folder: $0 OTHER_DIR" >&2
+    exit 1
+fi
+mkdir -p "$out"
+set -o noclobber   # a file that appears meanwhile is still never replaced
+
+echo "building (release)..." >&2
+cargo build --release --quiet
+hpps=target/release/hpps
+
+"$hpps" devices > "$out/devices.txt"
+"$hpps" devices --json > "$out/devices.json"
+cat "$out/devices.txt"
+
+echo "conv kernel bench..." >&2
+cargo bench --quiet --bench conv > "$out/conv.txt"
+cat "$out/conv.txt"
+
+failed=0
+for m in "${models[@]}"; do
+    for k in "${kernels[@]}"; do
+        echo "bench $m with HPPS_CONV=$k..." >&2
+        json="$out/$m.$k.json"
+        # A kernel this adapter cannot run (subgroup without 8-lane subgroups) is an error
+        # that names why; keep it in the log and go on with the rest.
+        if HPPS_CONV="$k" "$hpps" bench --model "$m" --runs "$runs" --per-layer --json > "$json" 2> "$out/$m.$k.log"; then
+            median=$(grep -m1 '"median_s"' "$json" | sed -E 's/.*: *([^,]*),?/\1/')
+            printf '%-12s %-9s median %s s\n' "$m" "$k" "$median"
+        else
+            rm -f "$json"
+            printf '%-12s %-9s failed: %s\n' "$m" "$k" "$(tail -n 1 "$out/$m.$k.log")"
+            failed=$((failed + 1))
+        fi
+    done
+done
+echo "results in $out/ ($failed runs failed; see their .log files)" >&2
