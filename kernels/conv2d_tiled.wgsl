@@ -4,9 +4,9 @@
 // Why this shape: GPUs have 32/64-wide subgroups and fast shared memory, where the 8-lane
 // subgroup kernel leaves most of a workgroup idle. A 16x16 workgroup owns 64 output pixels x
 // 64 output channels. Per reduction step of 16 the workgroup stages a 16 x 64-pixel input
-// tile (padding and edges as zeros) and a 16 x 16-vec4 weight tile in workgroup memory, with
-// one global load per invocation per tile; then each invocation accumulates 4 pixels x 4
-// channels from it (2 shared vec4 loads per 4 vec4 FMAs). Shared memory: 8.25 KiB.
+// tile (padding and edges as zeros) and a 16 x 16-vec4 weight tile in workgroup memory (each
+// invocation loads 4 input values and 1 weight vec4); then each invocation accumulates 4 pixels
+// x 4 channels from it (2 shared vec4 loads per 4 vec4 FMAs). Shared memory: 8.25 KiB.
 //
 // Invocation (lx, ly) owns output pixels q0 + lx + 16j (j = 0..3: adjacent invocations write
 // adjacent pixels) and output channels 4 * (ocb0 + ly) .. + 3. It also stages the input for
