@@ -40,7 +40,7 @@ fn f64s(t: &HostTensor) -> Vec<f64> {
 fn f16_convolutions_stay_within_their_tolerance() {
     for (p, tol) in [(Precision::F16Storage, TOL_F16_STORAGE), (Precision::F16, TOL_F16_ARITH)] {
         let Some(gpu) = device(p) else { return };
-        let mut variants = vec![ConvVariant::Direct];
+        let mut variants = vec![ConvVariant::Direct, ConvVariant::Tiled];
         if gpu.subgroup8 {
             variants.push(ConvVariant::Subgroup);
         }
@@ -88,7 +88,7 @@ fn f16_storage_halves_the_weight_memory() {
 fn yolov5n_and_hrnet_goldens_in_f16() {
     for (p, tol) in [(Precision::F16Storage, TOL_NET_F16_STORAGE), (Precision::F16, TOL_NET_F16_ARITH)] {
         let Some(gpu) = device(p) else { return };
-        let mut variants = vec![ConvVariant::Direct];
+        let mut variants = vec![ConvVariant::Direct, ConvVariant::Tiled];
         if gpu.subgroup8 {
             variants.push(ConvVariant::Subgroup);
         }

@@ -15,10 +15,13 @@ pub enum ConvAlgo {
     Gemm1x1,
     /// Subgroup, pixel-major, for at most 16 output channels.
     Narrow,
+    /// Shared-memory implicit GEMM, 64 px x 64 oc per 16x16 workgroup (GPUs).
+    Tiled,
 }
 
 impl ConvAlgo {
-    pub const ALL: [ConvAlgo; 4] = [ConvAlgo::Direct, ConvAlgo::Subgroup, ConvAlgo::Gemm1x1, ConvAlgo::Narrow];
+    pub const ALL: [ConvAlgo; 5] =
+        [ConvAlgo::Direct, ConvAlgo::Subgroup, ConvAlgo::Gemm1x1, ConvAlgo::Narrow, ConvAlgo::Tiled];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -26,6 +29,7 @@ impl ConvAlgo {
             ConvAlgo::Subgroup => "subgroup",
             ConvAlgo::Gemm1x1 => "gemm1x1",
             ConvAlgo::Narrow => "narrow",
+            ConvAlgo::Tiled => "tiled",
         }
     }
 
@@ -33,10 +37,12 @@ impl ConvAlgo {
         ConvAlgo::ALL.into_iter().find(|a| a.name() == s)
     }
 
-    /// Whether this algorithm can run layer `k` on an adapter with (or without) 8-lane subgroups.
-    pub fn applies(self, k: &ConvKey, subgroup8: bool) -> bool {
+    /// Whether this algorithm can run layer `k` on an adapter with (or without) 8-lane
+    /// subgroups, and with (or without) room for the tiled kernel's workgroup.
+    pub fn applies(self, k: &ConvKey, subgroup8: bool, tiled_fits: bool) -> bool {
         match self {
             ConvAlgo::Direct => true,
+            ConvAlgo::Tiled => tiled_fits,
             ConvAlgo::Subgroup => subgroup8,
             ConvAlgo::Gemm1x1 => {
                 subgroup8 && (k.kh, k.kw, k.sh, k.sw, k.ph, k.pw) == (1, 1, 1, 1, 0, 0) && (k.h * k.w) % 4 == 0
@@ -100,8 +106,13 @@ pub fn rule(variant: ConvVariant, k: &ConvKey) -> ConvAlgo {
     let off = |var: &str| std::env::var(var).as_deref() == Ok("0");
     match variant {
         ConvVariant::Direct => ConvAlgo::Direct,
-        ConvVariant::Subgroup if ConvAlgo::Narrow.applies(k, true) && !off("HPPS_CONV_NARROW") => ConvAlgo::Narrow,
-        ConvVariant::Subgroup if ConvAlgo::Gemm1x1.applies(k, true) && !off("HPPS_CONV_GEMM") => ConvAlgo::Gemm1x1,
+        ConvVariant::Tiled => ConvAlgo::Tiled,
+        ConvVariant::Subgroup if ConvAlgo::Narrow.applies(k, true, false) && !off("HPPS_CONV_NARROW") => {
+            ConvAlgo::Narrow
+        }
+        ConvVariant::Subgroup if ConvAlgo::Gemm1x1.applies(k, true, false) && !off("HPPS_CONV_GEMM") => {
+            ConvAlgo::Gemm1x1
+        }
         ConvVariant::Subgroup => ConvAlgo::Subgroup,
     }
 }
@@ -118,6 +129,7 @@ pub(crate) fn dispatch(label: &str, op: &ConvOp, algo: ConvAlgo) -> Dispatch {
         ConvAlgo::Subgroup => (Kernel::ConvSubgroup(f32w), "main", 32, cout4.div_ceil(8)),
         ConvAlgo::Gemm1x1 => (Kernel::ConvSubgroup(f32w), "gemm1x1", 32, cout4.div_ceil(8)),
         ConvAlgo::Narrow => (Kernel::ConvSubgroup(f32w), "narrow", 64, 1),
+        ConvAlgo::Tiled => (Kernel::ConvTiled(f32w), "main", 64, cout4.div_ceil(16)),
     };
     let (gx, gz, tiles_x) = fold(pixels.div_ceil(px_tile));
     let mut params = op.params.clone();

@@ -115,8 +115,12 @@ pub(crate) fn pad4(mut v: Vec<u32>) -> Vec<u32> {
 /// Which conv entry point a graph uses. Chosen per adapter when the graph is built.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvVariant {
+    /// Portable: no subgroups, no shared memory.
     Direct,
+    /// 8-lane subgroup broadcast, no shared memory: fastest on lavapipe.
     Subgroup,
+    /// Shared-memory tiled implicit GEMM (16x16 workgroups): for real GPUs.
+    Tiled,
 }
 
 pub struct Graph {

@@ -37,6 +37,8 @@ pub enum Kernel {
     ConvDirect(WeightFormat),
     /// Subgroup broadcasts carry f32 values, so this one has no f16-arithmetic form.
     ConvSubgroup(WeightFormat),
+    /// Shared-memory tiles hold f32, so no f16-arithmetic form either.
+    ConvTiled(WeightFormat),
     Elementwise,
     Pool,
     Linear,
@@ -52,6 +54,7 @@ const CONV_W_F16: &str = include_str!("../../kernels/conv_weights_f16.wgsl");
 const CONV_W_F16_ARITH: &str = include_str!("../../kernels/conv_weights_f16_arith.wgsl");
 const CONV_DIRECT: &str = include_str!("../../kernels/conv2d_direct.wgsl");
 const CONV_SUBGROUP: &str = include_str!("../../kernels/conv2d_subgroup.wgsl");
+const CONV_TILED: &str = include_str!("../../kernels/conv2d_tiled.wgsl");
 const ELEMENTWISE: &str = include_str!("../../kernels/elementwise.wgsl");
 const POOL: &str = include_str!("../../kernels/pool.wgsl");
 const LINEAR: &str = include_str!("../../kernels/linear.wgsl");
@@ -60,12 +63,14 @@ const DETECT: &str = include_str!("../../kernels/detect.wgsl");
 const HEATMAP: &str = include_str!("../../kernels/heatmap.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 11] = [
+    pub const ALL: [Kernel; 13] = [
         Kernel::ConvDirect(WeightFormat::F32),
         Kernel::ConvDirect(WeightFormat::F16),
         Kernel::ConvDirect(WeightFormat::F16Arith),
         Kernel::ConvSubgroup(WeightFormat::F32),
         Kernel::ConvSubgroup(WeightFormat::F16),
+        Kernel::ConvTiled(WeightFormat::F32),
+        Kernel::ConvTiled(WeightFormat::F16),
         Kernel::Elementwise,
         Kernel::Pool,
         Kernel::Linear,
@@ -79,6 +84,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect(f) => vec![f.part(), ACT, CONV, CONV_DIRECT],
             Kernel::ConvSubgroup(f) => vec![f.part(), ACT, CONV, CONV_SUBGROUP],
+            Kernel::ConvTiled(f) => vec![f.part(), ACT, CONV, CONV_TILED],
             Kernel::Elementwise => vec![ACT, ELEMENTWISE],
             Kernel::Pool => vec![POOL],
             Kernel::Linear => vec![ACT, LINEAR],
@@ -96,6 +102,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect(f) => format!("conv2d_direct{}", f.suffix()),
             Kernel::ConvSubgroup(f) => format!("conv2d_subgroup{}", f.suffix()),
+            Kernel::ConvTiled(f) => format!("conv2d_tiled{}", f.suffix()),
             Kernel::Elementwise => "elementwise".into(),
             Kernel::Pool => "pool".into(),
             Kernel::Linear => "linear".into(),
@@ -118,7 +125,7 @@ impl Kernel {
     /// The weight format of a convolution kernel; `None` for other kernels.
     pub fn weight_format(self) -> Option<WeightFormat> {
         match self {
-            Kernel::ConvDirect(f) | Kernel::ConvSubgroup(f) => Some(f),
+            Kernel::ConvDirect(f) | Kernel::ConvSubgroup(f) | Kernel::ConvTiled(f) => Some(f),
             _ => None,
         }
     }
@@ -129,6 +136,8 @@ impl Kernel {
             Kernel::ConvDirect(_) => Kernel::ConvDirect(f),
             Kernel::ConvSubgroup(_) if f == WeightFormat::F16Arith => Kernel::ConvSubgroup(WeightFormat::F16),
             Kernel::ConvSubgroup(_) => Kernel::ConvSubgroup(f),
+            Kernel::ConvTiled(_) if f == WeightFormat::F16Arith => Kernel::ConvTiled(WeightFormat::F16),
+            Kernel::ConvTiled(_) => Kernel::ConvTiled(f),
             k => k,
         }
     }
@@ -137,6 +146,7 @@ impl Kernel {
         match self {
             Kernel::ConvDirect(_) => &["main"],
             Kernel::ConvSubgroup(_) => &["main", "gemm1x1", "narrow"],
+            Kernel::ConvTiled(_) => &["main"],
             Kernel::Elementwise => &["upsample", "add_act", "unary"],
             Kernel::Pool => &["maxpool", "global_avg"],
             Kernel::Linear => &["linear", "softmax"],

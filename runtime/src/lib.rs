@@ -23,7 +23,7 @@ pub mod reference;
 pub mod tune;
 pub mod weights;
 
-pub use device::{list_adapters, AdapterSummary, Gpu, Precision};
+pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu, Precision};
 pub use error::{Error, Result};
 pub use executor::{Executable, OpTiming};
 pub use graph::{ConvVariant, Graph, RootId, Shape, TensorId};

@@ -151,7 +151,7 @@ pub(crate) fn apply(gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> 
     let mut measured = 0;
     let convs = std::mem::take(&mut graph.conv_ops);
     for (i, op) in &convs {
-        let cands: Vec<ConvAlgo> = ConvAlgo::ALL.into_iter().filter(|a| a.applies(&op.key, gpu.subgroup8)).collect();
+        let cands: Vec<ConvAlgo> = ConvAlgo::ALL.into_iter().filter(|a| a.applies(&op.key, gpu.subgroup8, gpu.summary.tiled_fits())).collect();
         if cands.len() < 2 {
             continue;
         }
