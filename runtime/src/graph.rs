@@ -246,6 +246,9 @@ impl Graph {
                 )));
             }
         }
+        if crate::winograd::applies(conv, xs, self.conv_variant) {
+            return self.conv_winograd(label, x, conv, residual, y);
+        }
         let (kh, kw) = conv.kernel();
         let k = conv.cin() * kh * kw;
         let pixels = xs.n * oh * ow;

@@ -14,6 +14,10 @@ pub enum Kernel {
     Preprocess,
     Detect,
     Heatmap,
+    /// Winograd F(2x2,3x3): input/output transforms and the portable batched GEMM.
+    Winograd,
+    /// The subgroup-broadcast batched GEMM for Winograd.
+    WinogradSubgroup,
 }
 
 const ACT: &str = include_str!("../../kernels/act.wgsl");
@@ -27,9 +31,11 @@ const LINEAR: &str = include_str!("../../kernels/linear.wgsl");
 const PREPROCESS: &str = include_str!("../../kernels/preprocess.wgsl");
 const DETECT: &str = include_str!("../../kernels/detect.wgsl");
 const HEATMAP: &str = include_str!("../../kernels/heatmap.wgsl");
+const WINOGRAD: &str = include_str!("../../kernels/winograd.wgsl");
+const WINOGRAD_SUBGROUP: &str = include_str!("../../kernels/winograd_subgroup.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 8] = [
+    pub const ALL: [Kernel; 10] = [
         Kernel::ConvDirect,
         Kernel::ConvSubgroup,
         Kernel::Elementwise,
@@ -38,6 +44,8 @@ impl Kernel {
         Kernel::Preprocess,
         Kernel::Detect,
         Kernel::Heatmap,
+        Kernel::Winograd,
+        Kernel::WinogradSubgroup,
     ];
 
     /// The files that make up this kernel, in order.
@@ -51,6 +59,8 @@ impl Kernel {
             Kernel::Preprocess => &[PREPROCESS],
             Kernel::Detect => &[DETECT],
             Kernel::Heatmap => &[HEATMAP],
+            Kernel::Winograd => &[ACT, CONV_W_F32, CONV, WINOGRAD],
+            Kernel::WinogradSubgroup => &[ACT, CONV_W_F32, CONV, WINOGRAD, WINOGRAD_SUBGROUP],
         }
     }
 
@@ -68,12 +78,14 @@ impl Kernel {
             Kernel::Preprocess => "preprocess",
             Kernel::Detect => "detect",
             Kernel::Heatmap => "heatmap",
+            Kernel::Winograd => "winograd",
+            Kernel::WinogradSubgroup => "winograd_subgroup",
         }
     }
 
     /// Whether the module needs `Features::SUBGROUP`.
     pub fn needs_subgroups(self) -> bool {
-        matches!(self, Kernel::ConvSubgroup)
+        matches!(self, Kernel::ConvSubgroup | Kernel::WinogradSubgroup)
     }
 
     pub fn entry_points(self) -> &'static [&'static str] {
@@ -86,6 +98,9 @@ impl Kernel {
             Kernel::Preprocess => &["letterbox", "affine_crop"],
             Kernel::Detect => &["detect"],
             Kernel::Heatmap => &["decode"],
+            Kernel::Winograd => &["wino_input", "wino_gemm", "wino_output"],
+            // The transforms come from Kernel::Winograd, so only the GEMM is compiled here.
+            Kernel::WinogradSubgroup => &["wino_gemm_sg"],
         }
     }
 }

@@ -18,6 +18,7 @@ mod pipelines;
 pub mod preprocess;
 pub mod reference;
 pub mod weights;
+mod winograd;
 
 pub use device::{list_adapters, AdapterSummary, Gpu};
 pub use error::{Error, Result};

@@ -1,0 +1,111 @@
+// Subgroup GEMM for Winograd (appended to winograd.wgsl), for adapters where an 8-lane
+// workgroup is one subgroup. The structure of gemm1x1 in conv2d_subgroup.wgsl: a workgroup
+// covers 32 tiles x 32 output channels of one transform element; per input channel each
+// lane loads one vec4 of V (its 4 tiles) and one vec4 of U (its 4 output channels) and the
+// V vectors reach the other lanes through subgroupBroadcast: 2 loads feed 32 vec4 FMAs.
+// Accumulators are named variables (llvmpipe keeps indexed arrays in memory).
+
+@compute @workgroup_size(8, 1, 1)
+fn wino_gemm_sg(@builtin(workgroup_id) wg: vec3<u32>,
+                @builtin(local_invocation_id) lid: vec3<u32>,
+                @builtin(subgroup_invocation_id) sl: u32) {
+    let tl = tiles();
+    let nblk = tl.pad / 32u;
+    let gi = wg.x + wg.z * p.tiles_x;
+    let e = gi / nblk;
+    if (e >= 16u) { return; }   // uniform over the workgroup
+    let q0 = (gi - e * nblk) * 32u;
+    let cout4 = (p.cout + 3u) / 4u;
+    let ocb = wg.y * 8u + lid.x;
+    let tpad4 = tl.pad / 4u;
+    var vi = e * p.cin * tpad4 + q0 / 4u + sl;
+    var kk = (e * cout4 + min(ocb, cout4 - 1u)) * p.cin;
+    var a0_0 = vec4<f32>(0.0); var a0_1 = vec4<f32>(0.0); var a0_2 = vec4<f32>(0.0); var a0_3 = vec4<f32>(0.0);
+    var a1_0 = vec4<f32>(0.0); var a1_1 = vec4<f32>(0.0); var a1_2 = vec4<f32>(0.0); var a1_3 = vec4<f32>(0.0);
+    var a2_0 = vec4<f32>(0.0); var a2_1 = vec4<f32>(0.0); var a2_2 = vec4<f32>(0.0); var a2_3 = vec4<f32>(0.0);
+    var a3_0 = vec4<f32>(0.0); var a3_1 = vec4<f32>(0.0); var a3_2 = vec4<f32>(0.0); var a3_3 = vec4<f32>(0.0);
+    var a4_0 = vec4<f32>(0.0); var a4_1 = vec4<f32>(0.0); var a4_2 = vec4<f32>(0.0); var a4_3 = vec4<f32>(0.0);
+    var a5_0 = vec4<f32>(0.0); var a5_1 = vec4<f32>(0.0); var a5_2 = vec4<f32>(0.0); var a5_3 = vec4<f32>(0.0);
+    var a6_0 = vec4<f32>(0.0); var a6_1 = vec4<f32>(0.0); var a6_2 = vec4<f32>(0.0); var a6_3 = vec4<f32>(0.0);
+    var a7_0 = vec4<f32>(0.0); var a7_1 = vec4<f32>(0.0); var a7_2 = vec4<f32>(0.0); var a7_3 = vec4<f32>(0.0);
+    for (var c = 0u; c < p.cin; c++) {
+        let wv = wload(kk);
+        kk++;
+        let v = tv[vi];
+        vi += tpad4;
+        let v0 = subgroupBroadcast(v, 0u);
+        a0_0 = fma(vec4<f32>(v0.x), wv, a0_0);
+        a0_1 = fma(vec4<f32>(v0.y), wv, a0_1);
+        a0_2 = fma(vec4<f32>(v0.z), wv, a0_2);
+        a0_3 = fma(vec4<f32>(v0.w), wv, a0_3);
+        let v1 = subgroupBroadcast(v, 1u);
+        a1_0 = fma(vec4<f32>(v1.x), wv, a1_0);
+        a1_1 = fma(vec4<f32>(v1.y), wv, a1_1);
+        a1_2 = fma(vec4<f32>(v1.z), wv, a1_2);
+        a1_3 = fma(vec4<f32>(v1.w), wv, a1_3);
+        let v2 = subgroupBroadcast(v, 2u);
+        a2_0 = fma(vec4<f32>(v2.x), wv, a2_0);
+        a2_1 = fma(vec4<f32>(v2.y), wv, a2_1);
+        a2_2 = fma(vec4<f32>(v2.z), wv, a2_2);
+        a2_3 = fma(vec4<f32>(v2.w), wv, a2_3);
+        let v3 = subgroupBroadcast(v, 3u);
+        a3_0 = fma(vec4<f32>(v3.x), wv, a3_0);
+        a3_1 = fma(vec4<f32>(v3.y), wv, a3_1);
+        a3_2 = fma(vec4<f32>(v3.z), wv, a3_2);
+        a3_3 = fma(vec4<f32>(v3.w), wv, a3_3);
+        let v4 = subgroupBroadcast(v, 4u);
+        a4_0 = fma(vec4<f32>(v4.x), wv, a4_0);
+        a4_1 = fma(vec4<f32>(v4.y), wv, a4_1);
+        a4_2 = fma(vec4<f32>(v4.z), wv, a4_2);
+        a4_3 = fma(vec4<f32>(v4.w), wv, a4_3);
+        let v5 = subgroupBroadcast(v, 5u);
+        a5_0 = fma(vec4<f32>(v5.x), wv, a5_0);
+        a5_1 = fma(vec4<f32>(v5.y), wv, a5_1);
+        a5_2 = fma(vec4<f32>(v5.z), wv, a5_2);
+        a5_3 = fma(vec4<f32>(v5.w), wv, a5_3);
+        let v6 = subgroupBroadcast(v, 6u);
+        a6_0 = fma(vec4<f32>(v6.x), wv, a6_0);
+        a6_1 = fma(vec4<f32>(v6.y), wv, a6_1);
+        a6_2 = fma(vec4<f32>(v6.z), wv, a6_2);
+        a6_3 = fma(vec4<f32>(v6.w), wv, a6_3);
+        let v7 = subgroupBroadcast(v, 7u);
+        a7_0 = fma(vec4<f32>(v7.x), wv, a7_0);
+        a7_1 = fma(vec4<f32>(v7.y), wv, a7_1);
+        a7_2 = fma(vec4<f32>(v7.z), wv, a7_2);
+        a7_3 = fma(vec4<f32>(v7.w), wv, a7_3);
+    }
+    if (ocb >= cout4) { return; }
+    let o = (e * tl.pad + q0) * cout4 + ocb;
+    tm[o] = a0_0;
+    tm[o + cout4] = a0_1;
+    tm[o + 2u * cout4] = a0_2;
+    tm[o + 3u * cout4] = a0_3;
+    tm[o + 4u * cout4] = a1_0;
+    tm[o + 5u * cout4] = a1_1;
+    tm[o + 6u * cout4] = a1_2;
+    tm[o + 7u * cout4] = a1_3;
+    tm[o + 8u * cout4] = a2_0;
+    tm[o + 9u * cout4] = a2_1;
+    tm[o + 10u * cout4] = a2_2;
+    tm[o + 11u * cout4] = a2_3;
+    tm[o + 12u * cout4] = a3_0;
+    tm[o + 13u * cout4] = a3_1;
+    tm[o + 14u * cout4] = a3_2;
+    tm[o + 15u * cout4] = a3_3;
+    tm[o + 16u * cout4] = a4_0;
+    tm[o + 17u * cout4] = a4_1;
+    tm[o + 18u * cout4] = a4_2;
+    tm[o + 19u * cout4] = a4_3;
+    tm[o + 20u * cout4] = a5_0;
+    tm[o + 21u * cout4] = a5_1;
+    tm[o + 22u * cout4] = a5_2;
+    tm[o + 23u * cout4] = a5_3;
+    tm[o + 24u * cout4] = a6_0;
+    tm[o + 25u * cout4] = a6_1;
+    tm[o + 26u * cout4] = a6_2;
+    tm[o + 27u * cout4] = a6_3;
+    tm[o + 28u * cout4] = a7_0;
+    tm[o + 29u * cout4] = a7_1;
+    tm[o + 30u * cout4] = a7_2;
+    tm[o + 31u * cout4] = a7_3;
+}
