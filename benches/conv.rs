@@ -1,6 +1,7 @@
 //! Convolution kernel micro-benchmark: GFLOP/s per variant on layer shapes taken from
 //! YOLOv5 and HRNet, timed with timestamp queries (median of several runs).
-//! `cargo bench --bench conv`; under `cargo test` (no `--bench` argument) it runs one
+//! Winograd rows (3x3 stride 1 only) count the direct convolution's FLOPs, so GFLOP/s
+//! compare. `cargo bench --bench conv`; under `cargo test` (no `--bench` argument) it runs one
 //! small shape once, as a smoke test that the bench still builds and runs.
 use hpps_cli::runtime::{Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Shape};
 use std::sync::Arc;
@@ -12,6 +13,8 @@ fn lcg(seed: &mut u64) -> f32 {
 
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
+    // Any other argument keeps only the shapes whose label contains it.
+    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     let gpu = match Gpu::new(None) {
         Ok(g) => Arc::new(g),
         Err(e) => {
@@ -27,42 +30,68 @@ fn main() {
             ("yolov5s C3 1x1 128->64 80x80", 128, 80, 80, 64, 1, 1),
             ("yolov5s down 3x3 s2 128->256 80x80", 128, 80, 80, 256, 3, 2),
             ("yolov5n stem 6x6 s2 3->16 640x640", 3, 640, 640, 16, 6, 2),
+            ("yolov5s P4 3x3 128->128 40x40", 128, 40, 40, 128, 3, 1),
+            ("3x3 64->64 64x48", 64, 64, 48, 64, 3, 1),
             ("hrnet 3x3 32->32 64x48", 32, 64, 48, 32, 3, 1),
             ("hrnet 3x3 256->256 8x6", 256, 8, 6, 256, 3, 1),
         ]
     } else {
         &[("smoke 3x3 8->8 16x16", 8, 16, 16, 8, 3, 1)]
     };
-    let mut variants = vec![ConvVariant::Direct];
+    // (row name, conv variant, Winograd): Winograd rows only where it is legal (3x3 s1).
+    let mut variants = vec![("Direct", ConvVariant::Direct, false), ("WinoDirect", ConvVariant::Direct, true)];
     if gpu.subgroup8 {
-        variants.push(ConvVariant::Subgroup);
+        variants.push(("Subgroup", ConvVariant::Subgroup, false));
+        variants.push(("WinoSubgroup", ConvVariant::Subgroup, true));
     }
     let reps = if full { 7 } else { 1 };
     let mut seed = 1u64;
-    println!("{:<40} {:>10} {:>12} {:>10}", "shape", "variant", "median ms", "GFLOP/s");
+    println!("{:<40} {:>12} {:>12} {:>10}  {}", "shape", "variant", "median ms", "GFLOP/s", "per dispatch ms");
     for &(label, cin, h, w, cout, k, s) in shapes {
+        if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
+            continue;
+        }
         let wt = HostTensor::new(vec![cout, cin, k, k], (0..cout * cin * k * k).map(|_| lcg(&mut seed) * 0.1).collect());
         let conv = Conv2d::new(wt, None, s, if k == 6 { 2 } else { k / 2 }, Act::Silu).expect("valid conv");
-        for &v in &variants {
+        let mut exes = vec![];
+        for &(name, v, wino) in &variants {
+            if wino && (k, s) != (3, 1) {
+                continue;
+            }
+            // Graph::conv reads the switch while the graph is built; this loop is the only
+            // thread that touches the environment.
+            std::env::set_var("HPPS_WINOGRAD", if wino { "1" } else { "0" });
             let mut g = Graph::new(v);
             let x = g.input("x", Shape::new(1, cin, h, w));
             let y = g.conv(label, x, &conv, None, None).expect("graph");
             g.output("y", y);
-            let exe = Executable::compile(&gpu, g).expect("compile");
-            let mut times = vec![];
-            for _ in 0..reps {
+            exes.push((name, Executable::compile(&gpu, g).expect("compile"), vec![]));
+        }
+        // Variants alternate within each repetition, so host noise hits them alike.
+        for _ in 0..reps {
+            for (_, exe, times) in exes.iter_mut() {
                 match exe.profile().expect("profile") {
-                    Some(t) => times.push(t[0].seconds),
+                    Some(t) => times.push(t.iter().map(|o| o.seconds).collect::<Vec<f64>>()),
                     None => {
                         let t0 = std::time::Instant::now();
                         exe.run(&[]).expect("run");
-                        times.push(t0.elapsed().as_secs_f64());
+                        times.push(vec![t0.elapsed().as_secs_f64()]);
                     }
                 }
             }
-            times.sort_by(|a, b| a.total_cmp(b));
-            let med = times[times.len() / 2];
-            println!("{label:<40} {:>10} {:>12.2} {:>10.1}", format!("{v:?}"), med * 1e3, exe.flops / med / 1e9);
+        }
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(|a, b| a.total_cmp(b));
+            v[v.len() / 2]
+        };
+        for (name, exe, times) in &exes {
+            let med = median(times.iter().map(|t| t.iter().sum()).collect());
+            // Per-dispatch medians of multi-dispatch rows (Winograd: input / GEMM / output).
+            let parts: Vec<String> = (0..times[0].len())
+                .map(|i| format!("{:.2}", median(times.iter().map(|t| t[i]).collect()) * 1e3))
+                .collect();
+            let parts = if parts.len() > 1 { parts.join(" / ") } else { String::new() };
+            println!("{label:<40} {name:>12} {:>12.2} {:>10.1}  {parts}", med * 1e3, exe.flops / med / 1e9);
         }
     }
 }

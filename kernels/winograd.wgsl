@@ -10,7 +10,10 @@
 // instead of the direct kernel's 36, and its loads are vec4 and contiguous.
 //
 // Layouts (vec4 = 4 consecutive tiles, or 4 output channels):
-//   tv  V[e][cin][tpad]                    as vec4 over tiles
+//   tv  V[e][tpad/32][cin][32]             as vec4 over tiles: a GEMM workgroup's 32 tiles
+//                                          are contiguous over the channel loop, so its
+//                                          loads stream through memory (a [cin][tpad]
+//                                          layout strides a page per step and was slower)
 //   wt  U[e][ceil(cout/4)][cin]            as vec4 over output channels (wload)
 //   tm  M[e][tpad][ceil(cout/4)]           as vec4 over output channels
 
@@ -70,21 +73,25 @@ fn tile_v(t: u32, c: u32, tl: Tiles) -> V4 {
     return V4(bt_row(s.r0), bt_row(s.r1), bt_row(s.r2), bt_row(s.r3));
 }
 
-// One invocation: 4 consecutive tiles x 1 channel -> 16 vec4 stores.
+// One invocation: 4 consecutive tiles x 1 channel -> 16 vec4 stores; neighbouring
+// invocations store to neighbouring vec4s.
 @compute @workgroup_size(64, 1, 1)
 fn wino_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tl = tiles();
     let tpad4 = tl.pad / 4u;
     let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
     if (i >= tpad4 * p.cin) { return; }
-    let c = i / tpad4;
-    let g = i - c * tpad4;
+    // i is the store index: (block of 32 tiles, channel, group of 4 tiles in the block).
+    let blk = i / (p.cin * 8u);
+    let r = i - blk * p.cin * 8u;
+    let c = r / 8u;
+    let g = blk * 8u + (r - c * 8u);
     let a = tile_v(4u * g, c, tl);
     let b = tile_v(4u * g + 1u, c, tl);
     let d = tile_v(4u * g + 2u, c, tl);
     let f = tile_v(4u * g + 3u, c, tl);
     let es = p.cin * tpad4; // stride between transform elements
-    let o = c * tpad4 + g;
+    let o = i;
     tv[o] = vec4<f32>(a.r0.x, b.r0.x, d.r0.x, f.r0.x);
     tv[o + es] = vec4<f32>(a.r0.y, b.r0.y, d.r0.y, f.r0.y);
     tv[o + 2u * es] = vec4<f32>(a.r0.z, b.r0.z, d.r0.z, f.r0.z);
@@ -117,7 +124,9 @@ fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id)
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y;
     let tpad4 = tl.pad / 4u;
-    var vi = e * p.cin * tpad4 + q / 4u;
+    let g = q / 4u;
+    let blk = g / 8u;
+    var vi = e * p.cin * tpad4 + blk * p.cin * 8u + (g - blk * 8u);
     var kk = (e * cout4 + ocb) * p.cin;
     var a0 = vec4<f32>(0.0); var a1 = vec4<f32>(0.0); var a2 = vec4<f32>(0.0); var a3 = vec4<f32>(0.0);
     var a4 = vec4<f32>(0.0); var a5 = vec4<f32>(0.0); var a6 = vec4<f32>(0.0); var a7 = vec4<f32>(0.0);
@@ -126,7 +135,7 @@ fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id)
         kk++;
         let v0 = tv[vi];
         let v1 = tv[vi + 1u];
-        vi += tpad4;
+        vi += 8u;
         a0 = fma(vec4<f32>(v0.x), wv, a0);
         a1 = fma(vec4<f32>(v0.y), wv, a1);
         a2 = fma(vec4<f32>(v0.z), wv, a2);
