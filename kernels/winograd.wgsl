@@ -15,7 +15,9 @@
 //                                          loads stream through memory (a [cin][tpad]
 //                                          layout strides a page per step and was slower)
 //   wt  U[e][ceil(cout/4)][cin]            as vec4 over output channels (wload)
-//   tm  M[e][tpad][ceil(cout/4)]           as vec4 over output channels
+//   tm  M[e][ceil(cout/4)][tpad]           as vec4 over output channels: the output
+//                                          transform's neighbouring invocations (tiles)
+//                                          read neighbouring vec4s
 
 @group(0) @binding(6) var<storage, read_write> tv: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> tm: array<vec4<f32>>;
@@ -47,6 +49,16 @@ fn in_row(base: u32, iy: i32, ix: i32) -> vec4<f32> {
     v.z = select(0.0, x[select(0u, row + u32(ix + 2), ok2)], ok2);
     v.w = select(0.0, x[select(0u, row + u32(ix + 3), ok3)], ok3);
     return v;
+}
+
+// Columns ix and ix + 1 of a row, in .xy.
+fn in_row2(base: u32, iy: i32, ix: i32) -> vec4<f32> {
+    let rok = (iy >= 0) & (iy < i32(p.h));
+    let row = base + u32(max(iy, 0)) * p.w;
+    let ok0 = rok & (ix >= 0) & (ix < i32(p.w));
+    let ok1 = rok & (ix + 1 >= 0) & (ix + 1 < i32(p.w));
+    return vec4<f32>(select(0.0, x[select(0u, row + u32(ix), ok0)], ok0),
+                     select(0.0, x[select(0u, row + u32(ix + 1), ok1)], ok1), 0.0, 0.0);
 }
 
 // B^T applied to 4 values: (d0 - d2, d1 + d2, d2 - d1, d1 - d3).
@@ -86,10 +98,36 @@ fn wino_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id
     let r = i - blk * p.cin * 8u;
     let c = r / 8u;
     let g = blk * 8u + (r - c * 8u);
-    let a = tile_v(4u * g, c, tl);
-    let b = tile_v(4u * g + 1u, c, tl);
-    let d = tile_v(4u * g + 2u, c, tl);
-    let f = tile_v(4u * g + 3u, c, tl);
+    let t0 = 4u * g;
+    let per = tl.th * tl.tw;
+    let b0 = t0 / per;
+    let rem = t0 - b0 * per;
+    let ty = rem / tl.tw;
+    let tx = rem - ty * tl.tw;
+    var a: V4; var b: V4; var d: V4; var f: V4;
+    if (t0 + 3u < tl.count && tx + 3u < tl.tw) {
+        // The 4 tiles are neighbours in one tile row: their 4x4 windows overlap by 2
+        // columns, so one 4x10 patch (40 loads instead of 64) covers them.
+        let base = ((b0 * p.in_ctot + p.in_coff + c) * p.h) * p.w;
+        let iy = i32(2u * ty) - i32(p.ph);
+        let ix = i32(2u * tx) - i32(p.pw);
+        let sa = bt(in_row(base, iy, ix), in_row(base, iy + 1, ix), in_row(base, iy + 2, ix), in_row(base, iy + 3, ix));
+        let sb = bt(in_row(base, iy, ix + 4), in_row(base, iy + 1, ix + 4), in_row(base, iy + 2, ix + 4),
+                    in_row(base, iy + 3, ix + 4));
+        let sc = bt(in_row2(base, iy, ix + 8), in_row2(base, iy + 1, ix + 8), in_row2(base, iy + 2, ix + 8),
+                    in_row2(base, iy + 3, ix + 8));
+        a = V4(bt_row(sa.r0), bt_row(sa.r1), bt_row(sa.r2), bt_row(sa.r3));
+        b = V4(bt_row(vec4<f32>(sa.r0.zw, sb.r0.xy)), bt_row(vec4<f32>(sa.r1.zw, sb.r1.xy)),
+               bt_row(vec4<f32>(sa.r2.zw, sb.r2.xy)), bt_row(vec4<f32>(sa.r3.zw, sb.r3.xy)));
+        d = V4(bt_row(sb.r0), bt_row(sb.r1), bt_row(sb.r2), bt_row(sb.r3));
+        f = V4(bt_row(vec4<f32>(sb.r0.zw, sc.r0.xy)), bt_row(vec4<f32>(sb.r1.zw, sc.r1.xy)),
+               bt_row(vec4<f32>(sb.r2.zw, sc.r2.xy)), bt_row(vec4<f32>(sb.r3.zw, sc.r3.xy)));
+    } else {
+        a = tile_v(t0, c, tl);
+        b = tile_v(t0 + 1u, c, tl);
+        d = tile_v(t0 + 2u, c, tl);
+        f = tile_v(t0 + 3u, c, tl);
+    }
     let es = p.cin * tpad4; // stride between transform elements
     let o = i;
     tv[o] = vec4<f32>(a.r0.x, b.r0.x, d.r0.x, f.r0.x);
@@ -145,15 +183,15 @@ fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id)
         a6 = fma(vec4<f32>(v1.z), wv, a6);
         a7 = fma(vec4<f32>(v1.w), wv, a7);
     }
-    let o = (e * tl.pad + q) * cout4 + ocb;
+    let o = (e * cout4 + ocb) * tl.pad + q;
     tm[o] = a0;
-    tm[o + cout4] = a1;
-    tm[o + 2u * cout4] = a2;
-    tm[o + 3u * cout4] = a3;
-    tm[o + 4u * cout4] = a4;
-    tm[o + 5u * cout4] = a5;
-    tm[o + 6u * cout4] = a6;
-    tm[o + 7u * cout4] = a7;
+    tm[o + 1u] = a1;
+    tm[o + 2u] = a2;
+    tm[o + 3u] = a3;
+    tm[o + 4u] = a4;
+    tm[o + 5u] = a5;
+    tm[o + 6u] = a6;
+    tm[o + 7u] = a7;
 }
 
 // One invocation = one 2x2 output tile x 4 output channels: 16 vec4 loads.
@@ -165,7 +203,7 @@ fn wino_output(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_i
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y;
     let es = tl.pad * cout4;
-    let o = t * cout4 + ocb;
+    let o = ocb * tl.pad + t;
     let m0 = tm[o]; let m1 = tm[o + es]; let m2 = tm[o + 2u * es]; let m3 = tm[o + 3u * es];
     let m4 = tm[o + 4u * es]; let m5 = tm[o + 5u * es]; let m6 = tm[o + 6u * es]; let m7 = tm[o + 7u * es];
     let m8 = tm[o + 8u * es]; let m9 = tm[o + 9u * es]; let m10 = tm[o + 10u * es]; let m11 = tm[o + 11u * es];
