@@ -52,10 +52,19 @@ pub(crate) fn applies(conv: &Conv2d, xs: Shape, variant: ConvVariant) -> bool {
     }
 }
 
-/// The default selection, from measurements (benches/winograd.md).
+/// The default selection, from `cargo bench --bench conv` on lavapipe (benches/winograd.md).
+/// Subgroup GEMM: faster from 64 input and output channels over at least 400 tiles (e.g.
+/// 40x40 at batch 1), 1.3-1.9x there; with 32 channels its 32-step reduction is too short to
+/// pay for the two transforms (up to 1.7x slower), and under 400 tiles it only ties.
+/// Portable GEMM: 2.4-5.5x faster than the portable direct kernel on every measured shape
+/// (16-256 channels, 8x6 to 160x160), so it is used from 16 channels.
 fn rule(conv: &Conv2d, xs: Shape, variant: ConvVariant) -> bool {
-    let _ = (conv, xs, variant);
-    false
+    let (oh, ow) = conv.out_size(xs.h, xs.w);
+    let (cin, cout) = (conv.cin(), conv.cout());
+    match variant {
+        ConvVariant::Subgroup => cin >= 64 && cout >= 64 && tiles(xs.n, oh, ow).count >= 400,
+        ConvVariant::Direct => cin >= 16 && cout >= 16,
+    }
 }
 
 /// U = G g G^T for every (output, input) channel pair, computed in f64, packed
