@@ -84,9 +84,9 @@ pub(crate) fn transform_weights(conv: &Conv2d) -> Vec<f32> {
                     *v = (0..3).map(|k| G[i][k] * g[k * 3 + j] as f64).sum();
                 }
             }
-            for i in 0..4 {
-                for j in 0..4 {
-                    let u: f64 = (0..3).map(|k| t[i][k] * G[j][k]).sum();
+            for (i, ti) in t.iter().enumerate() {
+                for (j, gj) in G.iter().enumerate() {
+                    let u: f64 = (0..3).map(|k| ti[k] * gj[k]).sum();
                     let e = i * 4 + j;
                     out[((e * cout4 + o / 4) * cin + c) * 4 + o % 4] = u as f32;
                 }
