@@ -254,6 +254,9 @@ impl Graph {
                 )));
             }
         }
+        if crate::winograd::applies(conv, xs, self.conv_variant) {
+            return self.conv_winograd(label, x, conv, residual, y);
+        }
         let (kh, kw) = conv.kernel();
         let u = |v: usize| v as u32;
         let key = ConvKey {

@@ -45,6 +45,11 @@ pub enum Kernel {
     Preprocess,
     Detect,
     Heatmap,
+    /// Winograd F(2x2,3x3): input/output transforms and the portable batched GEMM.
+    /// Winograd F(2,3) transforms and portable GEMM; f32 or f16 weights, f32 arithmetic.
+    Winograd(WeightFormat),
+    /// The subgroup-broadcast batched GEMM for Winograd.
+    WinogradSubgroup(WeightFormat),
 }
 
 const ACT: &str = include_str!("../../kernels/act.wgsl");
@@ -61,9 +66,11 @@ const LINEAR: &str = include_str!("../../kernels/linear.wgsl");
 const PREPROCESS: &str = include_str!("../../kernels/preprocess.wgsl");
 const DETECT: &str = include_str!("../../kernels/detect.wgsl");
 const HEATMAP: &str = include_str!("../../kernels/heatmap.wgsl");
+const WINOGRAD: &str = include_str!("../../kernels/winograd.wgsl");
+const WINOGRAD_SUBGROUP: &str = include_str!("../../kernels/winograd_subgroup.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 13] = [
+    pub const ALL: [Kernel; 17] = [
         Kernel::ConvDirect(WeightFormat::F32),
         Kernel::ConvDirect(WeightFormat::F16),
         Kernel::ConvDirect(WeightFormat::F16Arith),
@@ -77,6 +84,10 @@ impl Kernel {
         Kernel::Preprocess,
         Kernel::Detect,
         Kernel::Heatmap,
+        Kernel::Winograd(WeightFormat::F32),
+        Kernel::Winograd(WeightFormat::F16),
+        Kernel::WinogradSubgroup(WeightFormat::F32),
+        Kernel::WinogradSubgroup(WeightFormat::F16),
     ];
 
     /// The files that make up this kernel, in order.
@@ -91,6 +102,8 @@ impl Kernel {
             Kernel::Preprocess => vec![PREPROCESS],
             Kernel::Detect => vec![DETECT],
             Kernel::Heatmap => vec![HEATMAP],
+            Kernel::Winograd(f) => vec![f.part(), ACT, CONV, WINOGRAD],
+            Kernel::WinogradSubgroup(f) => vec![f.part(), ACT, CONV, WINOGRAD, WINOGRAD_SUBGROUP],
         }
     }
 
@@ -109,12 +122,14 @@ impl Kernel {
             Kernel::Preprocess => "preprocess".into(),
             Kernel::Detect => "detect".into(),
             Kernel::Heatmap => "heatmap".into(),
+            Kernel::Winograd(f) => format!("winograd{}", f.suffix()),
+            Kernel::WinogradSubgroup(f) => format!("winograd_subgroup{}", f.suffix()),
         }
     }
 
     /// Whether the module needs `Features::SUBGROUP`.
     pub fn needs_subgroups(self) -> bool {
-        matches!(self, Kernel::ConvSubgroup(_))
+        matches!(self, Kernel::ConvSubgroup(_) | Kernel::WinogradSubgroup(_))
     }
 
     /// Whether the module needs `Features::SHADER_F16`.
@@ -125,7 +140,11 @@ impl Kernel {
     /// The weight format of a convolution kernel; `None` for other kernels.
     pub fn weight_format(self) -> Option<WeightFormat> {
         match self {
-            Kernel::ConvDirect(f) | Kernel::ConvSubgroup(f) | Kernel::ConvTiled(f) => Some(f),
+            Kernel::ConvDirect(f)
+            | Kernel::ConvSubgroup(f)
+            | Kernel::ConvTiled(f)
+            | Kernel::Winograd(f)
+            | Kernel::WinogradSubgroup(f) => Some(f),
             _ => None,
         }
     }
@@ -138,6 +157,13 @@ impl Kernel {
             Kernel::ConvSubgroup(_) => Kernel::ConvSubgroup(f),
             Kernel::ConvTiled(_) if f == WeightFormat::F16Arith => Kernel::ConvTiled(WeightFormat::F16),
             Kernel::ConvTiled(_) => Kernel::ConvTiled(f),
+            Kernel::Winograd(_) | Kernel::WinogradSubgroup(_) => {
+                let f = if f == WeightFormat::F16Arith { WeightFormat::F16 } else { f };
+                match self {
+                    Kernel::Winograd(_) => Kernel::Winograd(f),
+                    _ => Kernel::WinogradSubgroup(f),
+                }
+            }
             k => k,
         }
     }
@@ -153,6 +179,9 @@ impl Kernel {
             Kernel::Preprocess => &["letterbox", "affine_crop"],
             Kernel::Detect => &["detect"],
             Kernel::Heatmap => &["decode"],
+            Kernel::Winograd(_) => &["wino_input", "wino_gemm", "wino_output"],
+            // The transforms come from Kernel::Winograd, so only the GEMM is compiled here.
+            Kernel::WinogradSubgroup(_) => &["wino_gemm_sg"],
         }
     }
 }

@@ -22,6 +22,7 @@ pub mod preprocess;
 pub mod reference;
 pub mod tune;
 pub mod weights;
+mod winograd;
 
 pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu, Precision};
 pub use error::{Error, Result};
