@@ -8,21 +8,26 @@
 #                                   HPPS_CONV=<kernel>, for yolov5n yolov5s hrnet-w32 hpps-frame
 #                                   and tiled subgroup direct
 #   <model>.<kernel>.log            its stderr (and the error, if the kernel cannot run there)
+#   <model>.f16.json / .log         the adapter's default kernel with --precision f16
+#   <model>.autotune.json / .log    the same with --autotune; autotune.json is the tuning cache
+
 # It refuses to start if any of those files exists, so earlier results are never replaced.
 # RUNS=N sets the timed runs per model (default 10); MODELS="..." and KERNELS="..." narrow the
-# lists. Send OUT_DIR back with the issue.
+# lists; EXTRAS="f16 autotune" (the default) picks the extra configurations. Send OUT_DIR back
+# with the issue.
 set -euo pipefail
 
 out="${1:-bench-out}"
 runs="${RUNS:-10}"
 read -r -a models <<< "${MODELS:-yolov5n yolov5s hrnet-w32 hpps-frame}"
 read -r -a kernels <<< "${KERNELS:-tiled subgroup direct}"
+read -r -a extras <<< "${EXTRAS-f16 autotune}"
 
 cd "$(dirname "$0")/../.."
 
-planned=(devices.txt devices.json conv.txt)
+planned=(devices.txt devices.json conv.txt autotune.json)
 for m in "${models[@]}"; do
-    for k in "${kernels[@]}"; do
+    for k in "${kernels[@]}" "${extras[@]}"; do
         planned+=("$m.$k.json" "$m.$k.log")
     done
 done
@@ -63,6 +68,26 @@ for m in "${models[@]}"; do
         else
             rm -f "$json"
             printf '%-12s %-9s failed: %s\n' "$m" "$k" "$(tail -n 1 "$out/$m.$k.log")"
+            failed=$((failed + 1))
+        fi
+    done
+done
+for m in "${models[@]}"; do
+    for x in "${extras[@]}"; do
+        case "$x" in
+            f16) flags=(--precision f16) ;;
+            autotune) flags=(--autotune) ;;
+            *) echo "gpu_bench.sh: unknown extra '$x' (f16, autotune)" >&2; exit 1 ;;
+        esac
+        echo "bench $m with ${flags[*]}..." >&2
+        json="$out/$m.$x.json"
+        if HPPS_CACHE_DIR="$out" "$hpps" bench --model "$m" --runs "$runs" --per-layer --json "${flags[@]}" \
+            > "$json" 2> "$out/$m.$x.log"; then
+            median=$(grep -m1 '"median_s"' "$json" | sed -E 's/.*: *([^,]*),?/\1/')
+            printf '%-12s %-9s median %s s\n' "$m" "$x" "$median"
+        else
+            rm -f "$json"
+            printf '%-12s %-9s failed: %s\n' "$m" "$x" "$(tail -n 1 "$out/$m.$x.log")"
             failed=$((failed + 1))
         fi
     done
