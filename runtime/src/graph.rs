@@ -334,7 +334,8 @@ impl Graph {
         bw: usize,
     ) {
         let ys = self.shape(y);
-        let (gx, gz, tiles_x) = fold(ys.numel().div_ceil(256));
+        // One invocation per run of 4 elements of a row, 64 per workgroup (elementwise.wgsl).
+        let (gx, gz, tiles_x) = fold((ys.n * ys.c * ys.h * ys.w.div_ceil(4)).div_ceil(64));
         let params = pad4(vec![
             ys.n as u32,
             ys.c as u32,
