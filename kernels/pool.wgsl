@@ -12,28 +12,47 @@ struct P {
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: P;
 
-@compute @workgroup_size(256, 1, 1)
+// One invocation per run of up to 4 outputs of a row. Each input column of a window row is
+// loaded once and offered to the (up to 4) windows that contain it: 3s + k loads per row
+// instead of 4k (8 instead of 20 for YOLOv5's SPPF, k 5 s 1), and the (n, c, y) index
+// arithmetic once per run.
+@compute @workgroup_size(64, 1, 1)
 fn maxpool(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 256u + lid.x;
-    if (i >= p.n * p.c * p.oh * p.ow) { return; }
-    let ox = i % p.ow;
-    let t = i / p.ow;
-    let oy = t % p.oh;
-    let t2 = t / p.oh;
-    let c = t2 % p.c;
-    let n = t2 / p.c;
+    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let ow4 = (p.ow + 3u) / 4u;
+    if (i >= p.n * p.c * p.oh * ow4) { return; }
+    let row = i / ow4;
+    let ox0 = (i - row * ow4) * 4u;
+    let len = min(4u, p.ow - ox0);
+    let oy = row % p.oh;
+    let t = row / p.oh;
+    let c = t % p.c;
+    let n = t / p.c;
     let base = (n * p.x_ctot + p.x_coff + c) * p.h * p.w;
-    var m = -3.402823e38;
+    var m0 = -3.402823e38; var m1 = m0; var m2 = m0; var m3 = m0;
+    // Input columns ix0 .. ix0 + span - 1 cover the windows of outputs ox0 .. ox0 + len - 1.
+    let ix0 = i32(ox0 * p.s) - i32(p.pad);
+    let span = (len - 1u) * p.s + p.k;
     for (var ky = 0u; ky < p.k; ky++) {
         let iy = i32(oy * p.s + ky) - i32(p.pad);
         if (iy < 0 || iy >= i32(p.h)) { continue; }
-        for (var kx = 0u; kx < p.k; kx++) {
-            let ix = i32(ox * p.s + kx) - i32(p.pad);
+        let rbase = base + u32(iy) * p.w;
+        for (var j = 0u; j < span; j++) {
+            let ix = ix0 + i32(j);
             if (ix < 0 || ix >= i32(p.w)) { continue; }
-            m = max(m, x[base + u32(iy) * p.w + u32(ix)]);
+            let v = x[rbase + u32(ix)];
+            // Output t's window is columns t*s .. t*s + k - 1 of the span.
+            if (j < p.k) { m0 = max(m0, v); }
+            if (j >= p.s && j < p.s + p.k) { m1 = max(m1, v); }
+            if (j >= 2u * p.s && j < 2u * p.s + p.k) { m2 = max(m2, v); }
+            if (j >= 3u * p.s && j < 3u * p.s + p.k) { m3 = max(m3, v); }
         }
     }
-    y[((n * p.y_ctot + p.y_coff + c) * p.oh + oy) * p.ow + ox] = m;
+    let dst = ((n * p.y_ctot + p.y_coff + c) * p.oh + oy) * p.ow + ox0;
+    y[dst] = m0;
+    if (len > 1u) { y[dst + 1u] = m1; }
+    if (len > 2u) { y[dst + 2u] = m2; }
+    if (len > 3u) { y[dst + 3u] = m3; }
 }
 
 // y[n, c] (stored as [n, y_ctot] rows) = mean over h x w of x[n, c].

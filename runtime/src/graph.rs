@@ -411,7 +411,8 @@ impl Graph {
         let ow = (xs.w + 2 * pad - k) / s + 1;
         let y = self.out_or_new(out, Shape::new(xs.n, xs.c, oh, ow), label)?;
         let ys = self.shape(y);
-        let (gx, gz, tiles_x) = fold(ys.numel().div_ceil(256));
+        // One invocation per run of 4 outputs of a row, 64 per workgroup (pool.wgsl).
+        let (gx, gz, tiles_x) = fold((ys.n * ys.c * ys.h * ys.w.div_ceil(4)).div_ceil(64));
         let params = pad4(vec![
             xs.n as u32,
             xs.c as u32,
