@@ -11,18 +11,20 @@
 // Invocation (lx, ly) owns output pixels q0 + lx + 16j (j = 0..3: adjacent invocations write
 // adjacent pixels) and output channels 4 * (ocb0 + ly) .. + 3. It also stages the input for
 // exactly those pixels at reduction index k0 + ly, so pixel() runs once, outside the loop.
+// Tiles and accumulators are acc4 (the weight part's arithmetic type): f32, or f16 with
+// --precision f16 where the adapter has shader-f16, which halves the shared memory too.
 // On lavapipe this is slow (shared memory is a per-lane loop, barriers are coroutine
 // switches); the subgroup kernel is chosen there.
 
 const TBK: u32 = 16u;
 
 // xs[k * 16 + lx] = input at reduction index k0 + k for pixels q0 + lx + 16j (component j).
-var<workgroup> xs: array<vec4<f32>, 256>;
+var<workgroup> xs: array<acc4, 256>;
 // ws[k * WS + o] = weights of output channels 4 * (ocb0 + o) .. + 3 at reduction index k0 + k.
 // Rows are padded to 17 vec4s: the staging writes go down a column, and an unpadded stride of
 // 16 vec4s would put them all in one shared-memory bank.
 const WS: u32 = 17u;
-var<workgroup> ws: array<vec4<f32>, 272>;
+var<workgroup> ws: array<acc4, 272>;
 
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -40,7 +42,7 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
     let taps = p.kh * p.kw;
     // The weights this invocation stages are its own 4 channels, at reduction index k0 + lx.
     let wrow = ocw * p.k;
-    let b = bias[ocw];
+    let b = acc4(bias[ocw]);
     var acc0 = b; var acc1 = b; var acc2 = b; var acc3 = b;
     // No early return: every invocation must reach every barrier.
     for (var k0 = 0u; k0 < p.k; k0 += TBK) {
@@ -57,30 +59,30 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
             kx = t - ky * p.kw;
         }
         c = min(c, p.cin - 1u);
-        xs[ly * 16u + lx] = select(vec4<f32>(0.0), vec4<f32>(
+        xs[ly * 16u + lx] = select(acc4(0.0), acc4(vec4<f32>(
             load(px0, c, ky, kx),
             load(px1, c, ky, kx),
             load(px2, c, ky, kx),
             load(px3, c, ky, kx),
-        ), kin);
+        )), kin);
         // Stage the weights. Consecutive lx read consecutive vec4s of one packed row.
         let kwi = k0 + lx;
-        ws[lx * WS + ly] = select(vec4<f32>(0.0), wload(wrow + min(kwi, p.k - 1u)), kwi < p.k);
+        ws[lx * WS + ly] = select(acc4(0.0), wload(wrow + min(kwi, p.k - 1u)), kwi < p.k);
         workgroupBarrier();
         for (var k = 0u; k < TBK; k++) {
             let a = xs[k * 16u + lx];
             let w = ws[k * WS + ly];
-            acc0 = fma(vec4<f32>(a.x), w, acc0);
-            acc1 = fma(vec4<f32>(a.y), w, acc1);
-            acc2 = fma(vec4<f32>(a.z), w, acc2);
-            acc3 = fma(vec4<f32>(a.w), w, acc3);
+            acc0 = fma(acc4(a.x), w, acc0);
+            acc1 = fma(acc4(a.y), w, acc1);
+            acc2 = fma(acc4(a.z), w, acc2);
+            acc3 = fma(acc4(a.w), w, acc3);
         }
         workgroupBarrier();
     }
     if (ocb >= cout4) { return; }
     let oc0 = ocb * 4u;
-    store(q0 + lx, oc0, acc0);
-    store(q0 + lx + 16u, oc0, acc1);
-    store(q0 + lx + 32u, oc0, acc2);
-    store(q0 + lx + 48u, oc0, acc3);
+    store(q0 + lx, oc0, vec4<f32>(acc0));
+    store(q0 + lx + 16u, oc0, vec4<f32>(acc1));
+    store(q0 + lx + 32u, oc0, vec4<f32>(acc2));
+    store(q0 + lx + 48u, oc0, vec4<f32>(acc3));
 }

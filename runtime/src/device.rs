@@ -21,7 +21,7 @@ pub enum Precision {
     /// Weights stored as f16, f32 arithmetic. Works on every adapter.
     F16Storage,
     /// Weights stored as f16 and, where the adapter has shader-f16, f16 accumulation in the
-    /// kernels that support it (the portable direct kernel); f16 storage elsewhere.
+    /// kernels that support it (the portable and tiled kernels); f16 storage elsewhere.
     F16,
 }
 

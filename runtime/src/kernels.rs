@@ -37,7 +37,6 @@ pub enum Kernel {
     ConvDirect(WeightFormat),
     /// Subgroup broadcasts carry f32 values, so this one has no f16-arithmetic form.
     ConvSubgroup(WeightFormat),
-    /// Shared-memory tiles hold f32, so no f16-arithmetic form either.
     ConvTiled(WeightFormat),
     Elementwise,
     Pool,
@@ -70,7 +69,7 @@ const WINOGRAD: &str = include_str!("../../kernels/winograd.wgsl");
 const WINOGRAD_SUBGROUP: &str = include_str!("../../kernels/winograd_subgroup.wgsl");
 
 impl Kernel {
-    pub const ALL: [Kernel; 17] = [
+    pub const ALL: [Kernel; 18] = [
         Kernel::ConvDirect(WeightFormat::F32),
         Kernel::ConvDirect(WeightFormat::F16),
         Kernel::ConvDirect(WeightFormat::F16Arith),
@@ -78,6 +77,7 @@ impl Kernel {
         Kernel::ConvSubgroup(WeightFormat::F16),
         Kernel::ConvTiled(WeightFormat::F32),
         Kernel::ConvTiled(WeightFormat::F16),
+        Kernel::ConvTiled(WeightFormat::F16Arith),
         Kernel::Elementwise,
         Kernel::Pool,
         Kernel::Linear,
@@ -155,7 +155,6 @@ impl Kernel {
             Kernel::ConvDirect(_) => Kernel::ConvDirect(f),
             Kernel::ConvSubgroup(_) if f == WeightFormat::F16Arith => Kernel::ConvSubgroup(WeightFormat::F16),
             Kernel::ConvSubgroup(_) => Kernel::ConvSubgroup(f),
-            Kernel::ConvTiled(_) if f == WeightFormat::F16Arith => Kernel::ConvTiled(WeightFormat::F16),
             Kernel::ConvTiled(_) => Kernel::ConvTiled(f),
             Kernel::Winograd(_) | Kernel::WinogradSubgroup(_) => {
                 let f = if f == WeightFormat::F16Arith { WeightFormat::F16 } else { f };
