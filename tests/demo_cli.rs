@@ -4,13 +4,11 @@
 //! meaningless, the plumbing is what is tested.
 mod common;
 
+use common::golden;
+
 use hpps_cli::cmd::demo::{run, Args};
 use hpps_cli::perception::NetworkArgs;
 use std::path::PathBuf;
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
-}
 
 /// The golden detector and the golden MEBOW (keypoints and orientation in one network).
 fn nets() -> NetworkArgs {

@@ -3,7 +3,7 @@
 //! crops, the whole box -> keypoints pipeline, and load-time errors for bad weights.
 mod common;
 
-use common::{gpu, max_abs, rel_l2, Rng};
+use common::{gpu, max_abs, rel_l2, Rng, golden, f64s};
 use hpps_cli::models::hrnet::synth::{BlockKind, Spec, StageSpec};
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::models::keypoints::{crop_for_box, PoseEstimator};
@@ -11,16 +11,6 @@ use hpps_cli::runtime::preprocess::{Crop, IMAGENET_MEAN, IMAGENET_STD};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
 use hpps_cli::runtime::{weights, Executable, Graph, HostTensor, Image, Preprocessor, Shape, Weights};
 use std::path::PathBuf;
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/goldens")
-        .join(name)
-}
-
-fn f64s(t: &HostTensor) -> Vec<f64> {
-    t.data.iter().map(|&v| v as f64).collect()
-}
 
 fn golden_crops(r: &Weights) -> Vec<Crop> {
     let b = r.get_shaped("boxes", &[2, 4]).unwrap();

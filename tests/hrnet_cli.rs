@@ -2,15 +2,11 @@
 //! and drawn; bad boxes and an existing output file are clear errors.
 mod common;
 
+use common::golden;
+
 use hpps_cli::cmd::keypoints::{run, Args};
 use hpps_cli::cmd::DeviceArgs;
 use std::path::PathBuf;
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/goldens")
-        .join(name)
-}
 
 fn picture(name: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

@@ -3,22 +3,12 @@
 //! keypoints and orientation, or a keypoint HRNet plus a separate orientation network.
 mod common;
 
-use common::{gpu, max_abs, rel_l2};
+use common::{gpu, max_abs, rel_l2, golden, f64s};
 use hpps_cli::models::hrnet::synth::Spec;
 use hpps_cli::models::hrnet::PoseModel;
 use hpps_cli::models::keypoints::PoseEstimator;
 use hpps_cli::runtime::{weights, HostTensor, Image, Weights};
 use std::path::PathBuf;
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/goldens")
-        .join(name)
-}
-
-fn f64s(t: &HostTensor) -> Vec<f64> {
-    t.data.iter().map(|&v| v as f64).collect()
-}
 
 fn argmax(v: &[f32]) -> usize {
     v.iter().enumerate().fold(0, |b, (i, x)| if *x > v[b] { i } else { b })

@@ -3,14 +3,13 @@
 //! goldens. The tolerances asserted here are the ones README states.
 mod common;
 
-use common::{gpu, rel_l2, Rng};
+use common::{gpu, rel_l2, Rng, golden, f64s};
 use hpps_cli::models;
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
 use hpps_cli::runtime::{
     Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Precision, Shape, Weights,
 };
-use std::path::PathBuf;
 use std::sync::Arc;
 
 /// Relative L2 bounds: f16 weights (11-bit mantissa) with f32 sums stay near the weights'
@@ -26,14 +25,6 @@ fn device(p: Precision) -> Option<Arc<Gpu>> {
     let mut g = Gpu::new(None).unwrap();
     g.precision = p;
     Some(Arc::new(g))
-}
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
-}
-
-fn f64s(t: &HostTensor) -> Vec<f64> {
-    t.data.iter().map(|v| *v as f64).collect()
 }
 
 #[test]

@@ -3,7 +3,7 @@
 //! errors a user meets with bad images, sizes, weights and tensors.
 mod common;
 
-use common::gpu;
+use common::{gpu, golden};
 use hpps_cli::cmd::{detect, DeviceArgs};
 use hpps_cli::models::yolov5::Yolov5;
 use hpps_cli::models::Network;
@@ -24,10 +24,6 @@ impl Drop for TempDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
     }
-}
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
 }
 
 fn args(images: Vec<PathBuf>, detector: PathBuf) -> detect::Args {

@@ -2,19 +2,10 @@
 //! golden holds, and the detections after NMS (tests/goldens/README.md §1).
 mod common;
 
-use common::{gpu, max_abs, rel_l2};
+use common::{gpu, max_abs, rel_l2, golden, f64s};
 use hpps_cli::models::nms::{nms, NmsConfig};
 use hpps_cli::models;
-use hpps_cli::runtime::{HostTensor, Weights};
-use std::path::PathBuf;
-
-fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
-}
-
-fn f64s(t: &HostTensor) -> Vec<f64> {
-    t.data.iter().map(|v| *v as f64).collect()
-}
+use hpps_cli::runtime::Weights;
 
 #[test]
 fn yolov5n_matches_pytorch_float64() {

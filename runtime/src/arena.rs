@@ -5,7 +5,8 @@
 //! three networks needs the activation memory of the largest, not the sum. Each executable
 //! plans its own slots by liveness; its largest slot maps to arena slot 0, the next to 1 and
 //! so on, and a slot that is too small is replaced by a larger buffer. A replacement bumps
-//! `generation`, and executables rebuild their bind groups before their next run. Inputs
+//! `generation`, and executables rebuild their bind groups before their next run (a replaced
+//! buffer is freed once the last executable still bound to it has rebuilt). Inputs
 //! are not in the arena (they are written before a run, possibly before another network
 //! runs), and outputs are copied out within the run that produced them.
 

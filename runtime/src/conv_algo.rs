@@ -79,17 +79,14 @@ impl ConvKey {
             self.dw
         )
     }
-
-    pub fn out_size(&self) -> (u32, u32) {
-        let o = |i: u32, k: u32, s: u32, p: u32, d: u32| (i + 2 * p - d * (k - 1) - 1) / s + 1;
-        (o(self.h, self.kh, self.sh, self.ph, self.dh), o(self.w, self.kw, self.sw, self.pw, self.dw))
-    }
 }
 
 /// A convolution as recorded in a graph, before an algorithm is bound to it.
 #[derive(Clone, Debug)]
 pub(crate) struct ConvOp {
     pub key: ConvKey,
+    /// Output pixels over the batch (n x OH x OW).
+    pub pixels: usize,
     /// The kernel parameters (struct P of conv2d.wgsl) without `tiles_x`.
     pub params: Vec<u32>,
     pub x: TensorId,
@@ -119,10 +116,8 @@ pub fn rule(variant: ConvVariant, k: &ConvKey) -> ConvAlgo {
 
 /// The dispatch that runs `op` with `algo`.
 pub(crate) fn dispatch(label: &str, op: &ConvOp, algo: ConvAlgo) -> Dispatch {
-    let k = &op.key;
-    let (oh, ow) = k.out_size();
-    let pixels = (k.n * oh * ow) as usize;
-    let cout4 = k.cout.div_ceil(4) as usize;
+    let pixels = op.pixels;
+    let cout4 = op.key.cout.div_ceil(4) as usize;
     let f32w = WeightFormat::F32;
     let (kernel, entry, px_tile, groups_y) = match algo {
         ConvAlgo::Direct => (Kernel::ConvDirect(f32w), "main", 256, cout4),

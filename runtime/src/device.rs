@@ -279,7 +279,7 @@ impl Gpu {
         }));
         let subgroup8 = summary.subgroup8 && features.contains(wgpu::Features::SUBGROUP);
         let conv = summary.conv_variant()?;
-        Ok(Gpu {
+        let mut gpu = Gpu {
             device,
             queue,
             summary,
@@ -291,13 +291,11 @@ impl Gpu {
             pipelines: PipelineCache::default(),
             arena: std::sync::Mutex::new(crate::arena::Arena::new()),
             tuner: None,
-        })
-        .map(|mut g| {
-            if std::env::var("HPPS_AUTOTUNE").as_deref() == Ok("1") {
-                g.enable_autotune(None);
-            }
-            g
-        })
+        };
+        if std::env::var("HPPS_AUTOTUNE").as_deref() == Ok("1") {
+            gpu.enable_autotune(None);
+        }
+        Ok(gpu)
     }
 
     /// Time every applicable conv algorithm per new layer shape when graphs are compiled,
@@ -311,7 +309,7 @@ impl Gpu {
         self.tuner.as_ref()
     }
 
-    /// With autotune on: (cache file, layer shapes measured, layer shapes taken from the cache).
+    /// With autotune on: (cache file, layer shapes measured, layers whose choice came from the cache).
     pub fn autotune_stats(&self) -> Option<(std::path::PathBuf, usize, usize)> {
         let t = self.tuner.as_ref()?.lock().unwrap_or_else(|e| e.into_inner());
         Some((t.path().to_path_buf(), t.measured, t.reused))

@@ -57,9 +57,6 @@ pub struct Executable {
     /// Buffer and root of every tensor.
     tensor_buf: Vec<Loc>,
     tensor_shape: Vec<Shape>,
-    tensor_coff: Vec<usize>,
-    root_ctot: Vec<usize>,
-    tensor_root: Vec<usize>,
     consts: Vec<wgpu::Buffer>,
     dummy: wgpu::Buffer,
     uniforms: wgpu::Buffer,
@@ -308,9 +305,6 @@ impl Executable {
             private,
             tensor_buf,
             tensor_shape: graph.tensors.iter().map(|t| t.shape).collect(),
-            tensor_coff: graph.tensors.iter().map(|t| t.coff).collect(),
-            root_ctot: graph.roots.iter().map(|r| r.ctot).collect(),
-            tensor_root: graph.tensors.iter().map(|t| t.root).collect(),
             consts,
             dummy,
             uniforms,
@@ -400,7 +394,6 @@ impl Executable {
     pub fn write_input(&self, name: &str, data: &[f32]) -> Result<()> {
         let t = self.input_id(name)?;
         let s = self.tensor_shape[t.0];
-        let _ = (self.tensor_coff[t.0], self.root_ctot[self.tensor_root[t.0]]);
         if data.len() != s.numel() {
             return Err(Error::invalid(format!(
                 "input `{name}` needs {} values for shape {:?}, got {}",

@@ -306,6 +306,7 @@ impl Graph {
         ];
         let op = ConvOp {
             key,
+            pixels: xs.n * oh * ow,
             params,
             x,
             y,
@@ -429,17 +430,7 @@ impl Graph {
             self.coff(y),
             tiles_x,
         ]);
-        self.ops.push(Dispatch {
-            kernel: Kernel::Pool,
-            entry: "maxpool",
-            label: label.to_string(),
-            params,
-            binds: vec![(0, Bind::Tensor(x)), (1, Bind::Tensor(y)), (2, Bind::Params)],
-            reads: vec![x],
-            writes: vec![y],
-            groups: [gx, 1, gz],
-            flops: (ys.numel() * k * k) as f64,
-        });
+        self.pool_op(label, "maxpool", params, x, y, [gx, 1, gz], (ys.numel() * k * k) as f64);
         Ok(y)
     }
 
@@ -464,18 +455,24 @@ impl Graph {
             0,
             tiles_x,
         ]);
+        self.pool_op(label, "global_avg", params, x, y, [gx, 1, gz], xs.numel() as f64);
+        y
+    }
+
+    /// A pool.wgsl dispatch: x (binding 0) -> y (binding 1), parameters at binding 2.
+    #[allow(clippy::too_many_arguments)]
+    fn pool_op(&mut self, label: &str, entry: &'static str, params: Vec<u32>, x: TensorId, y: TensorId, groups: [u32; 3], flops: f64) {
         self.ops.push(Dispatch {
             kernel: Kernel::Pool,
-            entry: "global_avg",
+            entry,
             label: label.to_string(),
             params,
             binds: vec![(0, Bind::Tensor(x)), (1, Bind::Tensor(y)), (2, Bind::Params)],
             reads: vec![x],
             writes: vec![y],
-            groups: [gx, 1, gz],
-            flops: xs.numel() as f64,
+            groups,
+            flops,
         });
-        y
     }
 
     /// Fully connected: x [n, k, 1, 1] (a whole tensor), weight [m, k], bias [m].

@@ -6,11 +6,13 @@
 //! median of 3), keeps the fastest, and records it in a JSON file keyed by adapter, driver
 //! and hpps version, so the cost is paid once per device. A file that cannot be read is
 //! left untouched: tuning then lives in memory for this process only, with a warning.
-use crate::conv_algo::{self, ConvAlgo, ConvKey, ConvOp};
+use crate::conv_algo::{self, ConvAlgo, ConvKey};
 use crate::device::Gpu;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::executor::Executable;
 use crate::graph::{Graph, Shape};
+use crate::layers::{Act, Conv2d};
+use crate::weights::HostTensor;
 use serde_json::{json, Map, Value};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -105,35 +107,29 @@ pub(crate) fn device_id(gpu: &Gpu) -> String {
     format!("{} | {} | {} | hpps {}", s.name, s.backend, s.driver_info, env!("CARGO_PKG_VERSION"))
 }
 
-/// Seconds one dispatch of `algo` takes on layer `key` (median of 3).
+/// Seconds one dispatch of `algo` takes on layer `key` (median of 3), on a one-layer graph
+/// built by `Graph::conv` (zero weights: speed does not depend on values) and rebound to `algo`.
 fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64> {
-    let (oh, ow) = key.out_size();
-    let s = |n, c, h, w| Shape::new(n as usize, c as usize, h as usize, w as usize);
-    let mut g = Graph::new(gpu.conv_variant());
-    let x = g.input("x", s(key.n, key.cin, key.h, key.w));
-    let y = g.tensor(s(key.n, key.cout, oh, ow));
-    let cout4 = key.cout.div_ceil(4) as usize;
-    let k = (key.cin * key.kh * key.kw) as usize;
-    let op = ConvOp {
-        key: *key,
-        params: vec![
-            key.n, key.cin, key.h, key.w, key.cout, oh, ow, k as u32, key.kh, key.kw, key.sh, key.sw, key.ph, key.pw,
-            key.dh, key.dw, key.cin, 0, key.cout, 0, 0, 0, 2, 0,
-        ],
-        x,
-        y,
-        res: None,
-        weights: g.add_const(vec![0.01; cout4 * k * 4]),
-        bias: g.add_const(vec![0.0; cout4 * 4]),
-        flops: 0.0,
+    let u = |v: u32| v as usize;
+    let conv = Conv2d {
+        weight: HostTensor::new(vec![u(key.cout), u(key.cin), u(key.kh), u(key.kw)], vec![0.0; u(key.cout * key.cin * key.kh * key.kw)]),
+        bias: vec![0.0; u(key.cout)],
+        stride: (u(key.sh), u(key.sw)),
+        pad: (u(key.ph), u(key.pw)),
+        dilation: (u(key.dh), u(key.dw)),
+        act: Act::Silu,
     };
-    g.ops.push(conv_algo::dispatch("tune", &op, algo));
+    let mut g = Graph::new(gpu.conv_variant());
+    let x = g.input("x", Shape::new(u(key.n), u(key.cin), u(key.h), u(key.w)));
+    let y = g.conv("tune", x, &conv, None, None)?;
     g.output("y", y);
+    let (i, op) = g.conv_ops.first().cloned().ok_or_else(|| Error::invalid("internal: autotune graph has no conv"))?;
+    g.ops[i] = conv_algo::dispatch("tune", &op, algo);
     let exe = Executable::compile_as_is(gpu, g)?;
     let mut t = vec![];
     for _ in 0..3 {
         t.push(match exe.profile()? {
-            Some(ops) => ops[0].seconds,
+            Some(ops) => ops[i].seconds,
             None => {
                 let t0 = std::time::Instant::now();
                 exe.run(&[])?;
@@ -148,21 +144,25 @@ fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64>
 /// Rebind every convolution of `graph` to the fastest algorithm for its shape on `gpu`.
 pub(crate) fn apply(gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> {
     let Some(tuner) = gpu.tuner() else { return Ok(()) };
+    let lock = || tuner.lock().unwrap_or_else(|e| e.into_inner());
+    let tiled_fits = gpu.summary.tiled_fits();
     let mut measured = 0;
-    let convs = std::mem::take(&mut graph.conv_ops);
-    for (i, op) in &convs {
-        let cands: Vec<ConvAlgo> = ConvAlgo::ALL.into_iter().filter(|a| a.applies(&op.key, gpu.subgroup8, gpu.summary.tiled_fits())).collect();
+    for (i, op) in &graph.conv_ops {
+        let cands: Vec<ConvAlgo> =
+            ConvAlgo::ALL.into_iter().filter(|a| a.applies(&op.key, gpu.subgroup8, tiled_fits)).collect();
         if cands.len() < 2 {
             continue;
         }
         let id = op.key.id();
-        let known = tuner.lock().unwrap_or_else(|e| e.into_inner()).table.get(&id).copied();
+        let known = {
+            let mut t = lock();
+            let a = t.table.get(&id).copied().filter(|a| cands.contains(a));
+            t.reused += a.is_some() as usize;
+            a
+        };
         let best = match known {
-            Some(a) if cands.contains(&a) => {
-                tuner.lock().unwrap_or_else(|e| e.into_inner()).reused += 1;
-                a
-            }
-            _ => {
+            Some(a) => a,
+            None => {
                 let mut best = (f64::INFINITY, cands[0]);
                 for &a in &cands {
                     let t = time(gpu, &op.key, a)?;
@@ -170,9 +170,9 @@ pub(crate) fn apply(gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> 
                         best = (t, a);
                     }
                 }
-                let mut tu = tuner.lock().unwrap_or_else(|e| e.into_inner());
-                tu.table.insert(id, best.1);
-                tu.measured += 1;
+                let mut t = lock();
+                t.table.insert(id, best.1);
+                t.measured += 1;
                 measured += 1;
                 best.1
             }
@@ -180,12 +180,11 @@ pub(crate) fn apply(gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> 
         let label = graph.ops[*i].label.clone();
         graph.ops[*i] = conv_algo::dispatch(&label, op, best);
     }
-    graph.conv_ops = convs;
     if measured > 0 {
-        let tu = tuner.lock().unwrap_or_else(|e| e.into_inner());
-        match tu.save() {
-            Ok(()) if tu.writable => {
-                eprintln!("autotune: {measured} new layer shapes measured, saved to {}", tu.path.display())
+        let t = lock();
+        match t.save() {
+            Ok(()) if t.writable => {
+                eprintln!("autotune: {measured} new layer shapes measured, saved to {}", t.path.display())
             }
             Ok(()) => eprintln!("autotune: {measured} new layer shapes measured (kept in memory)"),
             Err(e) => eprintln!("hpps: could not save the autotune cache: {e}"),

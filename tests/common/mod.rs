@@ -1,6 +1,7 @@
 //! Shared test helpers: the GPU (one per test binary), a seeded PRNG and error metrics.
 #![allow(dead_code)]
-use hpps_cli::runtime::Gpu;
+use hpps_cli::runtime::{Gpu, HostTensor};
+use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
 /// The test GPU. In CI (`CI` set) a missing adapter fails the test; on a developer machine
@@ -60,4 +61,14 @@ pub fn rel_l2(a: &[f32], b: &[f64]) -> f64 {
 pub fn max_abs(a: &[f32], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len(), "length mismatch");
     a.iter().zip(b).map(|(x, y)| (*x as f64 - y).abs()).fold(0.0, f64::max)
+}
+
+/// A file in tests/goldens/.
+pub fn golden(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/goldens").join(name)
+}
+
+/// A tensor's values as f64, for comparing against float64 references.
+pub fn f64s(t: &HostTensor) -> Vec<f64> {
+    t.data.iter().map(|&v| v as f64).collect()
 }

@@ -56,40 +56,39 @@ cargo bench --quiet --bench conv > "$out/conv.txt"
 cat "$out/conv.txt"
 
 failed=0
-for m in "${models[@]}"; do
-    for k in "${kernels[@]}"; do
-        echo "bench $m with HPPS_CONV=$k..." >&2
-        json="$out/$m.$k.json"
-        # A kernel this adapter cannot run (subgroup without 8-lane subgroups) is an error
-        # that names why; keep it in the log and go on with the rest.
-        if HPPS_CONV="$k" "$hpps" bench --model "$m" --runs "$runs" --per-layer --json > "$json" 2> "$out/$m.$k.log"; then
-            median=$(grep -m1 '"median_s"' "$json" | sed -E 's/.*: *([^,]*),?/\1/')
-            printf '%-12s %-9s median %s s\n' "$m" "$k" "$median"
-        else
-            rm -f "$json"
-            printf '%-12s %-9s failed: %s\n' "$m" "$k" "$(tail -n 1 "$out/$m.$k.log")"
-            failed=$((failed + 1))
-        fi
-    done
+# One benchmark: model $1 under the name $2, with the environment and flags that follow.
+# A configuration this adapter cannot run (subgroup without 8-lane subgroups) is an error
+# that names why; keep it in the log and go on with the rest.
+bench() {
+    local m="$1" name="$2"
+    shift 2
+    local json="$out/$m.$name.json"
+    echo "bench $m ($name)..." >&2
+    if env HPPS_CACHE_DIR="$out" "$@" "$hpps" bench --model "$m" --runs "$runs" --per-layer --json \
+        > "$json" 2> "$out/$m.$name.log"; then
+        median=$(grep -m1 '"median_s"' "$json" | sed -E 's/.*: *([^,]*),?/\1/')
+        printf '%-12s %-9s median %s s\n' "$m" "$name" "$median"
+    else
+        rm -f "$json"
+        printf '%-12s %-9s failed: %s\n' "$m" "$name" "$(tail -n 1 "$out/$m.$name.log")"
+        failed=$((failed + 1))
+    fi
+}
+for x in "${extras[@]}"; do
+    case "$x" in
+        f16 | autotune) ;;
+        *) echo "gpu_bench.sh: unknown extra '$x' (f16, autotune)" >&2; exit 1 ;;
+    esac
 done
 for m in "${models[@]}"; do
+    for k in "${kernels[@]}"; do
+        bench "$m" "$k" HPPS_CONV="$k"
+    done
     for x in "${extras[@]}"; do
         case "$x" in
-            f16) flags=(--precision f16) ;;
-            autotune) flags=(--autotune) ;;
-            *) echo "gpu_bench.sh: unknown extra '$x' (f16, autotune)" >&2; exit 1 ;;
+            f16) bench "$m" f16 HPPS_PRECISION=f16 ;;
+            autotune) bench "$m" autotune HPPS_AUTOTUNE=1 ;;
         esac
-        echo "bench $m with ${flags[*]}..." >&2
-        json="$out/$m.$x.json"
-        if HPPS_CACHE_DIR="$out" "$hpps" bench --model "$m" --runs "$runs" --per-layer --json "${flags[@]}" \
-            > "$json" 2> "$out/$m.$x.log"; then
-            median=$(grep -m1 '"median_s"' "$json" | sed -E 's/.*: *([^,]*),?/\1/')
-            printf '%-12s %-9s median %s s\n' "$m" "$x" "$median"
-        else
-            rm -f "$json"
-            printf '%-12s %-9s failed: %s\n' "$m" "$x" "$(tail -n 1 "$out/$m.$x.log")"
-            failed=$((failed + 1))
-        fi
     done
 done
 echo "results in $out/ ($failed runs failed; see their .log files)" >&2
