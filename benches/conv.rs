@@ -59,7 +59,8 @@ fn main() {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
             continue;
         }
-        let wt = HostTensor::new(vec![cout, cin, k, k], (0..cout * cin * k * k).map(|_| lcg(&mut seed) * 0.1).collect());
+        let wt =
+            HostTensor::new(vec![cout, cin, k, k], (0..cout * cin * k * k).map(|_| lcg(&mut seed) * 0.1).collect());
         let conv = Conv2d::new(wt, None, s, if k == 6 { 2 } else { k / 2 }, Act::Silu).expect("valid conv");
         let mut exes = vec![];
         for &(name, v, wino) in &variants {

@@ -37,16 +37,9 @@ fn main() {
         }
     };
     println!("{}", gpu.describe());
-    let reps: usize = std::env::var("HPPS_BENCH_REPS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(5)
-        .max(1);
+    let reps: usize = std::env::var("HPPS_BENCH_REPS").ok().and_then(|s| s.parse().ok()).unwrap_or(5).max(1);
     let cases: Vec<(&str, Spec, bool)> = if full {
-        vec![
-            ("HRNet-W32", Spec::w32(17), false),
-            ("MEBOW W32/360", Spec::mebow_w32(17, 360), true),
-        ]
+        vec![("HRNet-W32", Spec::w32(17), false), ("MEBOW W32/360", Spec::mebow_w32(17, 360), true)]
     } else {
         vec![("tiny smoke", tiny(), true)]
     };
@@ -58,11 +51,7 @@ fn main() {
         "model", "batch", "GFLOP", "median ms", "per crop ms", "GFLOP/s"
     );
     for (name, spec, orientation) in cases {
-        let path = dir.join(format!(
-            "hpps_bench_{}_{}.safetensors",
-            name.replace(['/', ' '], "_"),
-            std::process::id()
-        ));
+        let path = dir.join(format!("hpps_bench_{}_{}.safetensors", name.replace(['/', ' '], "_"), std::process::id()));
         weights::save(&path, &spec.state_dict(42), None, true).expect("write synthetic weights");
         let wts = Weights::open(&path).expect("open synthetic weights");
         let model = PoseModel::load(&wts, orientation).expect("load synthetic weights");
@@ -74,9 +63,7 @@ fn main() {
                 orientation,
                 decode: false,
             };
-            let g = model
-                .build(gpu.conv_variant(), Shape::new(n, 3, h, w), &opt)
-                .expect("graph");
+            let g = model.build(gpu.conv_variant(), Shape::new(n, 3, h, w), &opt).expect("graph");
             let exe = Executable::compile(&gpu, g).expect("compile");
             let input = vec![0.1f32; n * 3 * h * w];
             let mut times = vec![];

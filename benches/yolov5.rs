@@ -14,11 +14,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `cargo bench` passes --bench; under `cargo test` the bench only checks that it still
     // runs: yolov5n at 128x128, once.
     let full = std::env::args().any(|a| a == "--bench");
-    let iters: usize = if full {
-        std::env::var("HPPS_BENCH_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10).max(1)
-    } else {
-        1
-    };
+    let iters: usize =
+        if full { std::env::var("HPPS_BENCH_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10).max(1) } else { 1 };
     let models = if full { std::env::var("HPPS_BENCH_MODELS").unwrap_or_else(|_| "n,s".into()) } else { "n".into() };
     let side = if full { 640 } else { 128 };
     let gpu = Arc::new(Gpu::new(None)?);

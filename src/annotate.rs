@@ -1,5 +1,5 @@
 //! Image files in and annotated pictures out, shared by `detect`, `keypoints` and the demo.
-use hpps::font::{ink, GLYPH_H, GLYPH_W};
+use hpps_sim::font::{ink, GLYPH_H, GLYPH_W};
 use image::{Rgba, RgbaImage};
 use std::path::Path;
 
@@ -112,8 +112,16 @@ pub fn text(img: &mut RgbaImage, x: f32, y: f32, s: &str, scale: i64, c: Rgba<u8
 
 /// A distinct colour per index.
 pub fn palette(i: usize) -> Rgba<u8> {
-    const P: [[u8; 3]; 8] =
-        [[255, 56, 56], [56, 120, 255], [255, 178, 29], [72, 249, 10], [207, 56, 255], [0, 212, 187], [255, 112, 31], [146, 204, 23]];
+    const P: [[u8; 3]; 8] = [
+        [255, 56, 56],
+        [56, 120, 255],
+        [255, 178, 29],
+        [72, 249, 10],
+        [207, 56, 255],
+        [0, 212, 187],
+        [255, 112, 31],
+        [146, 204, 23],
+    ];
     let p = P[i % P.len()];
     Rgba([p[0], p[1], p[2], 255])
 }

@@ -6,3 +6,4 @@ pub mod perception;
 pub use hpps;
 pub use hpps_models as models;
 pub use hpps_runtime as runtime;
+pub use hpps_sim;

@@ -1,144 +1,11 @@
-//! One frame of HPPS perception, shared by the demo and `hpps track`: YOLOv5 on the GPU,
-//! keypoints and orientation for the best idle boxes as one GPU batch, then the ground-plane
-//! geometry on the CPU. Poses are in the robot base frame.
-use hpps::geometry::{locate, GeometryParams, KeypointObs, TrolleyEstimate};
-use hpps::orientation::{decode, OrientationEstimate, Refine};
+//! The networks' command-line options, shared by `demo` and `track`; the pipeline itself is
+//! [`hpps_models::perception`].
 use hpps::{CameraSetup, TrolleyModel};
-use hpps_models::keypoints::{Keypoint, PoseEstimator};
-use hpps_models::nms::{Detection, NmsConfig};
-use hpps_models::yolov5::Yolov5;
-use hpps_runtime::{Gpu, Image, Weights};
-use std::path::{Path, PathBuf};
+use hpps_models::nms::NmsConfig;
+pub use hpps_models::perception::*;
+use hpps_runtime::Gpu;
+use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
-
-/// Idle trolleys per frame that get keypoints and orientation (one GPU batch).
-pub const MAX_IDLE: usize = 4;
-
-/// One idle trolley of a frame.
-pub struct IdleTrolley {
-    pub detection: Detection,
-    pub keypoints: Vec<Keypoint>,
-    pub orientation: Option<OrientationEstimate>,
-    /// Robot-frame pose, when at least one keypoint passed the geometry's guards.
-    pub estimate: Option<TrolleyEstimate>,
-}
-
-pub struct FrameResult {
-    pub detections: Vec<Detection>,
-    pub idle: Vec<IdleTrolley>,
-    pub detect_ms: f64,
-    pub pose_ms: f64,
-    pub geometry_ms: f64,
-}
-
-pub struct Perception {
-    detector: Yolov5,
-    poser: PoseEstimator,
-    pub names: Vec<String>,
-    idle_class: usize,
-    pub size: usize,
-    pub nms: NmsConfig,
-    pub setup: CameraSetup,
-    pub model: TrolleyModel,
-    pub geometry: GeometryParams,
-}
-
-fn open(path: &Path, what: &str) -> Result<Weights, Box<dyn std::error::Error>> {
-    if !path.exists() {
-        return Err(format!(
-            "{what} weights not found at {}: run from the repository root, or pass the file (see models/weights/README.md)",
-            path.display()
-        )
-        .into());
-    }
-    Ok(Weights::open(path)?)
-}
-
-impl Perception {
-    /// Load the networks (a keypoint HRNet plus an orientation network, or one MEBOW-style
-    /// network giving both when `orientation` is None) and compile (and warm up) everything for up to `MAX_IDLE`
-    /// crops, so the first frame runs at steady-state speed.
-    #[allow(clippy::too_many_arguments)]
-    pub fn load(
-        gpu: &Arc<Gpu>,
-        detector: &Path,
-        keypoints: &Path,
-        orientation: Option<&Path>,
-        setup: CameraSetup,
-        model: TrolleyModel,
-        size: usize,
-        nms: NmsConfig,
-    ) -> Result<Perception, Box<dyn std::error::Error>> {
-        let det_w = open(detector, "detector")?;
-        let kp_w = open(keypoints, "keypoint")?;
-        let or_w = orientation.map(|p| open(p, "orientation")).transpose()?;
-        let mut detector = Yolov5::new(gpu, &det_w)?;
-        let poser = PoseEstimator::new(gpu, &kp_w, or_w.as_ref())?;
-        if poser.bins().is_none() {
-            return Err(format!(
-                "{} has no orientation head and no --orientation network was given; HPPS needs the yaw",
-                keypoints.display()
-            )
-            .into());
-        }
-        let names = detector.names().to_vec();
-        let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
-        let warm = Image::new(8, 8, vec![128; 256])?;
-        detector.detect(&[&warm], size, size, &nms)?;
-        let mut p = Perception {
-            detector,
-            poser,
-            names,
-            idle_class,
-            size,
-            nms,
-            setup,
-            model,
-            geometry: GeometryParams::default(),
-        };
-        for n in 1..=MAX_IDLE {
-            p.poser.prepare(n)?;
-        }
-        Ok(p)
-    }
-
-    pub fn frame(&mut self, img: &Image) -> Result<FrameResult, Box<dyn std::error::Error>> {
-        let t0 = Instant::now();
-        let detections = self.detector.detect(&[img], self.size, self.size, &self.nms)?.remove(0).detections;
-        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
-        // Detections come sorted by confidence; the keypoint stage takes the best idle ones.
-        let idle_dets: Vec<Detection> =
-            detections.iter().filter(|d| d.class == self.idle_class).take(MAX_IDLE).cloned().collect();
-        let t1 = Instant::now();
-        let boxes: Vec<[f32; 4]> = idle_dets.iter().map(|d| [d.x0, d.y0, d.x1, d.y1]).collect();
-        let poses = if boxes.is_empty() { vec![] } else { self.poser.estimate(img, &boxes)? };
-        let pose_ms = t1.elapsed().as_secs_f64() * 1e3;
-        let t2 = Instant::now();
-        let idle = idle_dets
-            .into_iter()
-            .zip(poses)
-            .map(|(detection, p)| {
-                let orientation = p.orientation.as_ref().and_then(|probs| {
-                    let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
-                    decode(&probs, Refine::CircularMean { half_window: 10 }).ok()
-                });
-                let kps: Vec<KeypointObs> = p
-                    .keypoints
-                    .iter()
-                    .enumerate()
-                    .map(|(j, kp)| KeypointObs::new(j, kp.x as f64, kp.y as f64, kp.conf as f64))
-                    .collect();
-                let estimate = orientation
-                    .as_ref()
-                    .and_then(|o| locate(&self.setup, &self.model, &kps, &o.yaw_input(), &self.geometry).estimate);
-                IdleTrolley { detection, keypoints: p.keypoints, orientation, estimate }
-            })
-            .collect();
-        let geometry_ms = t2.elapsed().as_secs_f64() * 1e3;
-        Ok(FrameResult { detections, idle, detect_ms, pose_ms, geometry_ms })
-    }
-}
 
 /// The networks' command-line options, shared by `demo` and `track`.
 #[derive(clap::Args, Clone, Debug)]
@@ -184,6 +51,15 @@ impl NetworkArgs {
         nms: NmsConfig,
     ) -> Result<Perception, Box<dyn std::error::Error>> {
         let orientation = self.orientation_path();
-        Perception::load(gpu, &self.detector, &self.keypoints, orientation.as_deref(), setup, model, self.size, nms)
+        Ok(Perception::load(
+            gpu,
+            &self.detector,
+            &self.keypoints,
+            orientation.as_deref(),
+            setup,
+            model,
+            self.size,
+            nms,
+        )?)
     }
 }

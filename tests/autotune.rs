@@ -25,11 +25,22 @@ fn tuned_gpu(cache: &Path) -> Arc<Gpu> {
 fn run(gpu: &Arc<Gpu>) -> (Vec<f32>, f64) {
     let mut rng = Rng::new(5);
     let s = Shape::new(1, 32, 12, 12);
-    let c1 = Conv2d::new(HostTensor::new(vec![16, 32, 1, 1], rng.vec(16 * 32, 0.2)), Some(rng.vec(16, 0.1)), 1, 0, Act::Silu)
-        .unwrap();
-    let c2 =
-        Conv2d::new(HostTensor::new(vec![40, 16, 3, 3], rng.vec(40 * 16 * 9, 0.1)), Some(rng.vec(40, 0.1)), 1, 1, Act::Relu)
-            .unwrap();
+    let c1 = Conv2d::new(
+        HostTensor::new(vec![16, 32, 1, 1], rng.vec(16 * 32, 0.2)),
+        Some(rng.vec(16, 0.1)),
+        1,
+        0,
+        Act::Silu,
+    )
+    .unwrap();
+    let c2 = Conv2d::new(
+        HostTensor::new(vec![40, 16, 3, 3], rng.vec(40 * 16 * 9, 0.1)),
+        Some(rng.vec(40, 0.1)),
+        1,
+        1,
+        Act::Relu,
+    )
+    .unwrap();
     let mut g = Graph::new(gpu.conv_variant());
     let x = g.input("x", s);
     let h = g.conv("c1", x, &c1, None, None).unwrap();

@@ -56,7 +56,10 @@ fn demo_without_weights_says_where_they_should_be() {
     let args = Args {
         frames: 2,
         out: PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-noweights"),
-        nets: NetworkArgs { detector: PathBuf::from("no/such/detector.safetensors"), ..nets() },
+        nets: NetworkArgs {
+            detector: PathBuf::from("no/such/detector.safetensors"),
+            ..nets()
+        },
         quiet: true,
         ..Args::default()
     };
@@ -72,7 +75,7 @@ fn track_writes_one_json_line_per_frame() {
     if common::gpu().is_none() {
         return;
     }
-    use hpps_cli::hpps::synth::{approach::ApproachSequence, scene::SynthConfig};
+    use hpps_cli::hpps_sim::synth::{approach::ApproachSequence, scene::SynthConfig};
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("track-test");
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("frames")).unwrap();

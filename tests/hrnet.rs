@@ -3,7 +3,7 @@
 //! crops, the whole box -> keypoints pipeline, and load-time errors for bad weights.
 mod common;
 
-use common::{gpu, max_abs, rel_l2, Rng, golden, f64s};
+use common::{f64s, golden, gpu, max_abs, rel_l2, Rng};
 use hpps_cli::models::hrnet::synth::{BlockKind, Spec, StageSpec};
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::models::keypoints::{crop_for_box, PoseEstimator};
@@ -30,10 +30,7 @@ fn hrnet_golden_heatmaps_and_intermediates() {
     let mut net = hpps_cli::models::load("hrnet", &gpu, &w).unwrap();
     assert_eq!(net.kind(), "hrnet");
     let d = net.describe();
-    assert!(
-        d.contains("stem 16") && d.contains("6 joints") && d.contains("8/16/32/64"),
-        "{d}"
-    );
+    assert!(d.contains("stem 16") && d.contains("6 joints") && d.contains("8/16/32/64"), "{d}");
     let out = net.forward(&r.get("images").unwrap(), true).unwrap();
     let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(
@@ -60,10 +57,7 @@ fn crop_from_golden_boxes_matches_reference_centre_and_scale() {
     let scale = r.get_shaped("scale", &[2, 2]).unwrap();
     for (i, c) in golden_crops(&r).iter().enumerate() {
         for a in 0..2 {
-            assert!(
-                (c.center[a] - center.data[i * 2 + a]).abs() <= 1e-4,
-                "crop {i} centre {a}"
-            );
+            assert!((c.center[a] - center.data[i * 2 + a]).abs() <= 1e-4, "crop {i} centre {a}");
             assert!((c.scale[a] - scale.data[i * 2 + a]).abs() <= 1e-4, "crop {i} scale {a}");
         }
     }
@@ -77,20 +71,8 @@ fn check_keypoints(got: &[f32], want: &HostTensor, what: &str) {
     assert_eq!(got.len(), want.data.len());
     for (i, (g, w)) in got.chunks(3).zip(want.data.chunks(3)).enumerate() {
         let (dx, dy) = ((g[0] - w[0]).abs(), (g[1] - w[1]).abs());
-        assert!(
-            dx <= 0.01 && dy <= 0.01,
-            "{what}: joint {i}: got ({}, {}), want ({}, {})",
-            g[0],
-            g[1],
-            w[0],
-            w[1]
-        );
-        assert!(
-            (g[2] - w[2]).abs() <= 1e-4 * w[2].abs().max(1.0),
-            "{what}: joint {i} maxval {} vs {}",
-            g[2],
-            w[2]
-        );
+        assert!(dx <= 0.01 && dy <= 0.01, "{what}: joint {i}: got ({}, {}), want ({}, {})", g[0], g[1], w[0], w[1]);
+        assert!((g[2] - w[2]).abs() <= 1e-4 * w[2].abs().max(1.0), "{what}: joint {i} maxval {} vs {}", g[2], w[2]);
     }
 }
 
@@ -100,10 +82,7 @@ fn gpu_heatmap_decode_matches_golden_keypoints() {
     let r = Weights::open(golden("hrnet_small_k6.ref.safetensors")).unwrap();
     let want = r.get_shaped("keypoints", &[2, 6, 3]).unwrap();
     let crops = golden_crops(&r);
-    let cs: Vec<f32> = crops
-        .iter()
-        .flat_map(|c| [c.center[0], c.center[1], c.scale[0], c.scale[1]])
-        .collect();
+    let cs: Vec<f32> = crops.iter().flat_map(|c| [c.center[0], c.center[1], c.scale[0], c.scale[1]]).collect();
 
     // 1. The decode kernel alone on the golden heatmaps.
     let hm = r.get("heatmaps").unwrap();
@@ -128,9 +107,7 @@ fn gpu_heatmap_decode_matches_golden_keypoints() {
         orientation: false,
         decode: true,
     };
-    let g = model
-        .build(gpu.conv_variant(), Shape::new(2, 3, 256, 192), &opt)
-        .unwrap();
+    let g = model.build(gpu.conv_variant(), Shape::new(2, 3, 256, 192), &opt).unwrap();
     let exe = Executable::compile(&gpu, g).unwrap();
     let images = r.get("images").unwrap();
     let out = exe.run(&[("images", &images.data), ("crops", &cs)]).unwrap();
@@ -169,10 +146,7 @@ fn gpu_crops_match_reference_affine_crop() {
         [150.0, 5.0, 170.0, 235.0],
         [100.0, 100.0, 103.0, 104.0],
     ];
-    let crops: Vec<Crop> = boxes
-        .iter()
-        .map(|b| crop_for_box(*b, 320, 240, 0.75).unwrap())
-        .collect();
+    let crops: Vec<Crop> = boxes.iter().map(|b| crop_for_box(*b, 320, 240, 0.75).unwrap()).collect();
     let n = crops.len();
     let (ow, oh) = (192u32, 256u32);
     let mut g = Graph::new(gpu.conv_variant());
@@ -181,16 +155,7 @@ fn gpu_crops_match_reference_affine_crop() {
     g.output("crops", y);
     let exe = Executable::compile(&gpu, g).unwrap();
     let mut pre = Preprocessor::new(&gpu);
-    pre.prepare_crops(
-        &img,
-        &crops,
-        exe.input_buffer("images").unwrap(),
-        ow,
-        oh,
-        IMAGENET_MEAN,
-        IMAGENET_STD,
-    )
-    .unwrap();
+    pre.prepare_crops(&img, &crops, exe.input_buffer("images").unwrap(), ow, oh, IMAGENET_MEAN, IMAGENET_STD).unwrap();
     let got = exe.run_with(|enc| pre.record(enc)).unwrap().remove(0).1;
     let per = (3 * ow * oh) as usize;
     for (i, c) in crops.iter().enumerate() {
@@ -204,11 +169,7 @@ fn gpu_crops_match_reference_affine_crop() {
             assert!(m <= tol, "crop {i} channel {c}: max abs {m:e} > {tol:e}");
         }
         let mean: f64 = g.iter().zip(&want).map(|(a, b)| (*a as f64 - b).abs()).sum::<f64>() / per as f64;
-        let off = g
-            .iter()
-            .zip(&want)
-            .filter(|(a, b)| (**a as f64 - **b).abs() > 1e-5)
-            .count();
+        let off = g.iter().zip(&want).filter(|(a, b)| (**a as f64 - **b).abs() > 1e-5).count();
         eprintln!("crop {i}: mean abs {mean:.2e}, {off} of {per} values one gray level off");
         assert!(mean <= 1e-4, "crop {i}: mean abs {mean:e}");
         assert!(off * 1000 <= per, "crop {i}: {off} values differ");
@@ -220,11 +181,7 @@ fn pose_estimator_batches_crops_and_matches_cpu_crops_plus_decode() {
     let Some(gpu) = gpu() else { return };
     let w = Weights::open(golden("hrnet_small_k6.weights.safetensors")).unwrap();
     let img = test_image(400, 300, 11);
-    let boxes = [
-        [50.0, 40.0, 150.0, 260.0],
-        [200.0, 100.0, 390.0, 200.0],
-        [300.0, 10.0, 420.0, 150.0],
-    ];
+    let boxes = [[50.0, 40.0, 150.0, 260.0], [200.0, 100.0, 390.0, 200.0], [300.0, 10.0, 420.0, 150.0]];
     let mut est = PoseEstimator::new(&gpu, &w, None).unwrap();
     assert_eq!(est.bins(), None);
     let poses = est.estimate(&img, &boxes).unwrap();
@@ -233,18 +190,10 @@ fn pose_estimator_batches_crops_and_matches_cpu_crops_plus_decode() {
     let crops: Vec<Crop> = poses.iter().map(|p| p.crop).collect();
     let mut input = vec![];
     for c in &crops {
-        input.extend(
-            cpu::affine_crop(&img, c, 192, 256, IMAGENET_MEAN, IMAGENET_STD)
-                .iter()
-                .map(|&v| v as f32),
-        );
+        input.extend(cpu::affine_crop(&img, c, 192, 256, IMAGENET_MEAN, IMAGENET_STD).iter().map(|&v| v as f32));
     }
     let mut net = hpps_cli::models::load("hrnet", &gpu, &w).unwrap();
-    let hm = net
-        .forward(&HostTensor::new(vec![3, 3, 256, 192], input), false)
-        .unwrap()
-        .remove(0)
-        .1;
+    let hm = net.forward(&HostTensor::new(vec![3, 3, 256, 192], input), false).unwrap().remove(0).1;
     let want = cpu::heatmap_decode(&Tensor::new(Shape::new(3, 6, 64, 48), f64s(&hm)), &crops);
     let mut close = 0;
     for (i, p) in poses.iter().enumerate() {
@@ -274,21 +223,13 @@ fn pose_estimator_batches_crops_and_matches_cpu_crops_plus_decode() {
 
 #[test]
 fn bad_boxes_are_clear_errors() {
-    let e = crop_for_box([10.0, 10.0, 10.0, 50.0], 640, 480, 0.75)
-        .unwrap_err()
-        .to_string();
+    let e = crop_for_box([10.0, 10.0, 10.0, 50.0], 640, 480, 0.75).unwrap_err().to_string();
     assert!(e.contains("zero area"), "{e}");
-    let e = crop_for_box([700.0, 10.0, 800.0, 50.0], 640, 480, 0.75)
-        .unwrap_err()
-        .to_string();
+    let e = crop_for_box([700.0, 10.0, 800.0, 50.0], 640, 480, 0.75).unwrap_err().to_string();
     assert!(e.contains("outside the 640x480 image"), "{e}");
-    let e = crop_for_box([-50.0, 10.0, -1.0, 50.0], 640, 480, 0.75)
-        .unwrap_err()
-        .to_string();
+    let e = crop_for_box([-50.0, 10.0, -1.0, 50.0], 640, 480, 0.75).unwrap_err().to_string();
     assert!(e.contains("outside"), "{e}");
-    let e = crop_for_box([f32::NAN, 10.0, 20.0, 50.0], 640, 480, 0.75)
-        .unwrap_err()
-        .to_string();
+    let e = crop_for_box([f32::NAN, 10.0, 20.0, 50.0], 640, 480, 0.75).unwrap_err().to_string();
     assert!(e.contains("non-finite"), "{e}");
     // Partly outside is fine: the crop pads with black.
     assert!(crop_for_box([600.0, 400.0, 700.0, 500.0], 640, 480, 0.75).is_ok());
@@ -331,13 +272,7 @@ fn structure_is_read_from_the_weights() {
     // Official W32 layout: key count and parameter count as networks.md gives them.
     let sd = Spec::w32(17).state_dict(1);
     assert_eq!(sd.len(), 1754 - 292);
-    assert_eq!(
-        sd.iter()
-            .filter(|(n, _)| !n.contains("running_"))
-            .map(|(_, t)| t.numel())
-            .sum::<usize>(),
-        28_536_113
-    );
+    assert_eq!(sd.iter().filter(|(n, _)| !n.contains("running_")).map(|(_, t)| t.numel()).sum::<usize>(), 28_536_113);
     let p = write_tmp("w32.safetensors", &sd);
     let m = PoseModel::load(&Weights::open(&p).unwrap(), false).unwrap();
     assert_eq!(
@@ -347,10 +282,7 @@ fn structure_is_read_from_the_weights() {
     );
     assert_eq!(m.backbone.input_multiple(), 32);
     // A custom config with BOTTLENECK stages and two modules in the last stage.
-    let p = write_tmp(
-        "bottleneck.safetensors",
-        &small_spec(BlockKind::Bottleneck).state_dict(2),
-    );
+    let p = write_tmp("bottleneck.safetensors", &small_spec(BlockKind::Bottleneck).state_dict(2));
     let m = PoseModel::load(&Weights::open(&p).unwrap(), false).unwrap();
     assert_eq!(
         m.describe(),
@@ -361,10 +293,7 @@ fn structure_is_read_from_the_weights() {
 #[test]
 fn bottleneck_config_runs_with_the_right_shapes() {
     let Some(gpu) = gpu() else { return };
-    let p = write_tmp(
-        "bottleneck_run.safetensors",
-        &small_spec(BlockKind::Bottleneck).state_dict(3),
-    );
+    let p = write_tmp("bottleneck_run.safetensors", &small_spec(BlockKind::Bottleneck).state_dict(3));
     let w = Weights::open(&p).unwrap();
     let mut net = hpps_cli::models::load("hrnet", &gpu, &w).unwrap();
     let mut rng = Rng::new(5);
@@ -388,33 +317,21 @@ fn inconsistent_or_missing_tensors_are_named() {
 
     // A fuse conv with the wrong input channels.
     let mut sd = base.clone();
-    let (_, t) = sd
-        .iter_mut()
-        .find(|(n, _)| n == "stage3.0.fuse_layers.0.2.0.weight")
-        .unwrap();
+    let (_, t) = sd.iter_mut().find(|(n, _)| n == "stage3.0.fuse_layers.0.2.0.weight").unwrap();
     *t = HostTensor::zeros(vec![4, 7, 1, 1]);
     let e = load_err("bad_fuse.safetensors", &sd);
-    assert!(
-        e.contains("stage3.0.fuse_layers.0.2.0.weight") && e.contains("[4, 7, 1, 1]"),
-        "{e}"
-    );
+    assert!(e.contains("stage3.0.fuse_layers.0.2.0.weight") && e.contains("[4, 7, 1, 1]"), "{e}");
 
     // A branch whose first block does not take the transition's channels.
     let mut sd = base.clone();
-    let (_, t) = sd
-        .iter_mut()
-        .find(|(n, _)| n == "stage3.0.branches.2.0.conv1.weight")
-        .unwrap();
+    let (_, t) = sd.iter_mut().find(|(n, _)| n == "stage3.0.branches.2.0.conv1.weight").unwrap();
     *t = HostTensor::zeros(vec![12, 9, 3, 3]);
     let e = load_err("bad_branch.safetensors", &sd);
     assert!(e.contains("stage3.0.branches.2.0.conv1.weight"), "{e}");
 
     // A missing BN statistic and a missing link of a downsample chain.
-    for missing in [
-        "stage2.0.branches.1.0.bn2.running_var",
-        "stage3.0.fuse_layers.2.0.1.0.weight",
-        "final_layer.bias",
-    ] {
+    for missing in ["stage2.0.branches.1.0.bn2.running_var", "stage3.0.fuse_layers.2.0.1.0.weight", "final_layer.bias"]
+    {
         let sd: Vec<_> = base.iter().filter(|(n, _)| n != missing).cloned().collect();
         let e = load_err(&format!("missing_{}.safetensors", missing.replace('.', "_")), &sd);
         assert!(e.contains(missing), "{missing}: {e}");
@@ -423,10 +340,7 @@ fn inconsistent_or_missing_tensors_are_named() {
     // Another network's file.
     let w = Weights::open(golden("yolov5n_nc2.weights.safetensors")).unwrap();
     let e = PoseModel::load(&w, false).unwrap_err().to_string();
-    assert!(
-        e.contains("yolov5n_nc2") && e.contains("conv1.weight") && e.contains("not an HRNet"),
-        "{e}"
-    );
+    assert!(e.contains("yolov5n_nc2") && e.contains("conv1.weight") && e.contains("not an HRNet"), "{e}");
 
     // A tensor that is no part of the structure.
     let mut sd = base.clone();

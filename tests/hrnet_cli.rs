@@ -39,13 +39,7 @@ fn keypoints_command_draws_keypoints_and_orientation() {
     let src = picture("kp_cli_in.png");
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("kp_cli_out.png");
     let _ = std::fs::remove_file(&out);
-    run(args(
-        src.clone(),
-        &["20,20,120,220", "150, 50, 300, 200"],
-        Some(out.clone()),
-        false,
-    ))
-    .unwrap();
+    run(args(src.clone(), &["20,20,120,220", "150, 50, 300, 200"], Some(out.clone()), false)).unwrap();
     let a = image::open(&src).unwrap().to_rgba8();
     let b = image::open(&out).unwrap().to_rgba8();
     assert_eq!(a.dimensions(), b.dimensions());
@@ -54,9 +48,7 @@ fn keypoints_command_draws_keypoints_and_orientation() {
     // The arrow colour is present: the orientation was drawn.
     assert!(b.pixels().any(|p| p.0 == [255, 220, 0, 255]));
     // Not overwritten without --force; overwritten with it.
-    let e = run(args(src.clone(), &["20,20,120,220"], Some(out.clone()), false))
-        .unwrap_err()
-        .to_string();
+    let e = run(args(src.clone(), &["20,20,120,220"], Some(out.clone()), false)).unwrap_err().to_string();
     assert!(e.contains("already exists"), "{e}");
     run(args(src, &["20,20,120,220"], Some(out), true)).unwrap();
 }

@@ -197,7 +197,9 @@ fn conv_writes_into_channel_slot_of_a_concat_and_reads_from_one() {
 fn maxpool_upsample_add_act_gap_match_reference() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(5);
-    for &(n, c, h, w, k, s, p) in &[(1, 3, 9, 7, 5, 1, 2), (2, 5, 8, 8, 3, 2, 1), (1, 1, 6, 5, 2, 2, 0), (1, 33, 4, 6, 5, 1, 2)] {
+    for &(n, c, h, w, k, s, p) in
+        &[(1, 3, 9, 7, 5, 1, 2), (2, 5, 8, 8, 3, 2, 1), (1, 1, 6, 5, 2, 2, 0), (1, 33, 4, 6, 5, 1, 2)]
+    {
         let x = rand_tensor(&mut rng, Shape::new(n, c, h, w));
         let mut g = Graph::new(ConvVariant::Direct);
         let xi = g.input("x", x.shape);

@@ -3,7 +3,7 @@
 //! keypoints and orientation, or a keypoint HRNet plus a separate orientation network.
 mod common;
 
-use common::{gpu, max_abs, rel_l2, golden, f64s};
+use common::{f64s, golden, gpu, max_abs, rel_l2};
 use hpps_cli::models::hrnet::synth::Spec;
 use hpps_cli::models::hrnet::PoseModel;
 use hpps_cli::models::keypoints::PoseEstimator;
@@ -25,17 +25,7 @@ fn mebow_golden_heatmaps_orientation_and_intermediates() {
     assert!(d.contains("24 -> [16/32/64] -> 360 bins"), "{d}");
     let out = net.forward(&r.get("images").unwrap(), true).unwrap();
     let names: Vec<&str> = out.iter().map(|(n, _)| n.as_str()).collect();
-    assert_eq!(
-        names,
-        [
-            "heatmaps",
-            "orientation",
-            "stage4.0",
-            "hoe_layer2",
-            "hoe_layer3",
-            "hoe_layer4"
-        ]
-    );
+    assert_eq!(names, ["heatmaps", "orientation", "stage4.0", "hoe_layer2", "hoe_layer3", "hoe_layer4"]);
     for (name, got) in &out {
         let want = r.get(name).unwrap();
         assert_eq!(got.shape, want.shape, "{name}");
@@ -64,10 +54,7 @@ fn a_mebow_file_also_serves_as_keypoint_net_and_an_hrnet_file_has_no_orientation
     assert!(m.head.is_none());
     let w = Weights::open(golden("hrnet_small_k6.weights.safetensors")).unwrap();
     let e = PoseModel::load(&w, true).unwrap_err().to_string();
-    assert!(
-        e.contains("hoe_layer2.0.conv1.weight") && e.contains("hrnet_small_k6"),
-        "{e}"
-    );
+    assert!(e.contains("hoe_layer2.0.conv1.weight") && e.contains("hrnet_small_k6"), "{e}");
 }
 
 #[test]
@@ -75,23 +62,14 @@ fn orientation_head_structure_and_errors() {
     // MEBOW: 1846 official keys less 307 num_batches_tracked, 39,633,017 parameters, 360 bins.
     let sd = Spec::mebow_w32(17, 360).state_dict(9);
     assert_eq!(sd.len(), 1846 - 292 - 15);
-    let params: usize = sd
-        .iter()
-        .filter(|(n, _)| !n.contains("running_"))
-        .map(|(_, t)| t.numel())
-        .sum();
+    let params: usize = sd.iter().filter(|(n, _)| !n.contains("running_")).map(|(_, t)| t.numel()).sum();
     assert_eq!(params, 39_633_017 + 288 * 512 + 288);
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
     let p = dir.join("mebow_w32.safetensors");
     weights::save(&p, &sd, None, true).unwrap();
     let m = PoseModel::load(&Weights::open(&p).unwrap(), true).unwrap();
     assert_eq!(m.bins(), Some(360));
-    assert!(
-        m.describe()
-            .ends_with("orientation head: 96 -> [128/256/512] -> 360 bins"),
-        "{}",
-        m.describe()
-    );
+    assert!(m.describe().ends_with("orientation head: 96 -> [128/256/512] -> 360 bins"), "{}", m.describe());
 
     // hoe_fc that does not match the last head layer.
     let mut bad = sd.clone();
@@ -99,9 +77,7 @@ fn orientation_head_structure_and_errors() {
     *t = HostTensor::zeros(vec![360, 500]);
     let p = dir.join("mebow_bad_fc.safetensors");
     weights::save(&p, &bad, None, true).unwrap();
-    let e = PoseModel::load(&Weights::open(&p).unwrap(), true)
-        .unwrap_err()
-        .to_string();
+    let e = PoseModel::load(&Weights::open(&p).unwrap(), true).unwrap_err().to_string();
     assert!(e.contains("hoe_fc.weight") && e.contains("[360, 512]"), "{e}");
 }
 
@@ -144,9 +120,5 @@ fn one_network_or_hrnet_plus_separate_orientation_net() {
         assert!(c[i].orientation.is_none());
     }
     // The MEBOW file's own keypoints differ from the HRNet file's (other weights).
-    assert!(a[0]
-        .keypoints
-        .iter()
-        .zip(&c[0].keypoints)
-        .any(|(x, y)| (x.conf - y.conf).abs() > 1e-3));
+    assert!(a[0].keypoints.iter().zip(&c[0].keypoints).any(|(x, y)| (x.conf - y.conf).abs() > 1e-3));
 }

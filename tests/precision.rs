@@ -3,13 +3,11 @@
 //! goldens. The tolerances asserted here are the ones README states.
 mod common;
 
-use common::{gpu, rel_l2, Rng, golden, f64s};
+use common::{f64s, golden, gpu, rel_l2, Rng};
 use hpps_cli::models;
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{
-    Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Precision, Shape, Weights,
-};
+use hpps_cli::runtime::{Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Precision, Shape, Weights};
 use std::sync::Arc;
 
 /// Relative L2 bounds: f16 weights (11-bit mantissa) with f32 sums stay near the weights'
@@ -96,7 +94,12 @@ fn yolov5n_and_hrnet_goldens_in_f16() {
                 let g = if name == "yolov5n" {
                     models::yolov5::graph::build(yolo.model(), v, s, false).unwrap()
                 } else {
-                    let opt = GraphOptions { intermediates: false, heatmaps: true, orientation: false, decode: false };
+                    let opt = GraphOptions {
+                        intermediates: false,
+                        heatmaps: true,
+                        orientation: false,
+                        decode: false,
+                    };
                     hrnet.build(v, s, &opt).unwrap()
                 };
                 let exe = Executable::compile(&gpu, g).unwrap();

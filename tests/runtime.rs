@@ -287,7 +287,10 @@ fn weight_files_give_errors_that_name_the_problem() {
     assert_eq!(w.get("a.weight").unwrap().data, vec![1.5, -2.0, 0.25]);
     assert_eq!(w.get("b.weight").unwrap().data, vec![3.0, 0.5]);
     let e = w.get_shaped("c.weight", &[4]).unwrap_err().to_string();
-    assert!(e.contains("c.weight") && e.contains("[4]") && e.contains("[2, 2]") && e.contains("good.safetensors"), "{e}");
+    assert!(
+        e.contains("c.weight") && e.contains("[4]") && e.contains("[2, 2]") && e.contains("good.safetensors"),
+        "{e}"
+    );
     let e = w.get("d.weight").unwrap_err().to_string();
     assert!(e.contains("d.weight") && e.contains("missing"), "{e}");
     let e = w.get("steps").unwrap_err().to_string();

@@ -6,8 +6,8 @@ use hpps_cli::runtime::kernels::Kernel;
 fn every_kernel_parses_and_validates() {
     for k in Kernel::ALL {
         let src = k.source();
-        let module = naga::front::wgsl::parse_str(&src)
-            .unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
+        let module =
+            naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
         // pack/unpack2x16float: wgpu grants this on every Vulkan device (a downlevel flag).
         let mut caps = naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32;
         if k.needs_subgroups() {
@@ -32,9 +32,12 @@ fn portable_kernels_need_no_subgroups() {
     for k in Kernel::ALL.into_iter().filter(|k| !k.needs_subgroups() && !k.needs_f16()) {
         let src = k.source();
         let module = naga::front::wgsl::parse_str(&src).expect("parses");
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32)
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{} must validate without subgroups: {}", k.name(), e.emit_to_string(&src)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32,
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{} must validate without subgroups: {}", k.name(), e.emit_to_string(&src)));
     }
 }
 

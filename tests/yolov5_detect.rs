@@ -3,7 +3,7 @@
 //! errors a user meets with bad images, sizes, weights and tensors.
 mod common;
 
-use common::{gpu, golden};
+use common::{golden, gpu};
 use hpps_cli::cmd::{detect, DeviceArgs};
 use hpps_cli::models::yolov5::Yolov5;
 use hpps_cli::models::Network;

@@ -145,16 +145,38 @@ fn bad_predictions_and_thresholds_are_errors() {
 fn boxes_map_back_through_the_letterbox_and_are_clipped() {
     // 1280x720 into 640x640: ratio 0.5, 140 rows of padding on top.
     let lb = Letterbox::fit(1280, 720, 640, 640);
-    let d = Detection { x0: 100.0, y0: 150.0, x1: 300.0, y1: 400.0, conf: 0.9, class: 1 };
+    let d = Detection {
+        x0: 100.0,
+        y0: 150.0,
+        x1: 300.0,
+        y1: 400.0,
+        conf: 0.9,
+        class: 1,
+    };
     let o = d.unletterbox(&lb, 1280, 720);
     assert_eq!((o.x0, o.y0, o.x1, o.y1, o.conf, o.class), (200.0, 20.0, 600.0, 520.0, 0.9, 1));
     // Parts in the padding or past the image edge are clipped.
-    let d = Detection { x0: -8.0, y0: 100.0, x1: 650.0, y1: 520.0, conf: 0.5, class: 0 };
+    let d = Detection {
+        x0: -8.0,
+        y0: 100.0,
+        x1: 650.0,
+        y1: 520.0,
+        conf: 0.5,
+        class: 0,
+    };
     let o = d.unletterbox(&lb, 1280, 720);
     assert_eq!((o.x0, o.y0, o.x1, o.y1), (0.0, 0.0, 1280.0, 720.0));
     // Left padding: a tall 480x960 image into 640x640 has ratio 2/3 and 160 px on the left.
     let lb = Letterbox::fit(480, 960, 640, 640);
     assert_eq!((lb.left, lb.top), (160, 0));
-    let o = Detection { x0: 160.0, y0: 0.0, x1: 480.0, y1: 320.0, conf: 0.3, class: 0 }.unletterbox(&lb, 480, 960);
+    let o = Detection {
+        x0: 160.0,
+        y0: 0.0,
+        x1: 480.0,
+        y1: 320.0,
+        conf: 0.3,
+        class: 0,
+    }
+    .unletterbox(&lb, 480, 960);
     assert!((o.x0 - 0.0).abs() < 1e-4 && (o.x1 - 480.0).abs() < 1e-3 && (o.y1 - 480.0).abs() < 1e-3, "{o:?}");
 }

@@ -2,9 +2,9 @@
 //! golden holds, and the detections after NMS (tests/goldens/README.md §1).
 mod common;
 
-use common::{gpu, max_abs, rel_l2, golden, f64s};
-use hpps_cli::models::nms::{nms, NmsConfig};
+use common::{f64s, golden, gpu, max_abs, rel_l2};
 use hpps_cli::models;
+use hpps_cli::models::nms::{nms, NmsConfig};
 use hpps_cli::runtime::Weights;
 
 #[test]

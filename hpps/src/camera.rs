@@ -30,7 +30,14 @@ impl Camera {
     /// A RealSense-D435-like colour camera at 640 × 480 (fx ≈ fy ≈ 607 px). A test
     /// and example fixture only: real intrinsics are calibrated per unit.
     pub fn d435_640x480() -> Self {
-        Camera { fx: 607.3, fy: 607.6, cx: 320.6, cy: 241.2, width: 640, height: 480 }
+        Camera {
+            fx: 607.3,
+            fy: 607.6,
+            cx: 320.6,
+            cy: 241.2,
+            width: 640,
+            height: 480,
+        }
     }
 
     /// Checks the values are usable (positive focal lengths and size, finite centre).
@@ -74,10 +81,7 @@ impl Camera {
 
     /// Whether a pixel lies inside the image area [−0.5, W − 0.5] × [−0.5, H − 0.5].
     pub fn contains(&self, px: DVec2) -> bool {
-        px.x >= -0.5
-            && px.y >= -0.5
-            && px.x <= self.width as f64 - 0.5
-            && px.y <= self.height as f64 - 0.5
+        px.x >= -0.5 && px.y >= -0.5 && px.x <= self.width as f64 - 0.5 && px.y <= self.height as f64 - 0.5
     }
 }
 
@@ -200,7 +204,10 @@ impl CameraSetup {
     /// The example rig used by the evaluation and tests: a D435-like camera 0.55 m
     /// above the floor, pitched 0.10 rad down.
     pub fn example() -> Self {
-        CameraSetup { camera: Camera::d435_640x480(), mount: CameraMount::new(0.55, 0.10) }
+        CameraSetup {
+            camera: Camera::d435_640x480(),
+            mount: CameraMount::new(0.55, 0.10),
+        }
     }
 
     /// Validates both parts.
@@ -273,7 +280,14 @@ mod tests {
         let ray = cam.unproject(px);
         assert!((ray * 4.0 - p).length() < 1e-12);
         assert!(cam.project(DVec3::new(0.0, 0.0, -1.0)).is_none());
-        let m = CameraMount { height: 0.7, pitch: 0.1, roll: 0.05, yaw: -0.2, x: 0.3, y: -0.1 };
+        let m = CameraMount {
+            height: 0.7,
+            pitch: 0.1,
+            roll: 0.05,
+            yaw: -0.2,
+            x: 0.3,
+            y: -0.1,
+        };
         let b = DVec3::new(2.0, 0.4, 0.3);
         assert!((m.cam_to_base(m.base_to_cam(b)) - b).length() < 1e-12);
     }

@@ -54,7 +54,7 @@ pub fn write_text(path: &std::path::Path, text: &str, force: bool) -> Result<()>
 }
 
 /// Fails unless `v` is finite, naming the field.
-pub(crate) fn check_finite(field: &str, v: f64) -> Result<()> {
+pub fn check_finite(field: &str, v: f64) -> Result<()> {
     if v.is_finite() {
         Ok(())
     } else {

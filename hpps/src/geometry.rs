@@ -219,12 +219,7 @@ pub fn intersect_height(setup: &CameraSetup, px: DVec2, zeta: f64, p: &GeometryP
 }
 
 /// The keypoint's 3D point in the robot base frame (see [`intersect_height`]).
-pub fn keypoint_point_base(
-    setup: &CameraSetup,
-    px: DVec2,
-    zeta: f64,
-    p: &GeometryParams,
-) -> Result<DVec3, Rejection> {
+pub fn keypoint_point_base(setup: &CameraSetup, px: DVec2, zeta: f64, p: &GeometryParams) -> Result<DVec3, Rejection> {
     intersect_height(setup, px, zeta, p).map(|x| setup.mount.cam_to_base(x))
 }
 
@@ -401,7 +396,5 @@ pub fn locate(
 /// for simulation and tests. `None` entries are behind the camera; pixels outside
 /// the image are still returned (check [`crate::camera::Camera::contains`]).
 pub fn project_trolley(setup: &CameraSetup, model: &TrolleyModel, pose: &Pose2) -> Vec<Option<DVec2>> {
-    (0..model.len())
-        .map(|i| model.point_at(i, pose).and_then(|p| setup.project_base(p)))
-        .collect()
+    (0..model.len()).map(|i| model.point_at(i, pose).and_then(|p| setup.project_base(p))).collect()
 }

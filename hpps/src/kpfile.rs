@@ -158,11 +158,8 @@ impl KpFile {
 pub fn locate_file(setup: &CameraSetup, model: &TrolleyModel, kp: &KpFile, p: &GeometryParams) -> Result<LocateOutput> {
     let yaw = kp.yaw_input()?;
     let located: Located = locate(setup, model, &kp.observations(), &yaw, p);
-    let rejected: Vec<RejectedKp> = located
-        .rejections()
-        .into_iter()
-        .map(|(id, r)| RejectedKp { id, reason: r.to_string(), detail: r })
-        .collect();
+    let rejected: Vec<RejectedKp> =
+        located.rejections().into_iter().map(|(id, r)| RejectedKp { id, reason: r.to_string(), detail: r }).collect();
     let Some(est) = located.estimate else {
         let why: Vec<String> = rejected.iter().map(|r| format!("keypoint {}: {}", r.id, r.reason)).collect();
         return Err(Error::invalid("keypoints", format!("no usable keypoint ({})", why.join("; "))));

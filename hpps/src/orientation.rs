@@ -49,7 +49,11 @@ pub struct OrientationEstimate {
 impl OrientationEstimate {
     /// As a yaw input for [`crate::geometry::locate`].
     pub fn yaw_input(&self) -> YawInput {
-        YawInput { yaw: self.yaw, sigma: self.sigma, frame: YawFrame::ViewingRay }
+        YawInput {
+            yaw: self.yaw,
+            sigma: self.sigma,
+            frame: YawFrame::ViewingRay,
+        }
     }
 }
 
@@ -64,16 +68,19 @@ pub fn decode(probs: &[f64], refine: Refine) -> Result<OrientationEstimate> {
             return Err(Error::invalid(format!("orientation[{j}]"), format!("must be a finite value ≥ 0, got {p}")));
         }
     }
-    let (peak, &pmax) = probs
-        .iter()
-        .enumerate()
-        .fold((0, &probs[0]), |acc, (j, p)| if *p > *acc.1 { (j, p) } else { acc });
+    let (peak, &pmax) =
+        probs.iter().enumerate().fold((0, &probs[0]), |acc, (j, p)| if *p > *acc.1 { (j, p) } else { acc });
     if pmax <= 0.0 {
         return Err(Error::invalid("orientation", "all bins are zero"));
     }
     let w = 2.0 * PI / b as f64;
     let min_sigma = w / 12f64.sqrt();
-    let argmax = OrientationEstimate { yaw: wrap_angle(peak as f64 * w), sigma: min_sigma, peak_bin: peak, peak_prob: pmax };
+    let argmax = OrientationEstimate {
+        yaw: wrap_angle(peak as f64 * w),
+        sigma: min_sigma,
+        peak_bin: peak,
+        peak_prob: pmax,
+    };
     let at = |k: isize| probs[(peak as isize + k).rem_euclid(b as isize) as usize];
     match refine {
         Refine::Argmax => Ok(argmax),
@@ -107,7 +114,11 @@ pub fn decode(probs: &[f64], refine: Refine) -> Result<OrientationEstimate> {
             }
             let rlen = (s * s + cc * cc).sqrt() / sum;
             let sigma = if rlen > 0.0 && rlen < 1.0 { (-2.0 * rlen.ln()).sqrt() } else { 0.0 };
-            Ok(OrientationEstimate { yaw: wrap_angle(s.atan2(cc)), sigma: sigma.max(min_sigma), ..argmax })
+            Ok(OrientationEstimate {
+                yaw: wrap_angle(s.atan2(cc)),
+                sigma: sigma.max(min_sigma),
+                ..argmax
+            })
         }
     }
 }

@@ -29,7 +29,12 @@ pub struct TrackerParams {
 
 impl Default for TrackerParams {
     fn default() -> Self {
-        TrackerParams { gate: 0.6, min_hits: 3, max_misses: 8, mmaf: MmafParams::default() }
+        TrackerParams {
+            gate: 0.6,
+            min_hits: 3,
+            max_misses: 8,
+            mmaf: MmafParams::default(),
+        }
     }
 }
 

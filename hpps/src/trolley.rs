@@ -104,11 +104,9 @@ impl TrolleyModel {
 
     /// Checks sizes are positive and keypoints finite; at least one keypoint.
     pub fn validate(&self) -> Result<()> {
-        for (f, v) in [
-            ("body.length", self.body.length),
-            ("body.width", self.body.width),
-            ("body.height", self.body.height),
-        ] {
+        for (f, v) in
+            [("body.length", self.body.length), ("body.width", self.body.width), ("body.height", self.body.height)]
+        {
             check_finite(f, v)?;
             if v <= 0.0 {
                 return Err(Error::invalid(f, format!("must be > 0 m, got {v}")));

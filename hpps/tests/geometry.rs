@@ -11,10 +11,27 @@ use hpps::{Pose2, TrolleyModel};
 fn rigs() -> Vec<CameraSetup> {
     vec![
         CameraSetup::example(),
-        CameraSetup { camera: Camera::d435_640x480(), mount: CameraMount::new(1.4, 0.0) },
         CameraSetup {
-            camera: Camera { fx: 900.0, fy: 880.0, cx: 650.0, cy: 350.0, width: 1280, height: 720 },
-            mount: CameraMount { height: 0.8, pitch: 0.25, roll: 0.03, yaw: 0.2, x: 0.3, y: -0.1 },
+            camera: Camera::d435_640x480(),
+            mount: CameraMount::new(1.4, 0.0),
+        },
+        CameraSetup {
+            camera: Camera {
+                fx: 900.0,
+                fy: 880.0,
+                cx: 650.0,
+                cy: 350.0,
+                width: 1280,
+                height: 720,
+            },
+            mount: CameraMount {
+                height: 0.8,
+                pitch: 0.25,
+                roll: 0.03,
+                yaw: 0.2,
+                x: 0.3,
+                y: -0.1,
+            },
         },
     ]
 }
@@ -34,7 +51,9 @@ fn random_visible_pose(rng: &mut Rng, setup: &CameraSetup, model: &TrolleyModel)
 
 fn assert_pose(got: &Pose2, want: &Pose2, tol: f64, what: &str) {
     assert!(
-        (got.x - want.x).abs() < tol && (got.y - want.y).abs() < tol && hpps::pose::angle_diff(got.theta, want.theta).abs() < tol,
+        (got.x - want.x).abs() < tol
+            && (got.y - want.y).abs() < tol
+            && hpps::pose::angle_diff(got.theta, want.theta).abs() < tol,
         "{what}: got {got:?}, want {want:?}"
     );
 }
@@ -120,7 +139,10 @@ fn uncertainty_grows_with_range_and_noise_matches_it() {
 #[test]
 fn guards_fire_on_degenerate_geometry() {
     // Level camera 0.55 m up: the horizon is the row v = cy.
-    let setup = CameraSetup { camera: Camera::d435_640x480(), mount: CameraMount::new(0.55, 0.0) };
+    let setup = CameraSetup {
+        camera: Camera::d435_640x480(),
+        mount: CameraMount::new(0.55, 0.0),
+    };
     let mut model = TrolleyModel::default();
     model.keypoints[5].zeta = 0.56; // at about the camera's height
     let p = GeometryParams::default();

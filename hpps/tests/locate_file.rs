@@ -11,7 +11,9 @@ fn projected(setup: &CameraSetup, model: &TrolleyModel, pose: &Pose2) -> Vec<KpE
     project_trolley(setup, model, pose)
         .into_iter()
         .enumerate()
-        .filter_map(|(id, p)| p.filter(|p| setup.camera.contains(*p)).map(|p| KpEntry { id, u: p.x, v: p.y, conf: 0.9 }))
+        .filter_map(|(id, p)| {
+            p.filter(|p| setup.camera.contains(*p)).map(|p| KpEntry { id, u: p.x, v: p.y, conf: 0.9 })
+        })
         .collect()
 }
 
@@ -24,17 +26,27 @@ fn roundtrip_through_json_with_yaw_and_with_bins() {
     assert!(kps.len() >= 4);
     let p = Path::new("kp.json");
     // Robot-frame yaw given in degrees.
-    let f = KpFile { keypoints: kps.clone(), yaw_deg: Some(pose.theta.to_degrees()), ..Default::default() };
+    let f = KpFile {
+        keypoints: kps.clone(),
+        yaw_deg: Some(pose.theta.to_degrees()),
+        ..Default::default()
+    };
     let text = serde_json::to_string_pretty(&f).unwrap();
-    let out = locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
+    let out =
+        locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
     assert!((out.x - pose.x).abs() < 1e-9 && (out.y - pose.y).abs() < 1e-9);
     assert!(angle_diff(out.theta, pose.theta).abs() < 1e-9);
     // Orientation bins in the viewing-ray convention (network output).
     let alpha = yaw_from_robot(&setup, pose.theta, YawFrame::ViewingRay, [pose.x, pose.y]).to_degrees();
     let bins = circular_gaussian_target(360, alpha, 3.0).unwrap();
-    let f = KpFile { keypoints: kps, orientation: Some(bins), ..Default::default() };
+    let f = KpFile {
+        keypoints: kps,
+        orientation: Some(bins),
+        ..Default::default()
+    };
     let text = serde_json::to_string(&f).unwrap();
-    let out = locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
+    let out =
+        locate_file(&setup, &model, &KpFile::from_json_str(&text, p).unwrap(), &GeometryParams::default()).unwrap();
     assert!((out.x - pose.x).abs() < 1e-6 && (out.y - pose.y).abs() < 1e-6, "{out:?}");
     assert!(angle_diff(out.theta, pose.theta).abs() < 1e-6);
     let json = serde_json::to_value(&out).unwrap();

@@ -29,7 +29,11 @@ fn log_parabola_recovers_sub_bin_angles_including_wrap() {
             assert!((sigma_deg - 2.0 * 360.0 / bins as f64).abs() < 1e-6, "σ {sigma_deg}");
             let am = decode(&circular_gaussian_target(bins, tau, 5.0).unwrap(), Refine::Argmax).unwrap();
             assert!(angle_diff(am.yaw, (tau as f64).to_radians()).abs() <= PI / bins as f64 + 1e-12);
-            let cm = decode(&circular_gaussian_target(bins, tau, 5.0).unwrap(), Refine::CircularMean { half_window: bins / 12 }).unwrap();
+            let cm = decode(
+                &circular_gaussian_target(bins, tau, 5.0).unwrap(),
+                Refine::CircularMean { half_window: bins / 12 },
+            )
+            .unwrap();
             assert!(angle_diff(cm.yaw, (tau as f64).to_radians()).abs() < 0.02, "circular mean bins {bins} tau {tau}");
         }
     }

@@ -26,20 +26,9 @@ fn straight_line_goal_is_reached_on_a_straight_path() {
 #[test]
 fn same_seed_gives_the_same_plan() {
     let map = open_map(12.0, 6.0);
-    let peds = vec![PedestrianTrack {
-        x: 5.0,
-        y: 1.0,
-        vx: 0.0,
-        vy: 0.8,
-        radius: 0.25,
-    }];
+    let peds = vec![PedestrianTrack { x: 5.0, y: 1.0, vx: 0.0, vy: 0.8, radius: 0.25 }];
     let risk = scene(&map, peds);
-    let start = RobotState {
-        pose: Pose2::new(1.0, 3.0, 0.0),
-        v: 0.0,
-        w: 0.0,
-        t: 0.0,
-    };
+    let start = RobotState { pose: Pose2::new(1.0, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
     for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
         let run = |seed| {
             let mut p = Planner::new(kind, PlannerParams::default(), RobotLimits::default(), seed).unwrap();

@@ -31,23 +31,11 @@ impl RiskField for RiskWall {
 #[test]
 fn risk_wall_is_never_crossed() {
     for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
-        let mut p = Planner::new(
-            kind,
-            PlannerParams {
-                iterations: 400,
-                ..Default::default()
-            },
-            RobotLimits::default(),
-            5,
-        )
-        .unwrap();
+        let mut p =
+            Planner::new(kind, PlannerParams { iterations: 400, ..Default::default() }, RobotLimits::default(), 5)
+                .unwrap();
         p.set_goal(Pose2::new(8.0, 3.0, 0.0));
-        let s = RobotState {
-            pose: Pose2::new(1.0, 3.0, 0.0),
-            v: 0.0,
-            w: 0.0,
-            t: 0.0,
-        };
+        let s = RobotState { pose: Pose2::new(1.0, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
         let mut last = None;
         // Same time, same state: the tree is kept and keeps growing.
         for _ in 0..8 {
@@ -58,12 +46,7 @@ fn risk_wall_is_never_crossed() {
         let tree = p.tree();
         assert!(tree.len() > 500, "{kind:?}: tree did not grow ({})", tree.len());
         // The tree pushed right up to the wall ...
-        let reach = tree
-            .nodes
-            .iter()
-            .filter(|n| n.risk <= th)
-            .map(|n| n.pose.x)
-            .fold(0.0, f64::max);
+        let reach = tree.nodes.iter().filter(|n| n.risk <= th).map(|n| n.pose.x).fold(0.0, f64::max);
         assert!(reach > 3.4, "{kind:?}: the tree only reached x = {reach}");
         // ... but no free node is on or beyond it, and no node beyond it is free.
         for n in &tree.nodes {
@@ -71,10 +54,7 @@ fn risk_wall_is_never_crossed() {
                 assert!(n.risk > th, "{kind:?}: free node at x = {}", n.pose.x);
             }
         }
-        assert!(
-            plan.trajectory.iter().all(|q| q.pose.x < 4.0),
-            "{kind:?}: the trajectory crosses the wall"
-        );
+        assert!(plan.trajectory.iter().all(|q| q.pose.x < 4.0), "{kind:?}: the trajectory crosses the wall");
     }
 }
 
@@ -95,14 +75,7 @@ fn reroot_keeps_exactly_the_subtree() {
     //   |
     //   6
     let mut t = Tree::with_root(node(0.0, NONE, 0));
-    for (x, parent, depth) in [
-        (1.0, 0, 1),
-        (2.0, 0, 1),
-        (3.0, 1, 2),
-        (4.0, 1, 2),
-        (5.0, 2, 2),
-        (6.0, 3, 3),
-    ] {
+    for (x, parent, depth) in [(1.0, 0, 1), (2.0, 0, 1), (3.0, 1, 2), (4.0, 1, 2), (5.0, 2, 2), (6.0, 3, 3)] {
         t.push(node(x, parent, depth));
     }
     let map = t.reroot(1);
@@ -124,30 +97,15 @@ fn reroot_keeps_exactly_the_subtree() {
 fn planner_reroots_on_the_followed_node_and_keeps_its_subtree() {
     let map = open_map(12.0, 6.0);
     let risk = scene(&map, vec![]);
-    let mut p = Planner::new(
-        PlannerKind::RiskRrt,
-        PlannerParams::default(),
-        RobotLimits::default(),
-        9,
-    )
-    .unwrap();
+    let mut p = Planner::new(PlannerKind::RiskRrt, PlannerParams::default(), RobotLimits::default(), 9).unwrap();
     p.set_goal(Pose2::new(10.0, 3.0, 0.0));
-    let s0 = RobotState {
-        pose: Pose2::new(1.0, 3.0, 0.0),
-        v: 0.0,
-        w: 0.0,
-        t: 0.0,
-    };
+    let s0 = RobotState { pose: Pose2::new(1.0, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
     let plan = p.plan(&s0, &risk);
     assert_eq!(plan.status, PlanStatus::Following);
     let next = plan.trajectory[1];
     // The subtree under the followed node, and everything else, before the move.
     let tree = p.tree().clone();
-    let id = tree
-        .nodes
-        .iter()
-        .position(|n| n.parent == 0 && n.pose == next.pose && n.t == next.t)
-        .unwrap();
+    let id = tree.nodes.iter().position(|n| n.parent == 0 && n.pose == next.pose && n.t == next.t).unwrap();
     let mut inside = vec![false; tree.len()];
     inside[id] = true;
     for i in id + 1..tree.len() {
@@ -155,40 +113,18 @@ fn planner_reroots_on_the_followed_node_and_keeps_its_subtree() {
         inside[i] = par != NONE && inside[par as usize];
     }
     let key = |n: &Node| (n.pose.x.to_bits(), n.pose.y.to_bits(), n.t.to_bits());
-    let kept: std::collections::HashSet<_> = tree
-        .nodes
-        .iter()
-        .zip(&inside)
-        .filter(|(_, &k)| k)
-        .map(|(n, _)| key(n))
-        .collect();
-    let dropped: Vec<_> = tree
-        .nodes
-        .iter()
-        .zip(&inside)
-        .filter(|(_, &k)| !k)
-        .map(|(n, _)| key(n))
-        .collect();
+    let kept: std::collections::HashSet<_> =
+        tree.nodes.iter().zip(&inside).filter(|(_, &k)| k).map(|(n, _)| key(n)).collect();
+    let dropped: Vec<_> = tree.nodes.iter().zip(&inside).filter(|(_, &k)| !k).map(|(n, _)| key(n)).collect();
     assert!(!dropped.is_empty() && kept.len() > 1);
     // Robot exactly on the trajectory one step later.
-    let s1 = RobotState {
-        pose: next.pose,
-        v: next.v,
-        w: next.w,
-        t: next.t,
-    };
+    let s1 = RobotState { pose: next.pose, v: next.v, w: next.w, t: next.t };
     let plan = p.plan(&s1, &risk);
     assert!(plan.rerooted);
     let after: std::collections::HashSet<_> = p.tree().nodes.iter().map(key).collect();
     assert_eq!(p.tree().nodes[0].pose, next.pose);
-    assert!(
-        kept.iter().all(|k| after.contains(k)),
-        "a node of the kept subtree vanished"
-    );
-    assert!(
-        dropped.iter().all(|k| !after.contains(k)),
-        "a node outside the subtree survived"
-    );
+    assert!(kept.iter().all(|k| after.contains(k)), "a node of the kept subtree vanished");
+    assert!(dropped.iter().all(|k| !after.contains(k)), "a node outside the subtree survived");
     // Off the trajectory by more than the tolerance: a fresh tree.
     let off = RobotState {
         pose: Pose2::new(next.pose.x, next.pose.y + 1.0, 0.0),
@@ -204,20 +140,8 @@ fn planner_reroots_on_the_followed_node_and_keeps_its_subtree() {
 fn every_edge_respects_the_limits() {
     let map = OccupancyMap::from_fn(240, 120, 0.05, [0.0, 0.0], |x, y| (5.0..5.4).contains(&x) && y < 4.0);
     let peds = vec![
-        PedestrianTrack {
-            x: 3.0,
-            y: 5.0,
-            vx: 0.0,
-            vy: -0.7,
-            radius: 0.25,
-        },
-        PedestrianTrack {
-            x: 8.0,
-            y: 1.0,
-            vx: -0.5,
-            vy: 0.5,
-            radius: 0.25,
-        },
+        PedestrianTrack { x: 3.0, y: 5.0, vx: 0.0, vy: -0.7, radius: 0.25 },
+        PedestrianTrack { x: 8.0, y: 1.0, vx: -0.5, vy: 0.5, radius: 0.25 },
     ];
     let risk = scene(&map, peds);
     let lim = RobotLimits::default();
@@ -226,12 +150,7 @@ fn every_edge_respects_the_limits() {
         let dt = params.dt;
         let mut p = Planner::new(kind, params, lim, 21).unwrap();
         p.set_goal(Pose2::new(10.0, 2.0, 0.0));
-        let mut s = RobotState {
-            pose: Pose2::new(1.0, 2.0, 0.5),
-            v: 0.0,
-            w: 0.0,
-            t: 0.0,
-        };
+        let mut s = RobotState { pose: Pose2::new(1.0, 2.0, 0.5), v: 0.0, w: 0.0, t: 0.0 };
         let mut checked = 0;
         for _ in 0..15 {
             let plan = p.plan(&s, &risk);
@@ -252,12 +171,7 @@ fn every_edge_respects_the_limits() {
                 break;
             }
             let n = plan.trajectory[1];
-            s = RobotState {
-                pose: n.pose,
-                v: n.v,
-                w: n.w,
-                t: n.t,
-            };
+            s = RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t };
         }
         assert!(checked > 1000, "{kind:?}: only {checked} edges checked");
     }

@@ -14,18 +14,9 @@ fn goal_walled_in_or_inside_an_obstacle_is_reported_unreachable() {
     };
     let map = OccupancyMap::from_fn(240, 120, 0.05, [0.0, 0.0], boxed);
     let risk = scene(&map, vec![]);
-    let s = RobotState {
-        pose: Pose2::new(1.0, 3.0, 0.0),
-        v: 0.0,
-        w: 0.0,
-        t: 0.0,
-    };
+    let s = RobotState { pose: Pose2::new(1.0, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
     for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
-        for goal in [
-            Pose2::new(8.0, 3.0, 0.0),
-            Pose2::new(6.6, 3.0, 0.0),
-            Pose2::new(50.0, 3.0, 0.0),
-        ] {
+        for goal in [Pose2::new(8.0, 3.0, 0.0), Pose2::new(6.6, 3.0, 0.0), Pose2::new(50.0, 3.0, 0.0)] {
             let mut p = Planner::new(kind, PlannerParams::default(), RobotLimits::default(), 1).unwrap();
             p.set_goal(goal);
             let start = std::time::Instant::now();
@@ -38,12 +29,6 @@ fn goal_walled_in_or_inside_an_obstacle_is_reported_unreachable() {
             assert!(start.elapsed().as_secs() < 5, "took too long to decide");
         }
     }
-    let mut p = Planner::new(
-        PlannerKind::MultiRiskRrt,
-        PlannerParams::default(),
-        RobotLimits::default(),
-        1,
-    )
-    .unwrap();
+    let mut p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), RobotLimits::default(), 1).unwrap();
     assert_eq!(p.plan(&s, &risk).status, PlanStatus::NoGoal);
 }

@@ -39,19 +39,13 @@ pub struct Pose {
 pub fn crop_for_box(b: [f32; 4], width: u32, height: u32, aspect: f32) -> Result<Crop> {
     let [x0, y0, x1, y1] = b;
     if b.iter().any(|v| !v.is_finite()) {
-        return Err(Error::invalid(format!(
-            "box ({x0}, {y0}, {x1}, {y1}) has a non-finite coordinate"
-        )));
+        return Err(Error::invalid(format!("box ({x0}, {y0}, {x1}, {y1}) has a non-finite coordinate")));
     }
     if !(x1 > x0 && y1 > y0) {
-        return Err(Error::invalid(format!(
-            "box ({x0}, {y0}, {x1}, {y1}) has zero area (need x0 < x1 and y0 < y1)"
-        )));
+        return Err(Error::invalid(format!("box ({x0}, {y0}, {x1}, {y1}) has zero area (need x0 < x1 and y0 < y1)")));
     }
     if x0 >= width as f32 || y0 >= height as f32 || x1 <= 0.0 || y1 <= 0.0 {
-        return Err(Error::invalid(format!(
-            "box ({x0}, {y0}, {x1}, {y1}) lies outside the {width}x{height} image"
-        )));
+        return Err(Error::invalid(format!("box ({x0}, {y0}, {x1}, {y1}) lies outside the {width}x{height} image")));
     }
     Crop::from_box(x0, y0, x1, y1, aspect, BOX_PADDING)
 }
@@ -97,11 +91,7 @@ impl PoseEstimator {
     /// Network input size (crop width and height in pixels).
     pub fn with_crop_size(mut self, width: u32, height: u32) -> Result<PoseEstimator> {
         let m = self.keypoint_model.backbone.input_multiple() as u32;
-        let m2 = self
-            .orientation_model
-            .as_ref()
-            .map(|o| o.backbone.input_multiple() as u32)
-            .unwrap_or(1);
+        let m2 = self.orientation_model.as_ref().map(|o| o.backbone.input_multiple() as u32).unwrap_or(1);
         let m = m.max(m2);
         if width == 0 || height == 0 || width % m != 0 || height % m != 0 {
             return Err(Error::invalid(format!(
@@ -132,11 +122,7 @@ impl PoseEstimator {
 
     pub fn describe(&self) -> String {
         match &self.orientation_model {
-            Some(o) => format!(
-                "keypoints: {}\norientation: {}",
-                self.keypoint_model.describe(),
-                o.describe()
-            ),
+            Some(o) => format!("keypoints: {}\norientation: {}", self.keypoint_model.describe(), o.describe()),
             None => self.keypoint_model.describe(),
         }
     }
@@ -216,20 +202,9 @@ impl PoseEstimator {
         self.compiled(n)?;
         let Self { cache, pre, .. } = self;
         let c = &cache[&n];
-        let cs: Vec<f32> = crops
-            .iter()
-            .flat_map(|c| [c.center[0], c.center[1], c.scale[0], c.scale[1]])
-            .collect();
+        let cs: Vec<f32> = crops.iter().flat_map(|c| [c.center[0], c.center[1], c.scale[0], c.scale[1]]).collect();
         c.keypoints.write_input("crops", &cs)?;
-        pre.prepare_crops(
-            image,
-            crops,
-            c.keypoints.input_buffer("images")?,
-            w,
-            h,
-            IMAGENET_MEAN,
-            IMAGENET_STD,
-        )?;
+        pre.prepare_crops(image, crops, c.keypoints.input_buffer("images")?, w, h, IMAGENET_MEAN, IMAGENET_STD)?;
         let out = c.keypoints.run_with(|enc| pre.record(enc))?;
         let mut orientation = None;
         let mut kps = None;
@@ -241,20 +216,9 @@ impl PoseEstimator {
             }
         }
         if let Some(exe) = &c.orientation {
-            pre.prepare_crops(
-                image,
-                crops,
-                exe.input_buffer("images")?,
-                w,
-                h,
-                IMAGENET_MEAN,
-                IMAGENET_STD,
-            )?;
-            orientation = exe
-                .run_with(|enc| pre.record(enc))?
-                .into_iter()
-                .find(|(n, _)| n == "orientation")
-                .map(|(_, t)| t);
+            pre.prepare_crops(image, crops, exe.input_buffer("images")?, w, h, IMAGENET_MEAN, IMAGENET_STD)?;
+            orientation =
+                exe.run_with(|enc| pre.record(enc))?.into_iter().find(|(n, _)| n == "orientation").map(|(_, t)| t);
         }
         let kps = kps.ok_or_else(|| Error::invalid("internal: the keypoint graph has no `keypoints` output"))?;
         let bins = orientation.as_ref().map(|o| o.numel() / n);
@@ -266,17 +230,10 @@ impl PoseEstimator {
                 keypoints: (0..k)
                     .map(|j| {
                         let r = &kps.data[(i * k + j) * 3..(i * k + j) * 3 + 3];
-                        Keypoint {
-                            x: r[0],
-                            y: r[1],
-                            conf: r[2],
-                        }
+                        Keypoint { x: r[0], y: r[1], conf: r[2] }
                     })
                     .collect(),
-                orientation: orientation
-                    .as_ref()
-                    .zip(bins)
-                    .map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
+                orientation: orientation.as_ref().zip(bins).map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
             })
             .collect())
     }

@@ -2,11 +2,12 @@
 //! [`yolov5`] (detector), [`hrnet`] (keypoints) and [`mebow`] (orientation, HRNet
 //! backbone plus a ResNet head). All implement [`Network`], the raw-tensor interface used by
 //! `hpps forward` and `hpps parity`.
-pub mod nms;
+pub mod convbn;
 pub mod hrnet;
 pub mod keypoints;
 pub mod mebow;
-pub mod convbn;
+pub mod nms;
+pub mod perception;
 pub mod runner;
 pub mod yolov5;
 

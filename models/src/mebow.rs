@@ -38,12 +38,7 @@ impl OrientationHead {
         }
         let fc_weight = w.get("hoe_fc.weight")?.data;
         let fc_bias = w.get_shaped("hoe_fc.bias", &[shape[0]])?.data;
-        Ok(OrientationHead {
-            layers,
-            fc_weight,
-            fc_bias,
-            cin,
-        })
+        Ok(OrientationHead { layers, fc_weight, fc_bias, cin })
     }
 
     pub fn bins(&self) -> usize {
@@ -66,11 +61,6 @@ impl OrientationHead {
 
     pub fn describe(&self) -> String {
         let widths: Vec<String> = self.layers.iter().map(|(_, b)| layer_cout(b).to_string()).collect();
-        format!(
-            "orientation head: {} -> [{}] -> {} bins",
-            self.cin,
-            widths.join("/"),
-            self.bins()
-        )
+        format!("orientation head: {} -> [{}] -> {} bins", self.cin, widths.join("/"), self.bins())
     }
 }

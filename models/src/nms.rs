@@ -24,7 +24,13 @@ pub struct NmsConfig {
 
 impl Default for NmsConfig {
     fn default() -> Self {
-        NmsConfig { conf: 0.25, iou: 0.45, max_det: 300, max_nms: 30000, agnostic: false }
+        NmsConfig {
+            conf: 0.25,
+            iou: 0.45,
+            max_det: 300,
+            max_nms: 30000,
+            agnostic: false,
+        }
     }
 }
 
@@ -65,7 +71,13 @@ impl Detection {
         let (x0, y0) = lb.unmap(self.x0, self.y0);
         let (x1, y1) = lb.unmap(self.x1, self.y1);
         let (w, h) = (w as f32, h as f32);
-        Detection { x0: x0.clamp(0.0, w), y0: y0.clamp(0.0, h), x1: x1.clamp(0.0, w), y1: y1.clamp(0.0, h), ..*self }
+        Detection {
+            x0: x0.clamp(0.0, w),
+            y0: y0.clamp(0.0, h),
+            x1: x1.clamp(0.0, w),
+            y1: y1.clamp(0.0, h),
+            ..*self
+        }
     }
 }
 

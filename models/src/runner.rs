@@ -5,7 +5,7 @@
 //! allocate nothing. When a batch needs a tensor larger than the adapter's largest storage
 //! binding, the runner splits the batch and concatenates the results, so big batches work
 //! on devices with small limits; a single image that does not fit is a clear error.
-use hpps_runtime::{Error, Executable, Graph, Gpu, HostTensor, Result, Shape};
+use hpps_runtime::{Error, Executable, Gpu, Graph, HostTensor, Result, Shape};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -42,10 +42,7 @@ impl Runner {
     /// Run on a [N, C, H, W] batch; returns each output by name with the batch concatenated.
     pub fn run(&mut self, images: &HostTensor, intermediates: bool) -> Result<Vec<(String, HostTensor)>> {
         if images.shape.len() != 4 {
-            return Err(Error::invalid(format!(
-                "`{}` must be [N, C, H, W], got shape {:?}",
-                self.input, images.shape
-            )));
+            return Err(Error::invalid(format!("`{}` must be [N, C, H, W], got shape {:?}", self.input, images.shape)));
         }
         let s = Shape::new(images.shape[0], images.shape[1], images.shape[2], images.shape[3]);
         if s.n == 0 {

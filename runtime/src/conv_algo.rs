@@ -75,7 +75,18 @@ impl ConvKey {
     pub fn id(&self) -> String {
         format!(
             "n{} c{} {}x{} -> {} k{}x{} s{}x{} p{}x{} d{}x{}",
-            self.n, self.cin, self.h, self.w, self.cout, self.kh, self.kw, self.sh, self.sw, self.ph, self.pw, self.dh,
+            self.n,
+            self.cin,
+            self.h,
+            self.w,
+            self.cout,
+            self.kh,
+            self.kw,
+            self.sh,
+            self.sw,
+            self.ph,
+            self.pw,
+            self.dh,
             self.dw
         )
     }

@@ -255,7 +255,9 @@ impl Gpu {
     fn open(adapter: &wgpu::Adapter) -> Result<Gpu> {
         let summary = AdapterSummary::of(adapter);
         let precision = match std::env::var("HPPS_PRECISION") {
-            Ok(s) if !s.is_empty() => Precision::parse(&s).map_err(|e| Error::invalid(format!("HPPS_PRECISION: {e}")))?,
+            Ok(s) if !s.is_empty() => {
+                Precision::parse(&s).map_err(|e| Error::invalid(format!("HPPS_PRECISION: {e}")))?
+            }
             _ => Precision::F32,
         };
         let available = adapter.features();

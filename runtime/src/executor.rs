@@ -158,9 +158,7 @@ impl Executable {
                     .filter(|(_, &s)| slot_size[s] >= need)
                     .min_by_key(|(_, &s)| slot_size[s])
                     .map(|(k, _)| k)
-                    .or_else(|| {
-                        free.iter().enumerate().max_by_key(|(_, &s)| slot_size[s]).map(|(k, _)| k)
-                    });
+                    .or_else(|| free.iter().enumerate().max_by_key(|(_, &s)| slot_size[s]).map(|(k, _)| k));
                 let slot = match fit {
                     Some(k) => free.swap_remove(k),
                     None => {
@@ -291,7 +289,13 @@ impl Executable {
                 }
             }
             staging_size += numel as u64 * 4;
-            outputs.push(OutputCopy { name: name.clone(), shape, runs, staging_offset: start, numel });
+            outputs.push(OutputCopy {
+                name: name.clone(),
+                shape,
+                runs,
+                staging_offset: start,
+                numel,
+            });
         }
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
@@ -416,10 +420,12 @@ impl Executable {
         let arena = self.gpu.arena();
         let mut bound = self.bound.lock().unwrap_or_else(|e| e.into_inner());
         let groups = self.bind_groups(&arena, &mut bound);
-        let mut enc = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
+        let mut enc =
+            self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("forward") });
         prelude(&mut enc);
         {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("forward"), timestamp_writes: None });
             for (op, g) in self.ops.iter().zip(groups) {
                 self.record(&mut pass, op, g);
             }
@@ -442,9 +448,7 @@ impl Executable {
             let _ = tx.send(r);
         });
         self.gpu.wait()?;
-        rx.recv()
-            .map_err(|e| Error::Gpu(e.to_string()))?
-            .map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+        rx.recv().map_err(|e| Error::Gpu(e.to_string()))?.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
         let mut out = Vec::with_capacity(self.outputs.len());
         {
             let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("readback: {e}")))?;
@@ -510,7 +514,8 @@ impl Executable {
                 beginning_of_pass_write_index: Some((2 * i) as u32),
                 end_of_pass_write_index: Some((2 * i + 1) as u32),
             });
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&op.label), timestamp_writes: tw });
+            let mut pass =
+                enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(&op.label), timestamp_writes: tw });
             self.record(&mut pass, op, g);
         }
         enc.resolve_query_set(&qs, 0..(2 * n) as u32, &resolve, 0);

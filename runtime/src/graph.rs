@@ -9,8 +9,8 @@
 //! Tensors are NCHW f32. A tensor is a channel view (offset `coff`, `c` channels) of a root
 //! allocation with `ctot` channels, so a producer can write straight into its slot of a
 //! concatenation and Concat costs nothing.
-use crate::error::{Error, Result};
 use crate::conv_algo::{self, ConvKey, ConvOp};
+use crate::error::{Error, Result};
 use crate::kernels::Kernel;
 use crate::layers::{Act, Conv2d, Residual};
 
@@ -385,9 +385,7 @@ impl Graph {
     pub fn add(&mut self, label: &str, a: TensorId, b: TensorId, f: usize, act: Act) -> Result<TensorId> {
         let (as_, bs) = (self.shape(a), self.shape(b));
         if bs.n != as_.n || bs.c != as_.c || bs.h * f != as_.h || bs.w * f != as_.w {
-            return Err(Error::invalid(format!(
-                "{label}: cannot add {bs:?} upsampled by {f} to {as_:?}"
-            )));
+            return Err(Error::invalid(format!("{label}: cannot add {bs:?} upsampled by {f} to {as_:?}")));
         }
         let y = self.tensor(as_);
         self.elementwise(label, "add_act", a, Some(b), y, f, act, bs.h, bs.w);
@@ -403,7 +401,15 @@ impl Graph {
     }
 
     /// Max-pool with -inf padding.
-    pub fn maxpool(&mut self, label: &str, x: TensorId, k: usize, s: usize, pad: usize, out: Option<TensorId>) -> Result<TensorId> {
+    pub fn maxpool(
+        &mut self,
+        label: &str,
+        x: TensorId,
+        k: usize,
+        s: usize,
+        pad: usize,
+        out: Option<TensorId>,
+    ) -> Result<TensorId> {
         let xs = self.shape(x);
         if xs.h + 2 * pad < k || xs.w + 2 * pad < k || s == 0 || pad * 2 > k {
             return Err(Error::invalid(format!("{label}: bad max-pool k={k} s={s} pad={pad} on {xs:?}")));
@@ -461,7 +467,16 @@ impl Graph {
 
     /// A pool.wgsl dispatch: x (binding 0) -> y (binding 1), parameters at binding 2.
     #[allow(clippy::too_many_arguments)]
-    fn pool_op(&mut self, label: &str, entry: &'static str, params: Vec<u32>, x: TensorId, y: TensorId, groups: [u32; 3], flops: f64) {
+    fn pool_op(
+        &mut self,
+        label: &str,
+        entry: &'static str,
+        params: Vec<u32>,
+        x: TensorId,
+        y: TensorId,
+        groups: [u32; 3],
+        flops: f64,
+    ) {
         self.ops.push(Dispatch {
             kernel: Kernel::Pool,
             entry,
@@ -537,7 +552,15 @@ impl Graph {
 
     /// Decode one YOLOv5 Detect level from the head conv output `x` into rows
     /// `a_base..` of `pred`. `anchors` are in input pixels.
-    pub fn detect(&mut self, label: &str, x: TensorId, pred: TensorId, a_base: usize, stride: f32, anchors: &[(f32, f32)]) -> Result<()> {
+    pub fn detect(
+        &mut self,
+        label: &str,
+        x: TensorId,
+        pred: TensorId,
+        a_base: usize,
+        stride: f32,
+        anchors: &[(f32, f32)],
+    ) -> Result<()> {
         let xs = self.shape(x);
         let ps = self.shape(pred);
         let na = anchors.len();

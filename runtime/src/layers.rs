@@ -63,7 +63,14 @@ impl Conv2d {
         if bias.len() != cout {
             return Err(Error::invalid(format!("conv bias has {} values for {} output channels", bias.len(), cout)));
         }
-        Ok(Conv2d { weight, bias, stride: (stride, stride), pad: (pad, pad), dilation: (1, 1), act })
+        Ok(Conv2d {
+            weight,
+            bias,
+            stride: (stride, stride),
+            pad: (pad, pad),
+            dilation: (1, 1),
+            act,
+        })
     }
 
     pub fn cout(&self) -> usize {
@@ -80,7 +87,9 @@ impl Conv2d {
     /// w' = w * g / sqrt(v + eps), b' = (b - m) * g / sqrt(v + eps) + beta. Computed in f64.
     pub fn fold_bn(mut self, bn: &BatchNorm) -> Result<Conv2d> {
         let cout = self.cout();
-        for (name, v) in [("weight", &bn.gamma), ("bias", &bn.beta), ("running_mean", &bn.mean), ("running_var", &bn.var)] {
+        for (name, v) in
+            [("weight", &bn.gamma), ("bias", &bn.beta), ("running_mean", &bn.mean), ("running_var", &bn.var)]
+        {
             if v.len() != cout {
                 return Err(Error::invalid(format!(
                     "BatchNorm {name} has {} channels, the convolution has {cout}",

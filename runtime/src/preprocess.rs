@@ -112,10 +112,7 @@ impl Crop {
     /// `out_w` x `out_h`, as two rows of a 2x3 matrix.
     pub fn inverse_matrix(&self, out_w: u32, out_h: u32) -> [[f32; 3]; 2] {
         let s = self.scale[0] * 200.0 / out_w as f32;
-        [
-            [s, 0.0, self.center[0] - out_w as f32 * 0.5 * s],
-            [0.0, s, self.center[1] - out_h as f32 * 0.5 * s],
-        ]
+        [[s, 0.0, self.center[0] - out_w as f32 * 0.5 * s], [0.0, s, self.center[1] - out_h as f32 * 0.5 * s]]
     }
 }
 
@@ -155,7 +152,13 @@ fn fold(groups: u32) -> (u32, u32, u32) {
 
 impl Preprocessor {
     pub fn new(gpu: &Arc<Gpu>) -> Preprocessor {
-        Preprocessor { gpu: gpu.clone(), src: None, params: None, mats: None, pending: vec![] }
+        Preprocessor {
+            gpu: gpu.clone(),
+            src: None,
+            params: None,
+            mats: None,
+            pending: vec![],
+        }
     }
 
     fn upload_images(&mut self, images: &[&Image]) -> Result<Vec<u32>> {
@@ -188,7 +191,13 @@ impl Preprocessor {
     }
 
     /// Letterbox `images` (one per batch slot) into `dst` [N, 3, out_h, out_w].
-    pub fn prepare_letterbox(&mut self, images: &[&Image], dst: &wgpu::Buffer, out_w: u32, out_h: u32) -> Result<Vec<Letterbox>> {
+    pub fn prepare_letterbox(
+        &mut self,
+        images: &[&Image],
+        dst: &wgpu::Buffer,
+        out_w: u32,
+        out_h: u32,
+    ) -> Result<Vec<Letterbox>> {
         let needed = images.len() as u64 * 3 * out_w as u64 * out_h as u64 * 4;
         if dst.size() < needed {
             return Err(Error::invalid(format!("letterbox: destination holds {} bytes, needs {needed}", dst.size())));
@@ -203,7 +212,8 @@ impl Preprocessor {
             boxes.push(lb);
             let mut p = [0u32; 20];
             p[..12].copy_from_slice(&[
-                img.width, img.height, out_w, out_h, lb.new_w, lb.new_h, lb.left, lb.top, b as u32, 1, tiles_x, offsets[b],
+                img.width, img.height, out_w, out_h, lb.new_w, lb.new_h, lb.left, lb.top, b as u32, 1, tiles_x,
+                offsets[b],
             ]);
             params.push(p);
         }
@@ -243,7 +253,18 @@ impl Preprocessor {
         let (gx, gz, tiles_x) = fold(groups);
         let mut p = [0u32; 20];
         p[..12].copy_from_slice(&[
-            image.width, image.height, out_w, out_h, 0, 0, 0, 0, 0, crops.len() as u32, tiles_x, offsets[0],
+            image.width,
+            image.height,
+            out_w,
+            out_h,
+            0,
+            0,
+            0,
+            0,
+            0,
+            crops.len() as u32,
+            tiles_x,
+            offsets[0],
         ]);
         for i in 0..3 {
             p[12 + i] = mean[i].to_bits();
@@ -253,11 +274,22 @@ impl Preprocessor {
         gpu.checked("crops", || self.record_all("affine_crop", &[p], dst, [gx, 1, gz], Some(())))
     }
 
-    fn record_all(&mut self, entry: &'static str, params: &[[u32; 20]], dst: &wgpu::Buffer, groups: [u32; 3], mats: Option<()>) -> Result<()> {
+    fn record_all(
+        &mut self,
+        entry: &'static str,
+        params: &[[u32; 20]],
+        dst: &wgpu::Buffer,
+        groups: [u32; 3],
+        mats: Option<()>,
+    ) -> Result<()> {
         let slot = self.param_slot();
         ensure(&self.gpu, &mut self.params, slot * params.len() as u64, wgpu::BufferUsages::UNIFORM, "pre params");
         for (i, p) in params.iter().enumerate() {
-            self.gpu.queue.write_buffer(self.params.as_ref().expect("ensured"), slot * i as u64, bytemuck::cast_slice(p));
+            self.gpu.queue.write_buffer(
+                self.params.as_ref().expect("ensured"),
+                slot * i as u64,
+                bytemuck::cast_slice(p),
+            );
         }
         let pipeline = self.gpu.pipelines.get(&self.gpu.device, Kernel::Preprocess, entry);
         let layout = pipeline.get_bind_group_layout(0);
@@ -282,8 +314,11 @@ impl Preprocessor {
                     resource: self.mats.as_ref().expect("written").as_entire_binding(),
                 });
             }
-            let bind_group =
-                self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(entry), layout: &layout, entries: &entries });
+            let bind_group = self.gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(entry),
+                layout: &layout,
+                entries: &entries,
+            });
             self.pending.push(Pending { pipeline: pipeline.clone(), bind_group, groups });
         }
         Ok(())
@@ -291,7 +326,8 @@ impl Preprocessor {
 
     /// Record the prepared dispatches into `enc` (then forget them).
     pub fn record(&mut self, enc: &mut wgpu::CommandEncoder) {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("preprocess"), timestamp_writes: None });
+        let mut pass =
+            enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("preprocess"), timestamp_writes: None });
         for p in self.pending.drain(..) {
             pass.set_pipeline(&p.pipeline);
             pass.set_bind_group(0, &p.bind_group, &[]);
@@ -301,7 +337,8 @@ impl Preprocessor {
 
     /// Run the prepared dispatches on their own (for tests and tools).
     pub fn submit(&mut self) -> Result<()> {
-        let mut enc = self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("preprocess") });
+        let mut enc =
+            self.gpu.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("preprocess") });
         self.record(&mut enc);
         self.gpu.queue.submit([enc.finish()]);
         self.gpu.wait()

@@ -202,8 +202,12 @@ pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
             let (mut fx, mut fy) = (px, py);
             if ix > 1 && ix < s.w - 1 && iy > 1 && iy < s.h - 1 {
                 let at = |x: usize, y: usize| plane[y * s.w + x];
-                fx += 0.25 * (at(ix + 1, iy) - at(ix - 1, iy)).signum() * ((at(ix + 1, iy) - at(ix - 1, iy)) != 0.0) as i32 as f64;
-                fy += 0.25 * (at(ix, iy + 1) - at(ix, iy - 1)).signum() * ((at(ix, iy + 1) - at(ix, iy - 1)) != 0.0) as i32 as f64;
+                fx += 0.25
+                    * (at(ix + 1, iy) - at(ix - 1, iy)).signum()
+                    * ((at(ix + 1, iy) - at(ix - 1, iy)) != 0.0) as i32 as f64;
+                fy += 0.25
+                    * (at(ix, iy + 1) - at(ix, iy - 1)).signum()
+                    * ((at(ix, iy + 1) - at(ix, iy - 1)) != 0.0) as i32 as f64;
             }
             let c = crops[n];
             let sc = c.scale[0] as f64 * 200.0 / s.w as f64;

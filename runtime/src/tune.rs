@@ -53,7 +53,14 @@ fn read(path: &Path) -> std::result::Result<Option<Value>, String> {
 
 impl Tuner {
     pub fn open(path: PathBuf, device: String) -> Tuner {
-        let mut t = Tuner { path, device, table: HashMap::new(), writable: true, measured: 0, reused: 0 };
+        let mut t = Tuner {
+            path,
+            device,
+            table: HashMap::new(),
+            writable: true,
+            measured: 0,
+            reused: 0,
+        };
         match read(&t.path) {
             Ok(Some(v)) => {
                 if let Some(Value::Object(m)) = v.get("devices").and_then(|d| d.get(&t.device)) {
@@ -112,7 +119,10 @@ pub(crate) fn device_id(gpu: &Gpu) -> String {
 fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64> {
     let u = |v: u32| v as usize;
     let conv = Conv2d {
-        weight: HostTensor::new(vec![u(key.cout), u(key.cin), u(key.kh), u(key.kw)], vec![0.0; u(key.cout * key.cin * key.kh * key.kw)]),
+        weight: HostTensor::new(
+            vec![u(key.cout), u(key.cin), u(key.kh), u(key.kw)],
+            vec![0.0; u(key.cout * key.cin * key.kh * key.kw)],
+        ),
         bias: vec![0.0; u(key.cout)],
         stride: (u(key.sh), u(key.sw)),
         pad: (u(key.ph), u(key.pw)),

@@ -61,7 +61,13 @@ impl Weights {
                 meta.metadata().clone().map(|m| m.into_iter().collect()).unwrap_or_default();
             (names, metadata)
         };
-        Ok(Weights { path, map, names, metadata, used: RefCell::new(BTreeSet::new()) })
+        Ok(Weights {
+            path,
+            map,
+            names,
+            metadata,
+            used: RefCell::new(BTreeSet::new()),
+        })
     }
 
     pub fn path(&self) -> &Path {
@@ -100,12 +106,8 @@ impl Weights {
         let bytes = view.data();
         let data: Vec<f32> = match view.dtype() {
             Dtype::F32 => bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
-            Dtype::F16 => {
-                bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
-            }
-            Dtype::BF16 => {
-                bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect()
-            }
+            Dtype::F16 => bytes.chunks_exact(2).map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
+            Dtype::BF16 => bytes.chunks_exact(2).map(|c| half::bf16::from_le_bytes([c[0], c[1]]).to_f32()).collect(),
             Dtype::F64 => bytes
                 .chunks_exact(8)
                 .map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f32)
@@ -176,6 +178,8 @@ pub fn save(
             Ok((n.clone(), v))
         })
         .collect::<Result<_>>()?;
-    safetensors::serialize_to_file(views, &metadata, path)
-        .map_err(|e| Error::File { path: path.to_path_buf(), reason: format!("cannot write: {e}") })
+    safetensors::serialize_to_file(views, &metadata, path).map_err(|e| Error::File {
+        path: path.to_path_buf(),
+        reason: format!("cannot write: {e}"),
+    })
 }

@@ -167,8 +167,12 @@ impl Graph {
         });
 
         let (kernel, entry, blocks, gy) = match self.conv_variant {
-            ConvVariant::Subgroup => (Kernel::WinogradSubgroup(WeightFormat::F32), "wino_gemm_sg", t.pad / 32, cout4.div_ceil(8)),
-            ConvVariant::Direct | ConvVariant::Tiled => (Kernel::Winograd(WeightFormat::F32), "wino_gemm", t.pad.div_ceil(512), cout4),
+            ConvVariant::Subgroup => {
+                (Kernel::WinogradSubgroup(WeightFormat::F32), "wino_gemm_sg", t.pad / 32, cout4.div_ceil(8))
+            }
+            ConvVariant::Direct | ConvVariant::Tiled => {
+                (Kernel::Winograd(WeightFormat::F32), "wino_gemm", t.pad.div_ceil(512), cout4)
+            }
         };
         let (gx, gz, tx) = fold(16 * blocks);
         self.ops.push(Dispatch {
@@ -223,7 +227,8 @@ mod tests {
         let conv = Conv2d::new(HostTensor::new(vec![cout, cin, 3, 3], wdata), None, 1, 1, Act::Identity).unwrap();
         let u = transform_weights(&conv);
         let d: Vec<f64> = (0..cin * 16).map(|i| ((i * 53 % 29) as f64 - 14.0) / 9.0).collect();
-        const BT: [[f64; 4]; 4] = [[1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 1.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 1.0, 0.0, -1.0]];
+        const BT: [[f64; 4]; 4] =
+            [[1.0, 0.0, -1.0, 0.0], [0.0, 1.0, 1.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 1.0, 0.0, -1.0]];
         const AT: [[f64; 4]; 2] = [[1.0, 1.0, 1.0, 0.0], [0.0, 1.0, -1.0, -1.0]];
         let cout4 = cout.div_ceil(4);
         for o in 0..cout {
@@ -232,7 +237,10 @@ mod tests {
                 let dc = &d[c * 16..c * 16 + 16];
                 for i in 0..4 {
                     for j in 0..4 {
-                        let v: f64 = (0..4).flat_map(|k| (0..4).map(move |l| (k, l))).map(|(k, l)| BT[i][k] * dc[k * 4 + l] * BT[j][l]).sum();
+                        let v: f64 = (0..4)
+                            .flat_map(|k| (0..4).map(move |l| (k, l)))
+                            .map(|(k, l)| BT[i][k] * dc[k * 4 + l] * BT[j][l])
+                            .sum();
                         let e = i * 4 + j;
                         m[i][j] += v * u[((e * cout4 + o / 4) * cin + c) * 4 + o % 4] as f64;
                     }
@@ -240,7 +248,10 @@ mod tests {
             }
             for (r, at_r) in AT.iter().enumerate() {
                 for (s, at_s) in AT.iter().enumerate() {
-                    let got: f64 = (0..4).flat_map(|i| (0..4).map(move |j| (i, j))).map(|(i, j)| at_r[i] * m[i][j] * at_s[j]).sum();
+                    let got: f64 = (0..4)
+                        .flat_map(|i| (0..4).map(move |j| (i, j)))
+                        .map(|(i, j)| at_r[i] * m[i][j] * at_s[j])
+                        .sum();
                     let mut want = 0.0;
                     for c in 0..cin {
                         for ky in 0..3 {

@@ -59,13 +59,22 @@ struct Loaded {
     load_s: f64,
 }
 
-fn temp_weights(name: &str, tensors: &[(String, hpps_runtime::HostTensor)]) -> Result<PathBuf, Box<dyn std::error::Error>> {
+fn temp_weights(
+    name: &str,
+    tensors: &[(String, hpps_runtime::HostTensor)],
+) -> Result<PathBuf, Box<dyn std::error::Error>> {
     let path = std::env::temp_dir().join(format!("hpps-bench-{name}-{}.safetensors", std::process::id()));
     weights::save(&path, tensors, None, true)?;
     Ok(path)
 }
 
-fn yolo(gpu: &Arc<Gpu>, variant: &str, size: (usize, usize), batch: usize, file: &Option<PathBuf>) -> Result<Loaded, Box<dyn std::error::Error>> {
+fn yolo(
+    gpu: &Arc<Gpu>,
+    variant: &str,
+    size: (usize, usize),
+    batch: usize,
+    file: &Option<PathBuf>,
+) -> Result<Loaded, Box<dyn std::error::Error>> {
     let t = Instant::now();
     let (path, temp) = match file {
         Some(p) => (p.clone(), false),
@@ -83,10 +92,21 @@ fn yolo(gpu: &Arc<Gpu>, variant: &str, size: (usize, usize), batch: usize, file:
     let graph = hpps_models::yolov5::graph::build(net.model(), gpu.conv_variant(), s, false)?;
     let exe = Executable::compile(gpu, graph)?;
     let input = (0..s.numel()).map(|i| ((i * 7919) % 256) as f32 / 255.0).collect();
-    Ok(Loaded { label: format!("{variant} {}x{} b{batch}", size.0, size.1), exe, input, load_s: t.elapsed().as_secs_f64() })
+    Ok(Loaded {
+        label: format!("{variant} {}x{} b{batch}", size.0, size.1),
+        exe,
+        input,
+        load_s: t.elapsed().as_secs_f64(),
+    })
 }
 
-fn pose(gpu: &Arc<Gpu>, orientation: bool, size: (usize, usize), batch: usize, file: &Option<PathBuf>) -> Result<Loaded, Box<dyn std::error::Error>> {
+fn pose(
+    gpu: &Arc<Gpu>,
+    orientation: bool,
+    size: (usize, usize),
+    batch: usize,
+    file: &Option<PathBuf>,
+) -> Result<Loaded, Box<dyn std::error::Error>> {
     let t = Instant::now();
     let name = if orientation { "mebow" } else { "hrnet-w32" };
     let (path, temp) = match file {
@@ -102,10 +122,20 @@ fn pose(gpu: &Arc<Gpu>, orientation: bool, size: (usize, usize), batch: usize, f
         let _ = std::fs::remove_file(&path);
     }
     let s = Shape::new(batch, 3, size.0, size.1);
-    let opt = GraphOptions { intermediates: false, heatmaps: !orientation, orientation, decode: false };
+    let opt = GraphOptions {
+        intermediates: false,
+        heatmaps: !orientation,
+        orientation,
+        decode: false,
+    };
     let exe = Executable::compile(gpu, model.build(gpu.conv_variant(), s, &opt)?)?;
     let input = vec![0.1f32; s.numel()];
-    Ok(Loaded { label: format!("{name} {}x{} b{batch}", size.0, size.1), exe, input, load_s: t.elapsed().as_secs_f64() })
+    Ok(Loaded {
+        label: format!("{name} {}x{} b{batch}", size.0, size.1),
+        exe,
+        input,
+        load_s: t.elapsed().as_secs_f64(),
+    })
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -131,7 +161,11 @@ pub fn run(a: Args) -> CliResult {
                 pose(&gpu, true, (256, 192), 3, &None)?,
             ]
         }
-        m => return Err(format!("--model: unknown `{m}`; expected yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame").into()),
+        m => {
+            return Err(
+                format!("--model: unknown `{m}`; expected yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame").into()
+            )
+        }
     };
     let frame = |nets: &[Loaded]| -> Result<f64, Box<dyn std::error::Error>> {
         let t = Instant::now();
@@ -185,7 +219,13 @@ pub fn run(a: Args) -> CliResult {
         gpu.precision.name()
     );
     for n in &nets {
-        println!("network: {} — {:.2} GFLOP, {} dispatches, loaded and warmed in {:.2} s", n.label, n.exe.flops / 1e9, n.exe.num_ops(), n.load_s);
+        println!(
+            "network: {} — {:.2} GFLOP, {} dispatches, loaded and warmed in {:.2} s",
+            n.label,
+            n.exe.flops / 1e9,
+            n.exe.num_ops(),
+            n.load_s
+        );
     }
     println!(
         "frame: first {:.1} ms ({:.2}x median), median {:.1} ms, p90 {:.1} ms over {} runs, {:.1} GFLOP/s",

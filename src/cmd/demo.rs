@@ -20,12 +20,12 @@ use hpps::planner::params::{PlannerKind, PlannerParams};
 use hpps::planner::risk::{PedestrianTrack, RiskParams, SceneRisk};
 use hpps::planner::rrt::{PlanStatus, Planner, RobotState};
 use hpps::planner::tracker::{track, TrackerGains};
-use hpps::plot::{save_grid, Figure};
-use hpps::synth::approach::ApproachSequence;
-use hpps::synth::progress::Progress;
-use hpps::synth::scene::SynthConfig;
 use hpps::Pose2;
 use hpps_models::nms::NmsConfig;
+use hpps_sim::plot::{save_grid, Figure};
+use hpps_sim::synth::approach::ApproachSequence;
+use hpps_sim::synth::progress::Progress;
+use hpps_sim::synth::scene::SynthConfig;
 use image::{Rgba, RgbaImage};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -157,16 +157,13 @@ pub fn run(a: Args) -> CliResult {
         let t2 = Instant::now();
         let located: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
         let prior = filter.world();
-        let raw = located
-            .iter()
-            .map(|p| robot.compose(p))
-            .min_by(|p, q| {
-                let d = |x: &Pose2| match prior {
-                    Some(f) => err_xy(x, &f),
-                    None => err_xy(x, &robot.compose(&Pose2::new(7.0, 0.0, 0.0))),
-                };
-                d(p).total_cmp(&d(q))
-            });
+        let raw = located.iter().map(|p| robot.compose(p)).min_by(|p, q| {
+            let d = |x: &Pose2| match prior {
+                Some(f) => err_xy(x, &f),
+                None => err_xy(x, &robot.compose(&Pose2::new(7.0, 0.0, 0.0))),
+            };
+            d(p).total_cmp(&d(q))
+        });
         let filtered = match raw {
             Some(world) => Some(filter.push(robot.inverse().compose(&world), robot)),
             None => filter.world(),
@@ -186,12 +183,22 @@ pub fn run(a: Args) -> CliResult {
                         Some((wi, vw)) if wi == i => vw,
                         _ => [0.0, 0.0],
                     };
-                    PedestrianTrack { x: p.x as f64, y: p.y as f64, vx: vel[0] as f64, vy: vel[1] as f64, radius: 0.3 }
+                    PedestrianTrack {
+                        x: p.x as f64,
+                        y: p.y as f64,
+                        vx: vel[0] as f64,
+                        vy: vel[1] as f64,
+                        radius: 0.3,
+                    }
                 })
                 .collect();
             let mut boxes = vec![trolley_obstacle(&f, &model)];
             boxes.extend(
-                located.iter().map(|p| robot.compose(p)).filter(|p| err_xy(p, &f) > 0.5).map(|p| trolley_obstacle(&p, &model)),
+                located
+                    .iter()
+                    .map(|p| robot.compose(p))
+                    .filter(|p| err_xy(p, &f) > 0.5)
+                    .map(|p| trolley_obstacle(&p, &model)),
             );
             let risk = SceneRisk {
                 map: &map,
@@ -242,7 +249,8 @@ pub fn run(a: Args) -> CliResult {
         };
         annotate::text(&mut pic, 6.0, 6.0, &line, 2, Rgba([255, 255, 255, 255]));
         annotate::save_png(&pic, &a.out.join(format!("frames/{k:04}.png")), true)?;
-        let small = image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
+        let small =
+            image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
         gif_frames.push(image::Frame::from_parts(small, 0, 0, image::Delay::from_numer_denom_ms(300, 1)));
 
         rows.push(FrameRow {

@@ -129,7 +129,13 @@ pub fn run(a: Args) -> CliResult {
     if a.batch == 0 {
         return Err(CliError("--batch must be at least 1".into()).into());
     }
-    let cfg = NmsConfig { conf: a.conf, iou: a.iou, max_det: a.max_det, agnostic: a.agnostic, ..NmsConfig::default() };
+    let cfg = NmsConfig {
+        conf: a.conf,
+        iou: a.iou,
+        max_det: a.max_det,
+        agnostic: a.agnostic,
+        ..NmsConfig::default()
+    };
     cfg.check()?;
     // Check every output and input before the slow part.
     if let Some(j) = &a.json {
@@ -169,7 +175,12 @@ pub fn run(a: Args) -> CliResult {
         for d in &r.detections {
             let name = names.get(d.class).map(String::as_str).unwrap_or("?");
             println!("  {name:<20} {:.3}  [{:.1}, {:.1}, {:.1}, {:.1}]", d.conf, d.x0, d.y0, d.x1, d.y1);
-            dets.push(JsonDetection { class: d.class, name, confidence: d.conf, r#box: [d.x0, d.y0, d.x1, d.y1] });
+            dets.push(JsonDetection {
+                class: d.class,
+                name,
+                confidence: d.conf,
+                r#box: [d.x0, d.y0, d.x1, d.y1],
+            });
         }
         json_images.push(JsonImage {
             image: path.display().to_string(),

@@ -2,10 +2,10 @@
 //! sequences (a trolley moving in front of a static camera with no occlusion,
 //! static obstacles, or an occupied trolley in the way), for HPPS and for Xiao's
 //! EPnP baseline, and writes the four-panel plots. The generator lives in
-//! `hpps::eval`.
+//! `hpps_sim::eval`.
 use super::CliResult;
-use hpps::eval::progressive::{format_approach, run_approach, APPROACH_MMAF};
-use hpps::eval::{format_report, prepare_out_dir, run_all, write_plots, EvalConfig};
+use hpps_sim::eval::progressive::{format_approach, run_approach, APPROACH_MMAF};
+use hpps_sim::eval::{format_report, prepare_out_dir, run_all, write_plots, EvalConfig};
 use std::path::PathBuf;
 use std::time::Instant;
 

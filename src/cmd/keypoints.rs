@@ -46,22 +46,14 @@ fn parse_box(s: &str, i: usize) -> Result<[f32; 4], String> {
     }
     let mut b = [0f32; 4];
     for (k, t) in v.iter().enumerate() {
-        b[k] = t
-            .parse()
-            .map_err(|_| format!("--box #{}: `{t}` is not a number", i + 1))?;
+        b[k] = t.parse().map_err(|_| format!("--box #{}: `{t}` is not a number", i + 1))?;
     }
     Ok(b)
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("--input-size `{s}`: expected WIDTHxHEIGHT"))?;
-    let p = |t: &str| {
-        t.trim()
-            .parse::<u32>()
-            .map_err(|_| format!("--input-size `{s}`: `{t}` is not a whole number"))
-    };
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("--input-size `{s}`: expected WIDTHxHEIGHT"))?;
+    let p = |t: &str| t.trim().parse::<u32>().map_err(|_| format!("--input-size `{s}`: `{t}` is not a whole number"));
     Ok((p(w)?, p(h)?))
 }
 
@@ -90,12 +82,7 @@ pub fn run(a: Args) -> CliResult {
     let img = annotate::load_rgba(&a.image)?;
     let (iw, ih) = (img.width(), img.height());
     let (cw, ch) = parse_size(&a.input_size)?;
-    let boxes = a
-        .boxes
-        .iter()
-        .enumerate()
-        .map(|(i, s)| parse_box(s, i))
-        .collect::<Result<Vec<_>, _>>()?;
+    let boxes = a.boxes.iter().enumerate().map(|(i, s)| parse_box(s, i)).collect::<Result<Vec<_>, _>>()?;
     for (i, b) in boxes.iter().enumerate() {
         check_box(*b, i, iw, ih, cw as f32 / ch.max(1) as f32)?;
     }
@@ -106,11 +93,7 @@ pub fn run(a: Args) -> CliResult {
     eprintln!("{}", est.describe());
     let t0 = std::time::Instant::now();
     est.prepare(boxes.len())?;
-    eprintln!(
-        "compiled for {} crop(s) in {:.1} ms",
-        boxes.len(),
-        t0.elapsed().as_secs_f64() * 1e3
-    );
+    eprintln!("compiled for {} crop(s) in {:.1} ms", boxes.len(), t0.elapsed().as_secs_f64() * 1e3);
     let t0 = std::time::Instant::now();
     let poses = est.estimate(&annotate::to_runtime(&img)?, &boxes)?;
     eprintln!(

@@ -71,9 +71,12 @@ pub fn run(args: Args) -> CliResult {
     if !(args.pixel_sigma >= 0.0 && args.pixel_sigma.is_finite()) {
         return Err(format!("--pixel-sigma must be >= 0, got {}", args.pixel_sigma).into());
     }
-    let params = GeometryParams { min_conf: args.min_conf, pixel_sigma: args.pixel_sigma, ..Default::default() };
-    let out = locate_file(&setup, &model, &kp, &params)
-        .map_err(|e| format!("{}: {e}", args.keypoints.display()))?;
+    let params = GeometryParams {
+        min_conf: args.min_conf,
+        pixel_sigma: args.pixel_sigma,
+        ..Default::default()
+    };
+    let out = locate_file(&setup, &model, &kp, &params).map_err(|e| format!("{}: {e}", args.keypoints.display()))?;
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(())
 }

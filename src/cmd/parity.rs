@@ -75,7 +75,10 @@ pub fn run(a: Args) -> CliResult {
     let skipped: Vec<&String> =
         reference.names().iter().filter(|n| *n != "images" && !outputs.iter().any(|(o, _)| o == *n)).collect();
     if !skipped.is_empty() {
-        println!("not compared (the model does not produce them): {}", skipped.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", "));
+        println!(
+            "not compared (the model does not produce them): {}",
+            skipped.iter().map(|s| s.as_str()).collect::<Vec<_>>().join(", ")
+        );
     }
     if compared == 0 {
         return Err(format!("{} holds none of the model's tensors", a.reference.display()).into());

@@ -4,7 +4,7 @@
 //! cycle, and a PNG of one run's trajectories per scenario.
 use super::CliResult;
 use hpps::planner::PlannerKind;
-use hpps::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
+use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -47,11 +47,7 @@ pub fn run(args: Args) -> CliResult {
     if args.runs == 0 || args.seed.checked_add(args.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
-    let scenarios: Vec<Scenario> = args
-        .scenario
-        .iter()
-        .map(|p| Scenario::load(p))
-        .collect::<Result<_, _>>()?;
+    let scenarios: Vec<Scenario> = args.scenario.iter().map(|p| Scenario::load(p)).collect::<Result<_, _>>()?;
     let summary_path = args.out.join("summary.json");
     let mut outputs = vec![summary_path.clone()];
     outputs.extend(scenarios.iter().map(|s| args.out.join(format!("{}.png", s.name))));
@@ -86,7 +82,7 @@ pub fn run(args: Args) -> CliResult {
                         ep.exec_time,
                         ep.path_length,
                         ep.cycle_ms.len(),
-                        hpps::sim::report::quantile(&ep.cycle_ms, 0.5)
+                        hpps_sim::sim::report::quantile(&ep.cycle_ms, 0.5)
                     );
                 }
                 eps.push(ep);
@@ -108,11 +104,8 @@ pub fn run(args: Args) -> CliResult {
         println!("{}", s.row(name, kind.name()));
     }
     for &kind in &kinds {
-        let eps: Vec<Episode> = all
-            .iter()
-            .filter(|(_, k, _)| *k == kind)
-            .flat_map(|(_, _, e)| e.iter().cloned())
-            .collect();
+        let eps: Vec<Episode> =
+            all.iter().filter(|(_, k, _)| *k == kind).flat_map(|(_, _, e)| e.iter().cloned()).collect();
         println!("{}", summarize(&eps).row("ALL", kind.name()));
     }
     let json: Vec<serde_json::Value> = rows
@@ -128,10 +121,6 @@ pub fn run(args: Args) -> CliResult {
         .collect();
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
-    println!(
-        "wrote {} and one PNG per scenario in {}",
-        summary_path.display(),
-        args.out.display()
-    );
+    println!("wrote {} and one PNG per scenario in {}", summary_path.display(), args.out.display());
     Ok(())
 }

@@ -1,12 +1,12 @@
 //! `hpps synth`: renders a labelled synthetic airport dataset (YOLO + COCO keypoints),
 //! or with `--approach F` an F-frame sequence of the robot approaching an idle
-//! trolley, for the demo and for tracking tests. See `hpps::synth` for the formats.
+//! trolley, for the demo and for tracking tests. See `hpps_sim::synth` for the formats.
 use super::CliResult;
-use hpps::synth::approach::write_sequence;
-use hpps::synth::dataset::write_dataset;
-use hpps::synth::progress::Progress;
-use hpps::synth::SynthConfig;
 use hpps::{CameraSetup, TrolleyModel};
+use hpps_sim::synth::approach::write_sequence;
+use hpps_sim::synth::dataset::write_dataset;
+use hpps_sim::synth::progress::Progress;
+use hpps_sim::synth::SynthConfig;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]

@@ -64,7 +64,9 @@ fn odometry(path: &Path, frames: usize) -> Result<Vec<Pose2>, String> {
         let v: serde_json::Value =
             serde_json::from_str(line).map_err(|e| format!("{}:{}: not JSON: {e}", path.display(), i + 1))?;
         let f = |k: &str| {
-            v.get(k).and_then(|x| x.as_f64()).ok_or_else(|| format!("{}:{}: missing number `{k}`", path.display(), i + 1))
+            v.get(k)
+                .and_then(|x| x.as_f64())
+                .ok_or_else(|| format!("{}:{}: missing number `{k}`", path.display(), i + 1))
         };
         poses.push(Pose2::new(f("x")?, f("y")?, f("theta")?));
     }

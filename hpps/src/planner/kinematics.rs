@@ -125,20 +125,14 @@ pub fn control_window(lim: &RobotLimits, v0: f64, w0: f64, dt: f64, nv: usize, n
 fn axis(c: f64, half: f64, lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let a = (c - half).max(lo);
     let b = (c + half).min(hi);
-    let (a, b) = if a <= b {
-        (a, b)
-    } else {
-        (c.clamp(lo, hi), c.clamp(lo, hi))
-    };
+    let (a, b) = if a <= b { (a, b) } else { (c.clamp(lo, hi), c.clamp(lo, hi)) };
     if n <= 1 || b - a < 1e-12 {
         return vec![0.5 * (a + b)];
     }
     let mut vals: Vec<f64> = (0..n).map(|i| a + (b - a) * i as f64 / (n - 1) as f64).collect();
     if a <= 0.0 && b >= 0.0 {
         // Snap the value closest to zero onto zero.
-        let k = (0..n)
-            .min_by(|&i, &j| vals[i].abs().total_cmp(&vals[j].abs()))
-            .unwrap_or(0);
+        let k = (0..n).min_by(|&i, &j| vals[i].abs().total_cmp(&vals[j].abs())).unwrap_or(0);
         vals[k] = 0.0;
     }
     vals
@@ -157,10 +151,7 @@ mod tests {
             q = propagate(&q, 0.7, 0.0, 1e-4);
             q.theta = wrap_angle(q.theta + 0.9 * 1e-4);
         }
-        assert!(
-            (exact.x - q.x).abs() < 1e-3 && (exact.y - q.y).abs() < 1e-3,
-            "{exact:?} {q:?}"
-        );
+        assert!((exact.x - q.x).abs() < 1e-3 && (exact.y - q.y).abs() < 1e-3, "{exact:?} {q:?}");
         let spin = propagate(&p, 0.0, 1.0, 0.5);
         assert!((spin.x - p.x).abs() < 1e-12 && (spin.theta - 0.8).abs() < 1e-12);
     }

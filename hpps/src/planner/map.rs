@@ -86,13 +86,7 @@ impl OccupancyMap {
                 cells[(h - 1 - r) * w + c] = cell; // image top row = highest y
             }
         }
-        Ok(Self::from_cells(
-            w,
-            h,
-            meta.resolution,
-            [meta.origin[0], meta.origin[1]],
-            cells,
-        ))
+        Ok(Self::from_cells(w, h, meta.resolution, [meta.origin[0], meta.origin[1]], cells))
     }
 
     /// World extents `[x_min, y_min, x_max, y_max]`.
@@ -118,8 +112,7 @@ impl OccupancyMap {
 
     /// State of the cell containing (x, y); outside is `Occupied`.
     pub fn cell(&self, x: f64, y: f64) -> Cell {
-        self.cell_of(x, y)
-            .map_or(Cell::Occupied, |(i, j)| self.cells[j * self.width + i])
+        self.cell_of(x, y).map_or(Cell::Occupied, |(i, j)| self.cells[j * self.width + i])
     }
 
     /// Whether cell (i, j) is blocked (occupied or unknown).
@@ -129,8 +122,7 @@ impl OccupancyMap {
 
     /// Clearance (m) from (x, y) to the nearest obstacle; 0 outside the map.
     pub fn clearance(&self, x: f64, y: f64) -> f64 {
-        self.cell_of(x, y)
-            .map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
+        self.cell_of(x, y).map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
     }
 
     /// Whether a disc of `radius` can move straight from `a` to `b` without
@@ -162,16 +154,7 @@ impl OccupancyMap {
             if (i, j) == g {
                 return true;
             }
-            for (di, dj) in [
-                (-1i64, 0i64),
-                (1, 0),
-                (0, -1),
-                (0, 1),
-                (-1, -1),
-                (1, 1),
-                (-1, 1),
-                (1, -1),
-            ] {
+            for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1), (-1, 1), (1, -1)] {
                 let (ni, nj) = (i as i64 + di, j as i64 + dj);
                 if ni < 0 || nj < 0 || ni >= self.width as i64 || nj >= self.height as i64 {
                     continue;
@@ -279,15 +262,9 @@ fn edt_1d(f: &[f64], d: &mut [f64]) {
 /// Reads an 8-bit greyscale image: PGM (P2/P5, read here) or anything the
 /// `image` crate decodes (PNG), converted to luma.
 fn read_gray(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
     if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        return parse_pgm(&bytes).map_err(|msg| Error::Parse {
-            path: path.to_path_buf(),
-            msg,
-        });
+        return parse_pgm(&bytes).map_err(|msg| Error::Parse { path: path.to_path_buf(), msg });
     }
     let img = image::load_from_memory(&bytes)
         .map_err(|e| Error::Parse {
@@ -330,16 +307,11 @@ fn parse_pgm(b: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
         return Err(format!("PGM header: unsupported size {w}×{h} or maxval {maxval}"));
     }
     let scale = |v: usize| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
-    let n = w
-        .checked_mul(h)
-        .filter(|&n| n <= 1 << 28)
-        .ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
+    let n = w.checked_mul(h).filter(|&n| n <= 1 << 28).ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
     if binary {
         pos += 1; // single whitespace after maxval
         let bpp = if maxval > 255 { 2 } else { 1 };
-        let data = b
-            .get(pos..pos + n * bpp)
-            .ok_or_else(|| format!("PGM data truncated: need {} bytes", n * bpp))?;
+        let data = b.get(pos..pos + n * bpp).ok_or_else(|| format!("PGM data truncated: need {} bytes", n * bpp))?;
         Ok((
             w,
             h,
@@ -358,11 +330,7 @@ fn parse_pgm(b: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
         let vals: Vec<u8> = text
             .split_ascii_whitespace()
             .take(n)
-            .map(|t| {
-                t.parse::<usize>()
-                    .map(scale)
-                    .map_err(|_| format!("PGM value `{t}` is not a number"))
-            })
+            .map(|t| t.parse::<usize>().map(scale).map_err(|_| format!("PGM value `{t}` is not a number")))
             .collect::<std::result::Result<_, _>>()?;
         if vals.len() < n {
             return Err(format!("PGM data truncated: {} of {n} values", vals.len()));

@@ -22,10 +22,7 @@ pub struct MapYaml {
 }
 
 fn err(path: &Path, line: usize, msg: impl std::fmt::Display) -> Error {
-    Error::Parse {
-        path: path.to_path_buf(),
-        msg: format!("line {line}: {msg}"),
-    }
+    Error::Parse { path: path.to_path_buf(), msg: format!("line {line}: {msg}") }
 }
 
 fn unquote(s: &str) -> &str {
@@ -116,10 +113,7 @@ impl MapYaml {
                 _ => {} // Unknown keys are ignored, as map_server does.
             }
         }
-        let missing = |k: &str| Error::Parse {
-            path: path.to_path_buf(),
-            msg: format!("missing key `{k}`"),
-        };
+        let missing = |k: &str| Error::Parse { path: path.to_path_buf(), msg: format!("missing key `{k}`") };
         let y = MapYaml {
             image: image.ok_or_else(|| missing("image"))?,
             resolution: resolution.ok_or_else(|| missing("resolution"))?,
@@ -129,10 +123,7 @@ impl MapYaml {
             free_thresh: free.unwrap_or(0.196),
             mode,
         };
-        let bad = |msg: String| Error::Parse {
-            path: path.to_path_buf(),
-            msg,
-        };
+        let bad = |msg: String| Error::Parse { path: path.to_path_buf(), msg };
         if y.resolution <= 0.0 {
             return Err(bad(format!("`resolution` must be > 0, got {}", y.resolution)));
         }
@@ -143,16 +134,10 @@ impl MapYaml {
             return Err(bad("need 0 ≤ free_thresh ≤ occupied_thresh ≤ 1".into()));
         }
         if y.origin[2].abs() > 1e-9 {
-            return Err(bad(format!(
-                "`origin` yaw {} is not supported (only axis-aligned maps)",
-                y.origin[2]
-            )));
+            return Err(bad(format!("`origin` yaw {} is not supported (only axis-aligned maps)", y.origin[2])));
         }
         if y.mode != "trinary" && y.mode != "scale" {
-            return Err(bad(format!(
-                "`mode: {}` is not supported (use trinary or scale)",
-                y.mode
-            )));
+            return Err(bad(format!("`mode: {}` is not supported (use trinary or scale)", y.mode)));
         }
         Ok(y)
     }
@@ -169,16 +154,9 @@ mod tests {
         assert_eq!(y.image, "hall.pgm");
         assert_eq!(y.origin, [-10.0, -5.5, 0.0]);
         assert!(!y.negate);
-        let e = MapYaml::parse("image: a.pgm\nresolution: abc\n", Path::new("m.yaml"))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("m.yaml") && e.contains("line 2") && e.contains("resolution"),
-            "{e}"
-        );
-        let e = MapYaml::parse("image: a.pgm\nresolution: 0.1\n", Path::new("m.yaml"))
-            .unwrap_err()
-            .to_string();
+        let e = MapYaml::parse("image: a.pgm\nresolution: abc\n", Path::new("m.yaml")).unwrap_err().to_string();
+        assert!(e.contains("m.yaml") && e.contains("line 2") && e.contains("resolution"), "{e}");
+        let e = MapYaml::parse("image: a.pgm\nresolution: 0.1\n", Path::new("m.yaml")).unwrap_err().to_string();
         assert!(e.contains("missing key `origin`"), "{e}");
     }
 }

@@ -168,10 +168,7 @@ impl PlannerParams {
             }
         }
         if self.goal_bias + self.multi.heuristic_prob > 1.0 {
-            return Err(Error::invalid(
-                "planner.goal_bias",
-                "goal_bias + multi.heuristic_prob must be ≤ 1",
-            ));
+            return Err(Error::invalid("planner.goal_bias", "goal_bias + multi.heuristic_prob must be ≤ 1"));
         }
         for (f, v) in [
             ("planner.risk_weight", self.risk_weight),
@@ -186,10 +183,7 @@ impl PlannerParams {
             return Err(Error::invalid("planner.nv", "need nv ≥ 1, nw ≥ 1 and nv·nw ≤ 64"));
         }
         if self.max_depth == 0 || self.iterations == 0 || self.max_nodes < 2 {
-            return Err(Error::invalid(
-                "planner.max_depth",
-                "max_depth, iterations must be ≥ 1 and max_nodes ≥ 2",
-            ));
+            return Err(Error::invalid("planner.max_depth", "max_depth, iterations must be ≥ 1 and max_nodes ≥ 2"));
         }
         Ok(())
     }

@@ -187,13 +187,7 @@ mod tests {
     #[test]
     fn combines_static_and_predicted_pedestrians() {
         let map = OccupancyMap::from_fn(100, 100, 0.1, [0.0, 0.0], |_, _| false);
-        let ped = PedestrianTrack {
-            x: 2.0,
-            y: 5.0,
-            vx: 1.0,
-            vy: 0.0,
-            radius: 0.25,
-        };
+        let ped = PedestrianTrack { x: 2.0, y: 5.0, vx: 1.0, vy: 0.0, radius: 0.25 };
         let r = SceneRisk {
             map: &map,
             boxes: vec![],

@@ -158,9 +158,7 @@ impl Planner {
     /// depend on the goal. Multi-Risk-RRT's goal tree restarts when the goal has
     /// moved by more than `multi.goal_moved`.
     pub fn set_goal(&mut self, goal: Pose2) {
-        let moved = self
-            .goal
-            .is_none_or(|g| g.distance(&goal) > 1e-6 || angle_diff(g.theta, goal.theta).abs() > 1e-6);
+        let moved = self.goal.is_none_or(|g| g.distance(&goal) > 1e-6 || angle_diff(g.theta, goal.theta).abs() > 1e-6);
         if !moved {
             return;
         }
@@ -170,9 +168,7 @@ impl Planner {
         if moved_by.is_nan() || moved_by > 0.5 * self.params.goal_tol {
             self.reachable = None;
         }
-        let far = self
-            .forest_goal
-            .is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
+        let far = self.forest_goal.is_none_or(|g| dist(g, xy(&goal)) > self.params.multi.goal_moved);
         if self.kind == PlannerKind::MultiRiskRrt && far {
             self.forest = Forest::default();
             self.forest.reset_goal(xy(&goal));
@@ -191,12 +187,7 @@ impl Planner {
 
     /// One planning cycle from the measured robot state.
     pub fn plan(&mut self, state: &RobotState, risk: &dyn RiskField) -> Plan {
-        let done = |status, tree_size| Plan {
-            status,
-            trajectory: vec![],
-            tree_size,
-            rerooted: false,
-        };
+        let done = |status, tree_size| Plan { status, trajectory: vec![], tree_size, rerooted: false };
         let Some(goal) = self.goal else {
             return done(PlanStatus::NoGoal, 0);
         };
@@ -248,11 +239,7 @@ impl Planner {
         let nc = self.params.nv * self.params.nw;
         let mut keep = false;
         let half = 0.5 * self.params.dt;
-        if let Some(&id) = self
-            .path
-            .iter()
-            .find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half)
-        {
+        if let Some(&id) = self.path.iter().find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half) {
             let n = &self.tree.nodes[id as usize];
             let on_track = n.pose.distance(&state.pose) < self.params.on_track_tol
                 && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5;
@@ -462,12 +449,7 @@ impl Planner {
         let c = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
         let b = risk.bounds();
         let w = self.params.window;
-        let win = [
-            (c[0] - w).max(b[0]),
-            (c[1] - w).max(b[1]),
-            (c[0] + w).min(b[2]),
-            (c[1] + w).min(b[3]),
-        ];
+        let win = [(c[0] - w).max(b[0]), (c[1] - w).max(b[1]), (c[0] + w).min(b[2]), (c[1] + w).min(b[3])];
         let x = self.uniform_in(win);
         self.extend(Target::Point(x), risk);
     }
@@ -493,11 +475,7 @@ impl Planner {
     fn grow_multi(&mut self, risk: &dyn RiskField) -> bool {
         let m = self.params.multi.clone();
         let u = self.rng.uniform();
-        let hr = if self.heuristic.is_some() {
-            m.heuristic_prob
-        } else {
-            0.0
-        };
+        let hr = if self.heuristic.is_some() { m.heuristic_prob } else { 0.0 };
         if u < hr {
             let from = self.best_pos.unwrap_or_else(|| xy(&self.tree.nodes[0].pose));
             let x = match &self.heuristic {
@@ -569,10 +547,7 @@ impl Planner {
         if let Some((o, d)) = self.forest.nearest(p, Some(ts)) {
             if d < lambda && risk.segment_free(self.forest.nodes[o as usize].p, p) {
                 let to = self.forest.nodes[o as usize].tree;
-                let (gs, go) = (
-                    self.forest.trees[ts as usize].is_goal,
-                    self.forest.trees[to as usize].is_goal,
-                );
+                let (gs, go) = (self.forest.trees[ts as usize].is_goal, self.forest.trees[to as usize].is_goal);
                 let bigger_o = self.forest.trees[to as usize].size >= self.forest.trees[ts as usize].size;
                 if go || (!gs && bigger_o) {
                     self.forest.merge(o, s);
@@ -592,12 +567,8 @@ impl Planner {
         if self.forest.trees[tree as usize].is_goal {
             // Root → (rooted tree) → meeting node → (goal tree) → goal, so the
             // path starts where the robot is.
-            let mut pts: Vec<[f64; 2]> = self
-                .tree
-                .path_to(n)
-                .iter()
-                .map(|&i| xy(&self.tree.nodes[i as usize].pose))
-                .collect();
+            let mut pts: Vec<[f64; 2]> =
+                self.tree.path_to(n).iter().map(|&i| xy(&self.tree.nodes[i as usize].pose)).collect();
             pts.extend(self.forest.chain_to_root(s));
             let h = Heuristic::new(pts, m.mean_spacing, m.shortcut, risk);
             let root = xy(&self.tree.nodes[0].pose);
@@ -750,12 +721,7 @@ impl Planner {
             .iter()
             .map(|&i| {
                 let n = &self.tree.nodes[i as usize];
-                TrajPoint {
-                    t: n.t,
-                    pose: n.pose,
-                    v: n.v,
-                    w: n.w,
-                }
+                TrajPoint { t: n.t, pose: n.pose, v: n.v, w: n.w }
             })
             .collect();
         Plan {

@@ -50,17 +50,8 @@ impl Forest {
     fn new_tree(&mut self, p: [f64; 2], is_goal: bool) -> u32 {
         let id = self.trees.len() as u32;
         let root = self.nodes.len() as u32;
-        self.nodes.push(SubNode {
-            p,
-            parent: NONE,
-            tree: id,
-        });
-        self.trees.push(SubTree {
-            alive: true,
-            is_goal,
-            root,
-            size: 1,
-        });
+        self.nodes.push(SubNode { p, parent: NONE, tree: id });
+        self.trees.push(SubTree { alive: true, is_goal, root, size: 1 });
         id
     }
 
@@ -187,9 +178,7 @@ impl Forest {
         for t in trees.iter_mut() {
             t.root = map[t.root as usize];
         }
-        self.goal_tree = self
-            .goal_tree
-            .and_then(|g| (tmap[g as usize] != NONE).then_some(tmap[g as usize]));
+        self.goal_tree = self.goal_tree.and_then(|g| (tmap[g as usize] != NONE).then_some(tmap[g as usize]));
         self.nodes = nodes;
         self.trees = trees;
     }
@@ -199,11 +188,7 @@ impl Forest {
 fn project(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     let ab = [b[0] - a[0], b[1] - a[1]];
     let l2 = ab[0] * ab[0] + ab[1] * ab[1];
-    let s = if l2 < 1e-12 {
-        0.0
-    } else {
-        (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0)
-    };
+    let s = if l2 < 1e-12 { 0.0 } else { (((p[0] - a[0]) * ab[0] + (p[1] - a[1]) * ab[1]) / l2).clamp(0.0, 1.0) };
     [a[0] + s * ab[0], a[1] + s * ab[1]]
 }
 
@@ -255,12 +240,7 @@ impl Heuristic {
             means.push(*last);
             means_togo.push(0.0);
         }
-        Heuristic {
-            pts,
-            togo,
-            means,
-            means_togo,
-        }
+        Heuristic { pts, togo, means, means_togo }
     }
 
     /// Remaining length from `p`: distance to the polyline plus the length from there to the goal.
@@ -324,11 +304,8 @@ impl Heuristic {
     /// than `here` (m) left to the goal.
     pub fn sample(&self, here: f64, sigma: f64, rng: &mut Rng) -> [f64; 2] {
         let ahead: Vec<usize> = (0..self.means.len()).filter(|&k| self.means_togo[k] < here).collect();
-        let mu = if ahead.is_empty() {
-            self.pts[self.pts.len() - 1]
-        } else {
-            self.means[ahead[rng.below(ahead.len())]]
-        };
+        let mu =
+            if ahead.is_empty() { self.pts[self.pts.len() - 1] } else { self.means[ahead[rng.below(ahead.len())]] };
         [mu[0] + sigma * rng.normal(), mu[1] + sigma * rng.normal()]
     }
 }

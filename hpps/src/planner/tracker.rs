@@ -19,11 +19,7 @@ impl Default for TrackerGains {
     fn default() -> Self {
         // Stiffer than the reference's 0.15 so that tracking errors stay well
         // below the 0.3 m re-rooting tolerance at 10 Hz.
-        TrackerGains {
-            kx: 1.5,
-            ky: 4.0,
-            ktheta: 3.0,
-        }
+        TrackerGains { kx: 1.5, ky: 4.0, ktheta: 3.0 }
     }
 }
 
@@ -73,18 +69,8 @@ mod tests {
         let lim = RobotLimits::default();
         let p0 = Pose2::new(0.0, 0.0, 0.0);
         let traj = vec![
-            TrajPoint {
-                t: 0.0,
-                pose: p0,
-                v: 0.5,
-                w: 0.0,
-            },
-            TrajPoint {
-                t: 0.3,
-                pose: propagate(&p0, 0.5, 0.2, 0.3),
-                v: 0.5,
-                w: 0.2,
-            },
+            TrajPoint { t: 0.0, pose: p0, v: 0.5, w: 0.0 },
+            TrajPoint { t: 0.3, pose: propagate(&p0, 0.5, 0.2, 0.3), v: 0.5, w: 0.2 },
         ];
         let (v, w) = track(&traj, &p0, 0.5, 0.2, 0.0, 0.1, &TrackerGains::default(), &lim);
         assert!((v - 0.5).abs() < 1e-9 && (w - 0.2).abs() < 1e-9, "{v} {w}");

@@ -24,12 +24,7 @@ pub fn scene(map: &OccupancyMap, pedestrians: Vec<PedestrianTrack>) -> SceneRisk
 /// until the goal is reached or `cycles` run out; returns the visited states.
 pub fn drive_ideal(p: &mut Planner, risk: &dyn RiskField, start: Pose2, cycles: usize) -> Vec<RobotState> {
     let dt = p.params().dt;
-    let mut s = RobotState {
-        pose: start,
-        v: 0.0,
-        w: 0.0,
-        t: 0.0,
-    };
+    let mut s = RobotState { pose: start, v: 0.0, w: 0.0, t: 0.0 };
     let mut out = vec![s];
     for _ in 0..cycles {
         let plan = p.plan(&s, risk);
@@ -37,20 +32,10 @@ pub fn drive_ideal(p: &mut Planner, risk: &dyn RiskField, start: Pose2, cycles: 
             PlanStatus::Reached | PlanStatus::Unreachable | PlanStatus::NoGoal => break,
             PlanStatus::Following => {
                 let n = plan.trajectory[1];
-                s = RobotState {
-                    pose: n.pose,
-                    v: n.v,
-                    w: n.w,
-                    t: n.t,
-                };
+                s = RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t };
             }
             PlanStatus::NoSafeTrajectory => {
-                s = RobotState {
-                    t: s.t + dt,
-                    v: 0.0,
-                    w: 0.0,
-                    ..s
-                };
+                s = RobotState { t: s.t + dt, v: 0.0, w: 0.0, ..s };
             }
         }
         out.push(s);

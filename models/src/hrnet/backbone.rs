@@ -144,10 +144,7 @@ fn load_module(w: &Weights, p: &str, nb: usize, cin: &[usize], must_keep_all: bo
                     if conv.cout() != c[i] {
                         return Err(w.shape_error(&format!("{q}.0.weight"), &[c[i], c[j], 1, 1], &conv.weight.shape));
                     }
-                    FuseTerm::Up {
-                        conv,
-                        factor: 1 << (j - i),
-                    }
+                    FuseTerm::Up { conv, factor: 1 << (j - i) }
                 } else {
                     let mut chain = vec![];
                     for t in 0..(i - j) {
@@ -221,11 +218,7 @@ impl Backbone {
                 modules.push(module);
             }
             pre = ch.clone();
-            stages.push(Stage {
-                transition,
-                modules,
-                out_channels: ch,
-            });
+            stages.push(Stage { transition, modules, out_channels: ch });
             s += 1;
         }
         if stages.is_empty() {
@@ -240,13 +233,7 @@ impl Backbone {
         let weight = w.get("final_layer.weight")?;
         let bias = w.get_shaped("final_layer.bias", &[fw[0]])?.data;
         let final_layer = Conv2d::new(weight, Some(bias), 1, fw[2] / 2, Act::Identity)?;
-        Ok(Backbone {
-            conv1,
-            conv2,
-            layer1,
-            stages,
-            final_layer,
-        })
+        Ok(Backbone { conv1, conv2, layer1, stages, final_layer })
     }
 
     pub fn joints(&self) -> usize {
@@ -276,13 +263,7 @@ impl Backbone {
                     Block::Bottleneck { .. } => "BOTTLENECK",
                 };
                 let ch: Vec<String> = m.branches.iter().map(|b| layer_cout(b).to_string()).collect();
-                format!(
-                    "{}x[{} {}x{}]",
-                    s.modules.len(),
-                    ch.join("/"),
-                    m.branches[0].len(),
-                    kind
-                )
+                format!("{}x[{} {}x{}]", s.modules.len(), ch.join("/"), m.branches[0].len(), kind)
             })
             .collect();
         format!(
@@ -346,11 +327,7 @@ impl Backbone {
             ys = xs_;
         }
         let heatmaps = g.conv("final_layer", ys[0], &self.final_layer, None, None)?;
-        Ok(BackboneOut {
-            heatmaps,
-            branch0,
-            taps,
-        })
+        Ok(BackboneOut { heatmaps, branch0, taps })
     }
 }
 

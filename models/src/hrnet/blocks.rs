@@ -15,17 +15,8 @@ pub fn conv_bn(w: &Weights, conv: &str, bn: &str, cin: usize, k: usize, stride: 
 /// A ResNet block as HRNet and MEBOW use them; the residual joins before the final ReLU.
 #[derive(Clone, Debug)]
 pub enum Block {
-    Basic {
-        conv1: Conv2d,
-        conv2: Conv2d,
-        down: Option<Conv2d>,
-    },
-    Bottleneck {
-        conv1: Conv2d,
-        conv2: Conv2d,
-        conv3: Conv2d,
-        down: Option<Conv2d>,
-    },
+    Basic { conv1: Conv2d, conv2: Conv2d, down: Option<Conv2d> },
+    Bottleneck { conv1: Conv2d, conv2: Conv2d, conv3: Conv2d, down: Option<Conv2d> },
 }
 
 impl Block {
@@ -40,34 +31,16 @@ impl Block {
         };
         let planes = conv1.cout();
         let (conv2, last) = if bottleneck {
-            let conv2 = conv_bn(
-                w,
-                &format!("{p}.conv2"),
-                &format!("{p}.bn2"),
-                planes,
-                3,
-                stride,
-                Act::Relu,
-            )?;
+            let conv2 = conv_bn(w, &format!("{p}.conv2"), &format!("{p}.bn2"), planes, 3, stride, Act::Relu)?;
             let conv3 = conv_bn(w, &format!("{p}.conv3"), &format!("{p}.bn3"), planes, 1, 1, Act::Relu)?;
             (conv2, Some(conv3))
         } else {
-            (
-                conv_bn(w, &format!("{p}.conv2"), &format!("{p}.bn2"), planes, 3, 1, Act::Relu)?,
-                None,
-            )
+            (conv_bn(w, &format!("{p}.conv2"), &format!("{p}.bn2"), planes, 3, 1, Act::Relu)?, None)
         };
         let cout = last.as_ref().unwrap_or(&conv2).cout();
         let down = if w.contains(&format!("{p}.downsample.0.weight")) {
-            let d = conv_bn(
-                w,
-                &format!("{p}.downsample.0"),
-                &format!("{p}.downsample.1"),
-                cin,
-                1,
-                stride,
-                Act::Identity,
-            )?;
+            let d =
+                conv_bn(w, &format!("{p}.downsample.0"), &format!("{p}.downsample.1"), cin, 1, stride, Act::Identity)?;
             if d.cout() != cout {
                 let name = format!("{p}.downsample.0.weight");
                 return Err(w.shape_error(&name, &[cout, cin, 1, 1], &d.weight.shape));
@@ -83,12 +56,7 @@ impl Block {
             None
         };
         Ok(match last {
-            Some(conv3) => Block::Bottleneck {
-                conv1,
-                conv2,
-                conv3,
-                down,
-            },
+            Some(conv3) => Block::Bottleneck { conv1, conv2, conv3, down },
             None => Block::Basic { conv1, conv2, down },
         })
     }
@@ -103,12 +71,7 @@ impl Block {
     pub fn record(&self, g: &mut Graph, label: &str, x: TensorId, out: Option<TensorId>) -> Result<TensorId> {
         let (body, last, down) = match self {
             Block::Basic { conv1, conv2, down } => (vec![conv1], conv2, down),
-            Block::Bottleneck {
-                conv1,
-                conv2,
-                conv3,
-                down,
-            } => (vec![conv1, conv2], conv3, down),
+            Block::Bottleneck { conv1, conv2, conv3, down } => (vec![conv1, conv2], conv3, down),
         };
         let res = match down {
             Some(d) => g.conv(&format!("{label}.downsample"), x, d, None, None)?,
@@ -118,13 +81,7 @@ impl Block {
         for (i, c) in body.iter().enumerate() {
             y = g.conv(&format!("{label}.conv{}", i + 1), y, c, None, None)?;
         }
-        g.conv(
-            &format!("{label}.conv{}", body.len() + 1),
-            y,
-            last,
-            Some((res, Residual::BeforeAct)),
-            out,
-        )
+        g.conv(&format!("{label}.conv{}", body.len() + 1), y, last, Some((res, Residual::BeforeAct)), out)
     }
 }
 
@@ -133,12 +90,7 @@ pub fn load_layer(w: &Weights, p: &str, cin: usize, stride: usize) -> Result<Vec
     let mut blocks = vec![];
     let mut c = cin;
     while w.contains(&format!("{p}.{}.conv1.weight", blocks.len())) {
-        let b = Block::load(
-            w,
-            &format!("{p}.{}", blocks.len()),
-            c,
-            if blocks.is_empty() { stride } else { 1 },
-        )?;
+        let b = Block::load(w, &format!("{p}.{}", blocks.len()), c, if blocks.is_empty() { stride } else { 1 })?;
         c = b.cout();
         blocks.push(b);
     }

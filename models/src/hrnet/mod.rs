@@ -40,11 +40,8 @@ impl PoseModel {
     /// model does not use is an error, as PyTorch's strict loading.
     pub fn load(w: &Weights, orientation: bool) -> Result<PoseModel> {
         let backbone = Backbone::load(w)?;
-        let head = if orientation {
-            Some(OrientationHead::load(w, backbone.branch0_channels().iter().sum())?)
-        } else {
-            None
-        };
+        let head =
+            if orientation { Some(OrientationHead::load(w, backbone.branch0_channels().iter().sum())?) } else { None };
         let unused: Vec<String> = w
             .unused()
             .into_iter()
@@ -87,10 +84,7 @@ impl PoseModel {
     /// The graph for input `images` of shape `s`.
     pub fn build(&self, variant: ConvVariant, s: Shape, opt: &GraphOptions) -> Result<Graph> {
         if s.c != 3 {
-            return Err(Error::invalid(format!(
-                "`images` must have 3 channels (RGB), got {}",
-                s.c
-            )));
+            return Err(Error::invalid(format!("`images` must have 3 channels (RGB), got {}", s.c)));
         }
         let mut g = Graph::new(variant);
         let x = g.input("images", s);
@@ -121,9 +115,7 @@ impl PoseModel {
             }
             None => None,
         };
-        let out = self
-            .backbone
-            .record(&mut g, x, slots.as_ref().map(|(_, v)| v.as_slice()))?;
+        let out = self.backbone.record(&mut g, x, slots.as_ref().map(|(_, v)| v.as_slice()))?;
         let mut outputs = vec![];
         if opt.heatmaps {
             outputs.push(("heatmaps".to_string(), out.heatmaps));

@@ -50,11 +50,7 @@ impl Spec {
             stem: 64,
             layer1_planes: 64,
             layer1_blocks: 4,
-            stages: vec![
-                basic(1, 2, &[32, 64]),
-                basic(4, 3, &[32, 64, 128]),
-                basic(3, 4, &[32, 64, 128, 256]),
-            ],
+            stages: vec![basic(1, 2, &[32, 64]), basic(4, 3, &[32, 64, 128]), basic(3, 4, &[32, 64, 128, 256])],
             joints,
             hoe: None,
         }
@@ -62,10 +58,7 @@ impl Spec {
 
     /// MEBOW: the W32 backbone plus hoe_layer2..4 of 128/256/512 and `bins` bins.
     pub fn mebow_w32(joints: usize, bins: usize) -> Spec {
-        Spec {
-            hoe: Some((vec![128, 256, 512], bins)),
-            ..Spec::w32(joints)
-        }
+        Spec { hoe: Some((vec![128, 256, 512], bins)), ..Spec::w32(joints) }
     }
 
     /// The state_dict, in PyTorch's key order.
@@ -75,14 +68,7 @@ impl Spec {
         g.bn("bn1", self.stem);
         g.conv("conv2", self.stem, self.stem, 3);
         g.bn("bn2", self.stem);
-        let mut c = g.layer(
-            "layer1",
-            BlockKind::Bottleneck,
-            self.stem,
-            self.layer1_planes,
-            self.layer1_blocks,
-            1,
-        );
+        let mut c = g.layer("layer1", BlockKind::Bottleneck, self.stem, self.layer1_planes, self.layer1_blocks, 1);
         let mut pre = vec![c];
         let n_stages = self.stages.len();
         for (si, st) in self.stages.iter().enumerate() {
@@ -109,20 +95,9 @@ impl Spec {
                 let p = format!("stage{s}.{m}");
                 let nb = st.channels.len();
                 for k in 0..nb {
-                    inch[k] = g.layer(
-                        &format!("{p}.branches.{k}"),
-                        st.block,
-                        inch[k],
-                        st.channels[k],
-                        st.blocks[k],
-                        1,
-                    );
+                    inch[k] = g.layer(&format!("{p}.branches.{k}"), st.block, inch[k], st.channels[k], st.blocks[k], 1);
                 }
-                let n_out = if si + 1 == n_stages && m + 1 == st.modules {
-                    1
-                } else {
-                    nb
-                };
+                let n_out = if si + 1 == n_stages && m + 1 == st.modules { 1 } else { nb };
                 if nb > 1 {
                     for i in 0..n_out {
                         for j in 0..nb {
@@ -152,8 +127,7 @@ impl Spec {
                 c = g.layer(&format!("hoe_layer{}", l + 2), BlockKind::Basic, c, pl, 2, 2);
             }
             let fc = g.normal(bins * c, 1.0 / (c as f32).sqrt());
-            g.out
-                .push(("hoe_fc.weight".into(), HostTensor::new(vec![*bins, c], fc)));
+            g.out.push(("hoe_fc.weight".into(), HostTensor::new(vec![*bins, c], fc)));
             g.bias("hoe_fc.bias", *bins);
         }
         g.out
@@ -177,15 +151,12 @@ impl Gen {
 
     /// Uniform with standard deviation `std`.
     fn normal(&mut self, n: usize, std: f32) -> Vec<f32> {
-        (0..n)
-            .map(|_| (self.uniform() * 2.0 - 1.0) * std * 3f32.sqrt())
-            .collect()
+        (0..n).map(|_| (self.uniform() * 2.0 - 1.0) * std * 3f32.sqrt()).collect()
     }
 
     fn conv(&mut self, p: &str, cout: usize, cin: usize, k: usize) {
         let w = self.normal(cout * cin * k * k, (1.0 / (cin * k * k) as f32).sqrt());
-        self.out
-            .push((format!("{p}.weight"), HostTensor::new(vec![cout, cin, k, k], w)));
+        self.out.push((format!("{p}.weight"), HostTensor::new(vec![cout, cin, k, k], w)));
     }
 
     fn bias(&mut self, name: &str, n: usize) {
@@ -198,12 +169,7 @@ impl Gen {
         let beta = self.normal(c, 0.1);
         let mean = self.normal(c, 0.1);
         let var: Vec<f32> = (0..c).map(|_| 0.5 + self.uniform()).collect();
-        for (f, v) in [
-            ("weight", gamma),
-            ("bias", beta),
-            ("running_mean", mean),
-            ("running_var", var),
-        ] {
+        for (f, v) in [("weight", gamma), ("bias", beta), ("running_mean", mean), ("running_var", var)] {
             self.out.push((format!("{p}.{f}"), HostTensor::new(vec![c], v)));
         }
     }

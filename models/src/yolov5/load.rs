@@ -88,7 +88,17 @@ fn not_yolo(w: &Weights, missing: &str) -> Error {
 /// Conv2d + BatchNorm (eps 1e-3) + SiLU at `prefix` (`model.2.cv1`), checked against the input
 /// channels `cin` and kernel size `k`.
 fn conv_bn(w: &Weights, prefix: &str, cin: usize, k: usize, stride: usize, pad: usize) -> Result<Conv2d> {
-    crate::convbn::conv_bn(w, &format!("{prefix}.conv.weight"), &format!("{prefix}.bn"), cin, k, stride, pad, Act::Silu, BN_EPS)
+    crate::convbn::conv_bn(
+        w,
+        &format!("{prefix}.conv.weight"),
+        &format!("{prefix}.bn"),
+        cin,
+        k,
+        stride,
+        pad,
+        Act::Silu,
+        BN_EPS,
+    )
 }
 
 fn c3(w: &Weights, i: usize, cin: usize, shortcut: bool) -> Result<Block> {
@@ -123,7 +133,10 @@ fn class_names(w: &Weights, nc: usize) -> Result<Vec<String>> {
     let Some(raw) = w.metadata().get("names") else {
         return Ok((0..nc).map(|i| format!("class{i}")).collect());
     };
-    let bad = |why: String| Error::File { path: w.path().to_path_buf(), reason: format!("metadata `names`: {why}") };
+    let bad = |why: String| Error::File {
+        path: w.path().to_path_buf(),
+        reason: format!("metadata `names`: {why}"),
+    };
     let v: serde_json::Value = serde_json::from_str(raw).map_err(|e| bad(format!("not JSON ({e})")))?;
     let names: Vec<String> = match v {
         serde_json::Value::Array(a) => a
@@ -254,5 +267,15 @@ pub fn load(w: &Weights) -> Result<Model> {
         Layer::Conv { c, .. } | Layer::C3 { c, .. } | Layer::Sppf { c } => Some(arch::scale_width(c, g)),
         _ => None,
     });
-    Ok(Model { blocks, channels, heads, anchors_px, nc, names, repeats, depth_multiple, width_multiple })
+    Ok(Model {
+        blocks,
+        channels,
+        heads,
+        anchors_px,
+        nc,
+        names,
+        repeats,
+        depth_multiple,
+        width_multiple,
+    })
 }

@@ -1,0 +1,152 @@
+//! Closed-loop behaviour: waiting for a crossing pedestrian in a corridor,
+//! Multi-Risk-RRT's heuristic path through the only opening, and the shipped
+//! scenario files.
+use hpps::planner::*;
+use hpps::pose::Pose2;
+use hpps_sim::sim::scenario::{JitterSpec, PedModel, PedSpec, PerceptionSpec};
+use hpps_sim::sim::{run_episode, Outcome, Scenario, SimConfig};
+use std::path::{Path, PathBuf};
+
+/// A 2 m wide corridor along x (y ∈ [2, 4]) with a doorway at x ∈ [3, 4.2]
+/// through which one pedestrian crosses at constant velocity. Reaching the
+/// doorway at full acceleration takes the robot about 4 s, exactly when the
+/// pedestrian is there: the robot has to wait.
+fn corridor(with_ped: bool) -> Scenario {
+    let map = OccupancyMap::from_fn(280, 120, 0.05, [0.0, 0.0], |x, y| {
+        let wall = (1.5..2.0).contains(&y) || (4.0..4.5).contains(&y);
+        wall && !(3.0..4.2).contains(&x)
+    });
+    let pedestrians = if with_ped {
+        vec![PedSpec {
+            position: [3.6, 3.0 - 0.7 * 4.0],
+            velocity: [0.0, 0.7],
+            model: PedModel::Constant,
+            waypoints: vec![],
+            speed: 0.7,
+            radius: 0.25,
+        }]
+    } else {
+        vec![]
+    };
+    Scenario {
+        name: "corridor".into(),
+        description: String::new(),
+        map_path: PathBuf::new(),
+        map,
+        time_limit: 60.0,
+        wrap: false,
+        robot_start: Pose2::new(0.9, 3.0, 0.0),
+        trolley: Pose2::new(12.0, 3.0, 0.0),
+        standoff: 0.55,
+        perception: PerceptionSpec {
+            sigma_pos_near: 0.0,
+            sigma_pos_far: 0.0,
+            sigma_theta_near: 0.0,
+            sigma_theta_far: 0.0,
+            ..Default::default()
+        },
+        jitter: JitterSpec {
+            pedestrian_position: 0.0,
+            pedestrian_speed: 0.0,
+            robot_position: 0.0,
+        },
+        pedestrians,
+    }
+}
+
+#[test]
+fn robot_waits_for_a_crossing_pedestrian() {
+    let scn = corridor(true);
+    let cfg = SimConfig { record: true, ..Default::default() };
+    // Control: a planner that cannot see the pedestrian runs into it.
+    let blind =
+        run_episode(&scn, PlannerKind::MultiRiskRrt, 0, &SimConfig { blind_to_pedestrians: true, ..cfg.clone() })
+            .unwrap();
+    assert_eq!(blind.outcome, Outcome::Collision, "the scenario does not force a conflict");
+    let free = run_episode(&corridor(false), PlannerKind::MultiRiskRrt, 0, &cfg).unwrap();
+    assert_eq!(free.outcome, Outcome::Success);
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        for seed in 0..3 {
+            let ep = run_episode(&scn, kind, seed, &cfg).unwrap();
+            assert_eq!(ep.outcome, Outcome::Success, "{kind:?} seed {seed}: {:?}", ep.outcome);
+            assert!(ep.min_ped_gap > 0.0);
+            // While the pedestrian is in the doorway (t ≈ 3.2 … 4.8 s) the robot is before it.
+            for (k, p) in ep.robot_path.iter().enumerate() {
+                let t = (k + 1) as f64 * cfg.control_dt;
+                if (3.2..4.8).contains(&t) {
+                    assert!(p.x < 3.6 - 0.5, "{kind:?} seed {seed}: at t = {t:.1} s the robot is at x = {:.2}", p.x);
+                }
+            }
+            assert!(ep.exec_time > free.exec_time, "{kind:?}: waiting should cost time");
+        }
+    }
+}
+
+fn scenario_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenarios")
+}
+
+#[test]
+fn shipped_scenarios_load_and_bad_files_name_the_problem() {
+    for (name, peds) in [("static-hall", 0), ("crossing-crowd", 12), ("crowd-trolley", 6)] {
+        let s = Scenario::load(&scenario_dir().join(format!("{name}.toml"))).unwrap();
+        assert_eq!(s.name, name);
+        assert_eq!(s.pedestrians.len(), peds);
+        assert!(s.map.resolution == 0.05 && s.map.width >= 400);
+        // The trolley and the start are in free space.
+        assert!(s.map.clearance(s.robot_start.x, s.robot_start.y) > 0.5);
+        assert!(s.map.clearance(s.trolley.x, s.trolley.y) > 0.5);
+    }
+    let dir = std::env::temp_dir().join(format!("hpps-plan-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    std::fs::write(
+        &bad,
+        "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n",
+    )
+    .unwrap();
+    let e = Scenario::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("line 4"), "{e}");
+    std::fs::write(
+        &bad,
+        "name = \"x\"\nmap = \"nowhere.yaml\"\n[robot]\nstart = [1.0, 2.0, 0.0]\n[trolley]\npose = [1.0, 2.0, 0.0]\n",
+    )
+    .unwrap();
+    let e = Scenario::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("nowhere.yaml"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn multi_risk_rrt_finds_a_heuristic_path_through_the_opening() {
+    let s = Scenario::load(&scenario_dir().join("static-hall.toml")).unwrap();
+    let lim = RobotLimits::default();
+    let risk = SceneRisk {
+        map: &s.map,
+        boxes: vec![],
+        pedestrians: vec![],
+        now: 0.0,
+        robot_radius: lim.radius(),
+        params: RiskParams::default(),
+    };
+    let mut p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 2).unwrap();
+    p.set_goal(grasp_pose(&s.trolley, &hpps::TrolleyModel::default(), s.standoff));
+    let st = RobotState { pose: s.robot_start, v: 0.0, w: 0.0, t: 0.0 };
+    for _ in 0..40 {
+        p.plan(&st, &risk);
+        if p.heuristic().is_some() {
+            break;
+        }
+    }
+    let h = p.heuristic().expect("the goal tree never met the rooted tree");
+    // The partition at x ∈ [9, 9.3] is open only above y = 6.
+    let crossing = h
+        .pts
+        .windows(2)
+        .find(|w| (w[0][0] - 9.15) * (w[1][0] - 9.15) <= 0.0)
+        .expect("heuristic does not cross x = 9.15");
+    let f = (9.15 - crossing[0][0]) / (crossing[1][0] - crossing[0][0]);
+    let y = crossing[0][1] + f * (crossing[1][1] - crossing[0][1]);
+    assert!(y > 6.0, "heuristic crosses the partition at y = {y}");
+    assert!(h.pts.iter().all(|q| s.map.clearance(q[0], q[1]) > lim.radius()));
+}
