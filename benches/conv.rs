@@ -54,7 +54,7 @@ fn main() {
     }
     let reps = if full { 7 } else { 1 };
     let mut seed = 1u64;
-    println!("{:<40} {:>12} {:>12} {:>10}  {}", "shape", "variant", "median ms", "GFLOP/s", "per dispatch ms");
+    println!("{:<40} {:>12} {:>12} {:>10}  per dispatch ms", "shape", "variant", "median ms", "GFLOP/s");
     for &(label, cin, h, w, cout, k, s) in shapes {
         if !filter.is_empty() && !filter.iter().any(|f| label.contains(f.as_str())) {
             continue;

@@ -58,6 +58,7 @@ fn conv2d_matches_reference_over_many_shapes() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(1);
     // (n, cin, h, w, cout, k, stride, pad)
+    #[allow(clippy::type_complexity)] // a table of cases reads best inline
     let cases: &[(usize, usize, usize, usize, usize, (usize, usize), usize, usize)] = &[
         (1, 1, 7, 9, 1, (3, 3), 1, 1),
         (2, 3, 13, 11, 5, (3, 3), 2, 1),

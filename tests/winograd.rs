@@ -57,6 +57,7 @@ fn winograd_matches_reference_over_odd_shapes() {
     let mut rng = Rng::new(11);
     // (n, cin, h, w, cout, pad): odd sizes, tiles that straddle 32- and 512-tile blocks,
     // channel counts that are not multiples of 4, 1x1 outputs.
+    #[allow(clippy::type_complexity)] // a table of cases reads best inline
     let cases: &[(usize, usize, usize, usize, usize, (usize, usize))] = &[
         (1, 1, 7, 9, 1, (1, 1)),
         (2, 3, 13, 11, 5, (0, 0)),

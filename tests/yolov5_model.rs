@@ -86,6 +86,7 @@ fn foreign_and_damaged_files_name_the_problem() {
     assert!(e.contains("hrnet_small_k6.weights.safetensors"), "{e}");
 
     let base = synth::state_dict(0.33, 0.25, 2, 3);
+    #[allow(clippy::type_complexity)] // a table of cases reads best inline
     let edit = |f: &dyn Fn(&mut Vec<(String, HostTensor)>)| {
         let mut sd = base.clone();
         f(&mut sd);

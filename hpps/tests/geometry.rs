@@ -41,7 +41,11 @@ fn random_visible_pose(rng: &mut Rng, setup: &CameraSetup, model: &TrolleyModel)
     loop {
         let r = rng.range(1.5, 8.0);
         let b = setup.mount.yaw + rng.range(-0.4, 0.4);
-        let pose = Pose2::new(setup.mount.x + r * b.cos(), setup.mount.y + r * b.sin(), rng.range(-3.14, 3.14));
+        let pose = Pose2::new(
+            setup.mount.x + r * b.cos(),
+            setup.mount.y + r * b.sin(),
+            rng.range(-std::f64::consts::PI, std::f64::consts::PI),
+        );
         let px = project_trolley(setup, model, &pose);
         if px.iter().all(|p| p.is_some()) {
             return (pose, px.into_iter().flatten().collect());
@@ -95,8 +99,8 @@ fn viewing_ray_yaw_converts_to_robot_frame() {
                 let alpha = yaw_from_robot(&setup, pose.theta, frame, [pose.x, pose.y]);
                 let yaw = YawInput { yaw: alpha, sigma: 0.05, frame };
                 // A single keypoint (the far handle end) is enough.
-                for i in 0..model.len() {
-                    let kps = [KeypointObs::new(i, px[i].x, px[i].y, 0.9)];
+                for (i, p) in px.iter().enumerate().take(model.len()) {
+                    let kps = [KeypointObs::new(i, p.x, p.y, 0.9)];
                     let est = locate(&setup, &model, &kps, &yaw, &params).estimate.unwrap();
                     assert_pose(&est.pose, &pose, 1e-9, &format!("{frame:?} keypoint {i}"));
                 }
@@ -148,6 +152,7 @@ fn guards_fire_on_degenerate_geometry() {
     let p = GeometryParams::default();
     let cy = setup.camera.cy;
     let yaw = YawInput { yaw: 0.0, sigma: 0.1, frame: YawFrame::Robot };
+    #[allow(clippy::type_complexity)] // a table of cases reads best inline
     let cases: Vec<(KeypointObs, fn(&Rejection) -> bool)> = vec![
         // Floor point exactly on the horizon: ray parallel to the floor.
         (KeypointObs::new(0, 320.0, cy, 0.9), |r| matches!(r, Rejection::ParallelToPlane { .. })),

@@ -23,18 +23,18 @@ fn log_parabola_recovers_sub_bin_angles_including_wrap() {
         for tau in [0.0, 0.3, 17.26, 179.9, 271.4, 359.7, -12.5] {
             let t = circular_gaussian_target(bins, tau, 2.0 * 360.0 / bins as f64).unwrap();
             let est = decode(&normalized(t), Refine::LogParabola).unwrap();
-            let err = angle_diff(est.yaw, (tau as f64).to_radians()).abs();
+            let err = angle_diff(est.yaw, tau.to_radians()).abs();
             assert!(err < 1e-9, "bins {bins} tau {tau}: err {err}");
             let sigma_deg = est.sigma.to_degrees();
             assert!((sigma_deg - 2.0 * 360.0 / bins as f64).abs() < 1e-6, "σ {sigma_deg}");
             let am = decode(&circular_gaussian_target(bins, tau, 5.0).unwrap(), Refine::Argmax).unwrap();
-            assert!(angle_diff(am.yaw, (tau as f64).to_radians()).abs() <= PI / bins as f64 + 1e-12);
+            assert!(angle_diff(am.yaw, tau.to_radians()).abs() <= PI / bins as f64 + 1e-12);
             let cm = decode(
                 &circular_gaussian_target(bins, tau, 5.0).unwrap(),
                 Refine::CircularMean { half_window: bins / 12 },
             )
             .unwrap();
-            assert!(angle_diff(cm.yaw, (tau as f64).to_radians()).abs() < 0.02, "circular mean bins {bins} tau {tau}");
+            assert!(angle_diff(cm.yaw, tau.to_radians()).abs() < 0.02, "circular mean bins {bins} tau {tau}");
         }
     }
 }

@@ -93,7 +93,7 @@ impl PoseEstimator {
         let m = self.keypoint_model.backbone.input_multiple() as u32;
         let m2 = self.orientation_model.as_ref().map(|o| o.backbone.input_multiple() as u32).unwrap_or(1);
         let m = m.max(m2);
-        if width == 0 || height == 0 || width % m != 0 || height % m != 0 {
+        if width == 0 || height == 0 || !width.is_multiple_of(m) || !height.is_multiple_of(m) {
             return Err(Error::invalid(format!(
                 "crop size {width}x{height}: width and height must be multiples of {m}"
             )));

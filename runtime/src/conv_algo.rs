@@ -45,7 +45,7 @@ impl ConvAlgo {
             ConvAlgo::Tiled => tiled_fits,
             ConvAlgo::Subgroup => subgroup8,
             ConvAlgo::Gemm1x1 => {
-                subgroup8 && (k.kh, k.kw, k.sh, k.sw, k.ph, k.pw) == (1, 1, 1, 1, 0, 0) && (k.h * k.w) % 4 == 0
+                subgroup8 && (k.kh, k.kw, k.sh, k.sw, k.ph, k.pw) == (1, 1, 1, 1, 0, 0) && (k.h * k.w).is_multiple_of(4)
             }
             ConvAlgo::Narrow => subgroup8 && k.cout <= 16,
         }

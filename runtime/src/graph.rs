@@ -106,7 +106,7 @@ pub(crate) fn fold(groups: usize) -> (u32, u32, u32) {
 }
 
 pub(crate) fn pad4(mut v: Vec<u32>) -> Vec<u32> {
-    while v.len() % 4 != 0 {
+    while !v.len().is_multiple_of(4) {
         v.push(0);
     }
     v

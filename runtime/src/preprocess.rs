@@ -96,7 +96,7 @@ impl Crop {
     /// side, then padded by `padding`; scale = size / 200.
     pub fn from_box(x0: f32, y0: f32, x1: f32, y1: f32, aspect: f32, padding: f32) -> Result<Crop> {
         let (mut w, mut h) = (x1 - x0, y1 - y0);
-        if !(w > 0.0 && h > 0.0) || !w.is_finite() || !h.is_finite() {
+        if !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite()) {
             return Err(Error::invalid(format!("box ({x0}, {y0}, {x1}, {y1}) has zero or negative area")));
         }
         let center = [x0 + w * 0.5, y0 + h * 0.5];
@@ -224,6 +224,7 @@ impl Preprocessor {
 
     /// Crop `crops` out of `image` into `dst` [len, 3, out_h, out_w], normalised with
     /// `mean`/`std` (ImageNet's for HRNet and MEBOW).
+    #[allow(clippy::too_many_arguments)] // one GPU dispatch's inputs, each used once
     pub fn prepare_crops(
         &mut self,
         image: &Image,

@@ -158,7 +158,7 @@ pub fn detect(x: &Tensor, no: usize, stride: f64, anchors: &[(f32, f32)]) -> Vec
     let na = anchors.len();
     let mut out = vec![0.0; s.n * na * s.h * s.w * no];
     for n in 0..s.n {
-        for a in 0..na {
+        for (a, anchor) in anchors.iter().enumerate() {
             for gy in 0..s.h {
                 for gx in 0..s.w {
                     let row = (n * na + a) * s.h * s.w + gy * s.w + gx;
@@ -167,8 +167,8 @@ pub fn detect(x: &Tensor, no: usize, stride: f64, anchors: &[(f32, f32)]) -> Vec
                         out[row * no + j] = match j {
                             0 => (v * 2.0 - 0.5 + gx as f64) * stride,
                             1 => (v * 2.0 - 0.5 + gy as f64) * stride,
-                            2 => 4.0 * v * v * anchors[a].0 as f64,
-                            3 => 4.0 * v * v * anchors[a].1 as f64,
+                            2 => 4.0 * v * v * anchor.0 as f64,
+                            3 => 4.0 * v * v * anchor.1 as f64,
                             _ => v,
                         };
                     }
@@ -183,7 +183,7 @@ pub fn detect(x: &Tensor, no: usize, stride: f64, anchors: &[(f32, f32)]) -> Vec
 pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
     let s = hm.shape;
     let mut out = vec![];
-    for n in 0..s.n {
+    for (n, c) in crops.iter().enumerate().take(s.n) {
         for k in 0..s.c {
             let plane = &hm.data[(n * s.c + k) * s.h * s.w..(n * s.c + k + 1) * s.h * s.w];
             let (mut bi, mut bv) = (0usize, f64::NEG_INFINITY);
@@ -209,7 +209,6 @@ pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
                     * (at(ix, iy + 1) - at(ix, iy - 1)).signum()
                     * ((at(ix, iy + 1) - at(ix, iy - 1)) != 0.0) as i32 as f64;
             }
-            let c = crops[n];
             let sc = c.scale[0] as f64 * 200.0 / s.w as f64;
             out.push([
                 c.center[0] as f64 + (fx - s.w as f64 * 0.5) * sc,

@@ -281,7 +281,7 @@ impl Backbone {
     pub fn record(&self, g: &mut Graph, x: TensorId, branch0_out: Option<&[TensorId]>) -> Result<BackboneOut> {
         let xs = g.shape(x);
         let m = self.input_multiple();
-        if xs.h % m != 0 || xs.w % m != 0 || xs.h == 0 || xs.w == 0 {
+        if !xs.h.is_multiple_of(m) || !xs.w.is_multiple_of(m) || xs.h == 0 || xs.w == 0 {
             return Err(Error::invalid(format!(
                 "input of {}x{} (HxW): this HRNet needs height and width that are multiples of {m}",
                 xs.h, xs.w

@@ -98,7 +98,7 @@ impl PoseModel {
             Some(_) => {
                 let ch = self.backbone.branch0_channels();
                 let m = self.backbone.input_multiple();
-                if s.h % m != 0 || s.w % m != 0 {
+                if !s.h.is_multiple_of(m) || !s.w.is_multiple_of(m) {
                     return Err(Error::invalid(format!(
                         "input of {}x{} (HxW): this HRNet needs height and width that are multiples of {m}",
                         s.h, s.w

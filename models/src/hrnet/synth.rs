@@ -94,8 +94,8 @@ impl Spec {
             for m in 0..st.modules {
                 let p = format!("stage{s}.{m}");
                 let nb = st.channels.len();
-                for k in 0..nb {
-                    inch[k] = g.layer(&format!("{p}.branches.{k}"), st.block, inch[k], st.channels[k], st.blocks[k], 1);
+                for (k, c) in inch.iter_mut().enumerate().take(nb) {
+                    *c = g.layer(&format!("{p}.branches.{k}"), st.block, *c, st.channels[k], st.blocks[k], 1);
                 }
                 let n_out = if si + 1 == n_stages && m + 1 == st.modules { 1 } else { nb };
                 if nb > 1 {

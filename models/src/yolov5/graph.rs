@@ -16,7 +16,7 @@ pub fn check_input(s: Shape) -> Result<()> {
             s.c, s.n, s.c, s.h, s.w
         )));
     }
-    if s.n == 0 || s.h == 0 || s.w == 0 || s.h % 32 != 0 || s.w % 32 != 0 {
+    if s.n == 0 || s.h == 0 || s.w == 0 || !s.h.is_multiple_of(32) || !s.w.is_multiple_of(32) {
         return Err(Error::invalid(format!(
             "YOLOv5 input `images` must be [N >= 1, 3, H, W] with H and W positive multiples of 32 (the largest stride), got {}x{} (HxW) for batch {}",
             s.h, s.w, s.n
