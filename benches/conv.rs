@@ -2,8 +2,9 @@
 //! YOLOv5 and HRNet, timed with timestamp queries (median of several runs).
 //! Winograd rows (3x3 stride 1 only) count the direct convolution's FLOPs, so GFLOP/s
 //! compare. `cargo bench --bench conv`; under `cargo test` (no `--bench` argument) it runs one
-//! small shape once, as a smoke test that the bench still builds and runs.
-use hpps_cli::runtime::{Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Shape};
+//! small shape once, as a smoke test that the bench still builds and runs. The device options
+//! come from the `hpps` CLI's environment variables (`HPPS_ADAPTER`, `HPPS_PRECISION`, ...).
+use hpps_cli::runtime::{Act, Conv2d, ConvAlgo, Executable, Gpu, Graph, HostTensor, Shape};
 use std::sync::Arc;
 
 fn lcg(seed: &mut u64) -> f32 {
@@ -15,7 +16,7 @@ fn main() {
     let full = std::env::args().any(|a| a == "--bench");
     // Any other argument keeps only the shapes whose label contains it.
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
-    let gpu = match Gpu::new(None) {
+    let gpu = match Gpu::new(hpps_cli::cmd::DeviceArgs::from_env().unwrap_or_else(|e| e.exit()).options()) {
         Ok(g) => Arc::new(g),
         Err(e) => {
             eprintln!("conv bench: {e}");
@@ -42,15 +43,12 @@ fn main() {
     } else {
         &[("smoke 3x3 8->8 16x16", 8, 16, 16, 8, 3, 1)]
     };
-    // (row name, conv variant, Winograd): Winograd rows only where it is legal (3x3 s1).
-    let mut variants = vec![
-        ("Direct", ConvVariant::Direct, false),
-        ("WinoDirect", ConvVariant::Direct, true),
-        ("Tiled", ConvVariant::Tiled, false),
-    ];
+    // (row name, algorithm): Winograd rows only where it is legal (3x3 s1).
+    let mut variants =
+        vec![("Direct", ConvAlgo::Direct), ("WinoDirect", ConvAlgo::Winograd), ("Tiled", ConvAlgo::Tiled)];
     if gpu.subgroup8 {
-        variants.push(("Subgroup", ConvVariant::Subgroup, false));
-        variants.push(("WinoSubgroup", ConvVariant::Subgroup, true));
+        variants.push(("Subgroup", ConvAlgo::Subgroup));
+        variants.push(("WinoSubgroup", ConvAlgo::WinogradSubgroup));
     }
     let reps = if full { 7 } else { 1 };
     let mut seed = 1u64;
@@ -63,17 +61,14 @@ fn main() {
             HostTensor::new(vec![cout, cin, k, k], (0..cout * cin * k * k).map(|_| lcg(&mut seed) * 0.1).collect());
         let conv = Conv2d::new(wt, None, s, if k == 6 { 2 } else { k / 2 }, Act::Silu).expect("valid conv");
         let mut exes = vec![];
-        for &(name, v, wino) in &variants {
-            if wino && (k, s) != (3, 1) {
-                continue;
-            }
-            // Graph::conv reads the switch while the graph is built; this loop is the only
-            // thread that touches the environment.
-            std::env::set_var("HPPS_WINOGRAD", if wino { "1" } else { "0" });
-            let mut g = Graph::new(v);
+        for &(name, algo) in &variants {
+            let mut g = Graph::new(gpu.conv_variant());
             let x = g.input("x", Shape::new(1, cin, h, w));
             let y = g.conv(label, x, &conv, None, None).expect("graph");
             g.output("y", y);
+            if g.set_conv_algo(0, algo).is_err() {
+                continue; // not legal for this layer (Winograd on a non-3x3 stride-1 layer)
+            }
             exes.push((name, Executable::compile(&gpu, g).expect("compile"), vec![]));
         }
         // Variants alternate within each repetition, so host noise hits them alike.

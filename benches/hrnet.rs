@@ -29,7 +29,7 @@ fn tiny() -> Spec {
 
 fn main() {
     let full = std::env::args().any(|a| a == "--bench");
-    let gpu = match Gpu::new(None) {
+    let gpu = match Gpu::new(hpps_cli::cmd::DeviceArgs::from_env().unwrap_or_else(|e| e.exit()).options()) {
         Ok(g) => Arc::new(g),
         Err(e) => {
             eprintln!("hrnet bench: {e}");

@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if full { std::env::var("HPPS_BENCH_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(10).max(1) } else { 1 };
     let models = if full { std::env::var("HPPS_BENCH_MODELS").unwrap_or_else(|_| "n,s".into()) } else { "n".into() };
     let side = if full { 640 } else { 128 };
-    let gpu = Arc::new(Gpu::new(None)?);
+    let gpu = Arc::new(Gpu::new(hpps_cli::cmd::DeviceArgs::from_env().unwrap_or_else(|e| e.exit()).options())?);
     println!("{}", gpu.describe());
     println!("conv kernel: {:?}; {iters} timed runs after one warm-up", gpu.conv_variant());
     let dir = std::env::temp_dir().join(format!("hpps-bench-yolov5-{}", std::process::id()));

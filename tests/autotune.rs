@@ -4,7 +4,7 @@ mod common;
 
 use common::{gpu, rel_l2, Rng};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{Act, Conv2d, Executable, Gpu, Graph, HostTensor, Shape};
+use hpps_cli::runtime::{Act, Conv2d, ConvAlgo, Executable, Gpu, Graph, HostTensor, Shape, Tuner};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -16,15 +16,15 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn tuned_gpu(cache: &Path) -> Arc<Gpu> {
-    let mut g = Gpu::new(None).unwrap();
-    g.enable_autotune(Some(cache.to_path_buf()));
+    let mut g = Gpu::new(Default::default()).unwrap();
+    let tuner = Tuner::open(&g, Some(cache.to_path_buf()));
+    g.set_tuner(tuner);
     Arc::new(g)
 }
 
-/// Two layers (a narrow 1x1 and a 3x3), compiled and run; returns the output and its error.
-fn run(gpu: &Arc<Gpu>) -> (Vec<f32>, f64) {
+/// A narrow 1x1 layer and a 3x3 one.
+fn layers() -> (Conv2d, Conv2d) {
     let mut rng = Rng::new(5);
-    let s = Shape::new(1, 32, 12, 12);
     let c1 = Conv2d::new(
         HostTensor::new(vec![16, 32, 1, 1], rng.vec(16 * 32, 0.2)),
         Some(rng.vec(16, 0.1)),
@@ -41,11 +41,20 @@ fn run(gpu: &Arc<Gpu>) -> (Vec<f32>, f64) {
         Act::Relu,
     )
     .unwrap();
+    (c1, c2)
+}
+
+/// The two layers, tuned, compiled and run; returns the output and its error.
+fn run(gpu: &Arc<Gpu>) -> (Vec<f32>, f64) {
+    let mut rng = Rng::new(6);
+    let s = Shape::new(1, 32, 12, 12);
+    let (c1, c2) = layers();
     let mut g = Graph::new(gpu.conv_variant());
     let x = g.input("x", s);
     let h = g.conv("c1", x, &c1, None, None).unwrap();
     let y = g.conv("c2", h, &c2, None, None).unwrap();
     g.output("y", y);
+    gpu.tune(&mut g).unwrap();
     let exe = Executable::compile(gpu, g).unwrap();
     let xs = rng.vec(s.numel(), 1.0);
     let got = exe.run(&[("x", &xs)]).unwrap().remove(0).1.data;
@@ -71,9 +80,17 @@ fn choices_are_measured_once_and_reused_from_the_cache() {
     let first = tuned_gpu(&cache);
     let (a, e) = run(&first);
     assert!(e < 1e-5, "tuned graph is wrong: rel err {e}");
-    let (_, measured, reused) = first.autotune_stats().unwrap();
-    let multi = if first.subgroup8 { 2 } else { 0 }; // without subgroups only Direct applies
-    assert_eq!((measured, reused), (multi, 0));
+    let stats = first.autotune_stats().unwrap();
+    // The layers with more than one algorithm to choose from are timed.
+    let mut g = Graph::new(first.conv_variant());
+    let x = g.input("x", Shape::new(1, 32, 12, 12));
+    let h = g.conv("c1", x, &layers().0, None, None).unwrap();
+    g.conv("c2", h, &layers().1, None, None).unwrap();
+    let tiled = first.summary.tiled_fits();
+    let choices = |k| ConvAlgo::ALL.iter().filter(|a| a.applies(k, first.subgroup8, tiled)).count();
+    let multi = g.conv_keys().iter().filter(|k| choices(k) > 1).count();
+    assert!(multi > 0, "the 3x3 layer has Winograd and the direct kernel at least");
+    assert_eq!((stats.measured, stats.reused, stats.problem), (multi, 0, None));
     let text = std::fs::read_to_string(&cache).unwrap();
     assert!(text.contains("some other gpu"), "another device's entries were lost: {text}");
     if multi > 0 {
@@ -82,8 +99,8 @@ fn choices_are_measured_once_and_reused_from_the_cache() {
 
     let second = tuned_gpu(&cache);
     let (b, _) = run(&second);
-    assert_eq!(second.autotune_stats().unwrap().1, 0, "the second process measured again");
-    assert_eq!(second.autotune_stats().unwrap().2, multi);
+    assert_eq!(second.autotune_stats().unwrap().measured, 0, "the second process measured again");
+    assert_eq!(second.autotune_stats().unwrap().reused, multi);
     assert_eq!(a, b, "same choices must give the same output");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -101,5 +118,7 @@ fn an_unreadable_cache_is_left_untouched() {
     let (_, e) = run(&g);
     assert!(e < 1e-5, "rel err {e}");
     assert_eq!(std::fs::read_to_string(&cache).unwrap(), junk, "a file we could not read was overwritten");
+    let problem = g.autotune_stats().unwrap().problem.unwrap();
+    assert!(problem.contains("autotune.json") && problem.contains("line 1"), "{problem}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -151,7 +151,8 @@ fn gpu_crops_match_reference_affine_crop() {
     let (ow, oh) = (192u32, 256u32);
     let mut g = Graph::new(gpu.conv_variant());
     let x = g.input("images", Shape::new(n, 3, oh as usize, ow as usize));
-    let y = g.upsample("copy", x, 1, None).unwrap();
+    let y = g.tensor(g.shape(x));
+    g.copy("copy", x, y).unwrap();
     g.output("crops", y);
     let exe = Executable::compile(&gpu, g).unwrap();
     let mut pre = Preprocessor::new(&gpu);

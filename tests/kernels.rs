@@ -218,8 +218,13 @@ fn maxpool_upsample_add_act_gap_match_reference() {
             let mut g = Graph::new(ConvVariant::Direct);
             let ai = g.input("a", a.shape);
             let bi = g.input("b", b.shape);
-            let y = g.add("add", ai, bi, f, act).unwrap();
-            let u = g.upsample("up", bi, f, None).unwrap();
+            let y = g.add_upsampled("add", ai, bi, f, act).unwrap();
+            let u = if f == 1 {
+                let u = g.tensor(b.shape);
+                g.copy("copy", bi, u).unwrap()
+            } else {
+                g.upsample("up", bi, f, None).unwrap()
+            };
             let v = g.activation("act", ai, act);
             g.output("y", y);
             g.output("u", u);

@@ -3,11 +3,13 @@
 //! goldens. The tolerances asserted here are the ones README states.
 mod common;
 
-use common::{f64s, golden, gpu, rel_l2, Rng};
+use common::{f64s, golden, rel_l2, Rng};
 use hpps_cli::models;
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Precision, Shape, Weights};
+use hpps_cli::runtime::{
+    Act, Conv2d, ConvVariant, Executable, Gpu, GpuOptions, Graph, HostTensor, Precision, Shape, Weights,
+};
 use std::sync::Arc;
 
 /// Relative L2 bounds: f16 weights (11-bit mantissa) with f32 sums stay near the weights'
@@ -18,11 +20,8 @@ const TOL_F16_ARITH: f64 = 2e-2;
 const TOL_NET_F16_STORAGE: f64 = 5e-3;
 const TOL_NET_F16_ARITH: f64 = 2e-2;
 
-fn device(p: Precision) -> Option<Arc<Gpu>> {
-    gpu()?;
-    let mut g = Gpu::new(None).unwrap();
-    g.precision = p;
-    Some(Arc::new(g))
+fn device(precision: Precision) -> Option<Arc<Gpu>> {
+    common::gpu_with(GpuOptions { precision, ..Default::default() })
 }
 
 #[test]

@@ -141,7 +141,7 @@ fn executables_on_one_device_share_activation_memory() {
         return;
     }
     // A device of its own, so other tests' executables do not count.
-    let gpu = std::sync::Arc::new(hpps_cli::runtime::Gpu::new(None).unwrap());
+    let gpu = common::gpu_with(Default::default()).unwrap();
     let mut rng = Rng::new(21);
     let (small_g, small_convs) = chain(gpu.conv_variant(), &mut rng, 4);
     let small = Executable::compile(&gpu, small_g).unwrap();

@@ -1,13 +1,15 @@
 //! Winograd F(2x2,3x3) against the f64 direct-convolution reference over odd shapes, with
 //! both GEMM paths (portable and subgroup), every activation, both residual modes and
-//! channel views. `HPPS_WINOGRAD=1` is set for this whole test binary, so every legal layer
-//! takes the Winograd path; each test also checks that it did (three dispatches, not one).
+//! channel views. The device runs with `Winograd::Always`, so every legal layer takes the
+//! Winograd path; each test also checks that it did (three dispatches, not one).
 mod common;
 
 use common::{max_abs, rel_l2, Rng};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{Act, Conv2d, ConvVariant, Executable, Gpu, Graph, HostTensor, Residual, Shape};
-use std::sync::{Arc, Once};
+use hpps_cli::runtime::{
+    Act, Conv2d, ConvPolicy, ConvVariant, Executable, Gpu, GpuOptions, Graph, HostTensor, Residual, Shape, Winograd,
+};
+use std::sync::{Arc, OnceLock};
 
 /// Relative L2 error bound, as in tests/kernels.rs. Winograd's transforms add a few f32
 /// roundings per output (measured 5e-8 to 3e-7 on lavapipe).
@@ -16,10 +18,9 @@ const TOL: f64 = 1e-5;
 const TOL_MAX: f64 = 1e-5;
 
 fn gpu() -> Option<Arc<Gpu>> {
-    static FORCE: Once = Once::new();
-    // Before any adapter exists, so no driver thread reads the environment concurrently.
-    FORCE.call_once(|| std::env::set_var("HPPS_WINOGRAD", "1"));
-    common::gpu()
+    static GPU: OnceLock<Option<Arc<Gpu>>> = OnceLock::new();
+    let always = ConvPolicy { winograd: Winograd::Always, ..Default::default() };
+    GPU.get_or_init(|| common::gpu_with(GpuOptions { conv: always, ..Default::default() })).clone()
 }
 
 fn variants(gpu: &Gpu) -> Vec<ConvVariant> {
@@ -80,9 +81,9 @@ fn winograd_matches_reference_over_odd_shapes() {
             let mut g = Graph::new(variant);
             let xi = g.input("x", x.shape);
             let y = g.conv("conv", xi, &conv, None, None).unwrap();
-            assert_eq!(g.num_ops(), 3, "{variant:?} case {i}: Winograd not used");
             g.output("y", y);
             let exe = Executable::compile(&gpu, g).unwrap();
+            assert_eq!(exe.num_ops(), 3, "{variant:?} case {i}: Winograd not used");
             let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
             check(&got, &cpu::conv2d(&x, &conv, None), &format!("{variant:?} case {i} {:?} {act:?}", cases[i]));
         }
@@ -119,20 +120,19 @@ fn winograd_fuses_residual_and_uses_channel_views() {
                 let xin = g.input("x", xall.shape);
                 let rin = g.input("r", rall.shape);
                 let (xroot, rroot) = (g.alloc(n, 12, h, w), g.alloc(n, 13, h, w));
-                // Copy the inputs into view-able roots (upsample by 1 is a copy).
+                // Copy the inputs into view-able roots.
                 let xw = g.view(xroot, 0, 12).unwrap();
-                g.upsample("cx", xin, 1, Some(xw)).unwrap();
+                g.copy("cx", xin, xw).unwrap();
                 let rw = g.view(rroot, 0, 13).unwrap();
-                g.upsample("cr", rin, 1, Some(rw)).unwrap();
+                g.copy("cr", rin, rw).unwrap();
                 let xv = g.view(xroot, 3, cin).unwrap();
                 let rv = g.view(rroot, 2, cout).unwrap();
                 let out = g.alloc(n, 17, h, w);
                 let yv = g.view(out, 5, cout).unwrap();
-                let before = g.num_ops();
                 g.conv("conv", xv, &conv, Some((rv, mode)), Some(yv)).unwrap();
-                assert_eq!(g.num_ops() - before, 3, "Winograd not used");
                 g.output("y", yv);
                 let exe = Executable::compile(&gpu, g).unwrap();
+                assert_eq!(exe.num_ops(), 2 + 3, "Winograd not used");
                 let got = exe.run(&[("x", &xall.to_f32()), ("r", &rall.to_f32())]).unwrap().remove(0).1.data;
                 let want = cpu::conv2d(&x, &conv, Some((&r, mode)));
                 check(&got, &want, &format!("{variant:?} {mode:?} {act:?} ({k}, {a})"));
@@ -160,9 +160,9 @@ fn illegal_layers_fall_back_to_the_direct_kernel() {
         let mut g = Graph::new(ConvVariant::Direct);
         let xi = g.input("x", x.shape);
         let y = g.conv("conv", xi, conv, None, None).unwrap();
-        assert_eq!(g.num_ops(), 1, "layer {i} must not use Winograd");
         g.output("y", y);
         let exe = Executable::compile(&gpu, g).unwrap();
+        assert_eq!(exe.num_ops(), 1, "layer {i} must not use Winograd");
         let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
         check(&got, &cpu::conv2d(&x, conv, None), &format!("fallback layer {i}"));
     }
@@ -184,9 +184,9 @@ fn winograd_layers_in_sequence_share_planned_memory() {
         let a = g.conv("c1", xi, &c1, None, None).unwrap();
         let b = g.conv("c2", a, &c2, Some((xi, Residual::AfterAct)), None).unwrap();
         let y = g.conv("c3", b, &c3, None, None).unwrap();
-        assert_eq!(g.num_ops(), 9);
         g.output("y", y);
         let exe = Executable::compile(&gpu, g).unwrap();
+        assert_eq!(exe.num_ops(), 9);
         let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
         let ra = cpu::conv2d(&x, &c1, None);
         let rb = cpu::conv2d(&ra, &c2, Some((&x, Residual::AfterAct)));

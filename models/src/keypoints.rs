@@ -137,7 +137,7 @@ impl PoseEstimator {
             let variant = self.gpu.conv_variant();
             let s = Shape::new(n, 3, self.crop_h as usize, self.crop_w as usize);
             let own = self.keypoint_model.head.is_some();
-            let g = self.keypoint_model.build(
+            let mut g = self.keypoint_model.build(
                 variant,
                 s,
                 &GraphOptions {
@@ -147,6 +147,7 @@ impl PoseEstimator {
                     decode: true,
                 },
             )?;
+            self.gpu.tune(&mut g)?;
             let keypoints = Executable::compile(&self.gpu, g)?;
             let orientation = match &self.orientation_model {
                 Some(m) => {
@@ -156,7 +157,9 @@ impl PoseEstimator {
                         orientation: true,
                         decode: false,
                     };
-                    Some(Executable::compile(&self.gpu, m.build(variant, s, &opt)?)?)
+                    let mut g = m.build(variant, s, &opt)?;
+                    self.gpu.tune(&mut g)?;
+                    Some(Executable::compile(&self.gpu, g)?)
                 }
                 None => None,
             };

@@ -32,7 +32,8 @@ impl Runner {
     pub fn executable(&mut self, s: Shape, intermediates: bool) -> Result<&Executable> {
         let key = (s.n, s.h, s.w, intermediates);
         if !self.cache.contains_key(&key) {
-            let graph = (self.build)(s, intermediates)?;
+            let mut graph = (self.build)(s, intermediates)?;
+            self.gpu.tune(&mut graph)?;
             let exe = Executable::compile(&self.gpu, graph)?;
             self.cache.insert(key, exe);
         }

@@ -1,9 +1,8 @@
-//! The single-dispatch convolution algorithms, the rule that picks one per layer, and the
-//! dispatch each one becomes. `Graph::conv` applies the rule; an autotune (`tune.rs`) may
-//! replace the choice at compile time, because every algorithm reads the same packed
-//! weights and parameters: only the entry point, the tiling and one binding differ.
-use crate::graph::{fold, pad4, Bind, ConvVariant, Dispatch, TensorId};
-use crate::kernels::{Kernel, WeightFormat};
+//! The convolution algorithms, and the rule that picks one per layer from the graph's kernel
+//! family, the device's [`ConvPolicy`] and the layer's shape. `Executable::compile` applies
+//! the rule to every convolution an autotune (`tune.rs`) has not already bound: every
+//! algorithm reads the same packed weights and parameters.
+use crate::options::{ConvPolicy, ConvVariant, Winograd};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ConvAlgo {
@@ -17,11 +16,22 @@ pub enum ConvAlgo {
     Narrow,
     /// Shared-memory implicit GEMM, 64 px x 64 oc per 16x16 workgroup (GPUs).
     Tiled,
+    /// Winograd F(2x2, 3x3) with the portable batched GEMM: three dispatches.
+    Winograd,
+    /// Winograd F(2x2, 3x3) with the subgroup-broadcast GEMM.
+    WinogradSubgroup,
 }
 
 impl ConvAlgo {
-    pub const ALL: [ConvAlgo; 5] =
-        [ConvAlgo::Direct, ConvAlgo::Subgroup, ConvAlgo::Gemm1x1, ConvAlgo::Narrow, ConvAlgo::Tiled];
+    pub const ALL: [ConvAlgo; 7] = [
+        ConvAlgo::Direct,
+        ConvAlgo::Subgroup,
+        ConvAlgo::Gemm1x1,
+        ConvAlgo::Narrow,
+        ConvAlgo::Tiled,
+        ConvAlgo::Winograd,
+        ConvAlgo::WinogradSubgroup,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -30,6 +40,8 @@ impl ConvAlgo {
             ConvAlgo::Gemm1x1 => "gemm1x1",
             ConvAlgo::Narrow => "narrow",
             ConvAlgo::Tiled => "tiled",
+            ConvAlgo::Winograd => "winograd",
+            ConvAlgo::WinogradSubgroup => "winograd-subgroup",
         }
     }
 
@@ -48,6 +60,16 @@ impl ConvAlgo {
                 subgroup8 && (k.kh, k.kw, k.sh, k.sw, k.ph, k.pw) == (1, 1, 1, 1, 0, 0) && (k.h * k.w).is_multiple_of(4)
             }
             ConvAlgo::Narrow => subgroup8 && k.cout <= 16,
+            ConvAlgo::Winograd => winograd_legal(k),
+            ConvAlgo::WinogradSubgroup => subgroup8 && winograd_legal(k),
+        }
+    }
+
+    /// The number of dispatches this algorithm records for one layer.
+    pub fn dispatches(self) -> usize {
+        match self {
+            ConvAlgo::Winograd | ConvAlgo::WinogradSubgroup => 3,
+            _ => 1,
         }
     }
 }
@@ -90,75 +112,120 @@ impl ConvKey {
             self.dw
         )
     }
+
+    pub fn out_size(&self) -> (u32, u32) {
+        let o = |i: u32, k: u32, s: u32, p: u32, d: u32| (i + 2 * p).saturating_sub(d * (k - 1) + 1) / s + 1;
+        (o(self.h, self.kh, self.sh, self.ph, self.dh), o(self.w, self.kw, self.sw, self.pw, self.dw))
+    }
+
+    /// Winograd's 2x2 output tiles over the batch.
+    pub fn winograd_tiles(&self) -> usize {
+        let (oh, ow) = self.out_size();
+        self.n as usize * oh.div_ceil(2) as usize * ow.div_ceil(2) as usize
+    }
 }
 
-/// A convolution as recorded in a graph, before an algorithm is bound to it.
-#[derive(Clone, Debug)]
-pub(crate) struct ConvOp {
-    pub key: ConvKey,
-    /// Output pixels over the batch (n x OH x OW).
-    pub pixels: usize,
-    /// The kernel parameters (struct P of conv2d.wgsl) without `tiles_x`.
-    pub params: Vec<u32>,
-    pub x: TensorId,
-    pub y: TensorId,
-    pub res: Option<TensorId>,
-    pub weights: usize,
-    pub bias: usize,
-    pub flops: f64,
+/// Winograd intermediates larger than this would exceed the storage-binding size WebGPU
+/// guarantees by default; such layers stay on the single-dispatch kernels.
+pub(crate) const WINOGRAD_MAX_INTERMEDIATE_BYTES: usize = 128 << 20;
+
+/// Whether Winograd F(2x2, 3x3) computes this layer exactly like the direct kernels.
+pub fn winograd_legal(k: &ConvKey) -> bool {
+    if (k.kh, k.kw, k.sh, k.sw, k.dh, k.dw) != (3, 3, 1, 1, 1, 1) || k.ph > 2 || k.pw > 2 {
+        return false;
+    }
+    let (oh, ow) = k.out_size();
+    let pad = crate::ops::winograd::padded_tiles(k.winograd_tiles());
+    let v_bytes = 16 * k.cin as usize * pad * 4;
+    let m_bytes = 16 * (k.cout as usize).div_ceil(4) * 4 * pad * 4;
+    oh > 0 && ow > 0 && v_bytes <= WINOGRAD_MAX_INTERMEDIATE_BYTES && m_bytes <= WINOGRAD_MAX_INTERMEDIATE_BYTES
 }
 
-/// The algorithm for layer `k` by rule. `HPPS_CONV_GEMM=0` and `HPPS_CONV_NARROW=0` turn the
-/// special cases off, for A/B measurements.
-pub fn rule(variant: ConvVariant, k: &ConvKey) -> ConvAlgo {
-    let off = |var: &str| std::env::var(var).as_deref() == Ok("0");
-    match variant {
+/// Where Winograd pays, from `cargo bench --bench conv` on lavapipe (benches/winograd.md).
+/// Subgroup GEMM: faster from 64 input and output channels over at least 400 tiles (e.g.
+/// 40x40 at batch 1), 1.3-1.9x there; with 32 channels its 32-step reduction is too short to
+/// pay for the two transforms (up to 1.7x slower), and under 400 tiles it only ties.
+/// Portable GEMM: 2.4-5.5x faster than the portable direct kernel on every measured shape
+/// (16-256 channels, 8x6 to 160x160), so it is used from 16 channels. With the tiled
+/// kernel (GPUs) it stays off until measured there (`Winograd::Always` forces it).
+fn winograd_pays(family: ConvVariant, k: &ConvKey) -> bool {
+    match family {
+        ConvVariant::Subgroup => k.cin >= 64 && k.cout >= 64 && k.winograd_tiles() >= 400,
+        ConvVariant::Direct => k.cin >= 16 && k.cout >= 16,
+        ConvVariant::Tiled => false,
+    }
+}
+
+/// The algorithm for layer `k` in a graph of kernel family `family` under `policy`.
+pub fn rule(family: ConvVariant, policy: &ConvPolicy, k: &ConvKey) -> ConvAlgo {
+    let winograd = match policy.winograd {
+        Winograd::Never => false,
+        Winograd::Always => winograd_legal(k),
+        Winograd::Auto => winograd_legal(k) && winograd_pays(family, k),
+    };
+    match family {
+        ConvVariant::Subgroup if winograd => ConvAlgo::WinogradSubgroup,
+        _ if winograd => ConvAlgo::Winograd,
         ConvVariant::Direct => ConvAlgo::Direct,
         ConvVariant::Tiled => ConvAlgo::Tiled,
-        ConvVariant::Subgroup if ConvAlgo::Narrow.applies(k, true, false) && !off("HPPS_CONV_NARROW") => {
-            ConvAlgo::Narrow
-        }
-        ConvVariant::Subgroup if ConvAlgo::Gemm1x1.applies(k, true, false) && !off("HPPS_CONV_GEMM") => {
-            ConvAlgo::Gemm1x1
-        }
+        ConvVariant::Subgroup if policy.narrow && ConvAlgo::Narrow.applies(k, true, false) => ConvAlgo::Narrow,
+        ConvVariant::Subgroup if policy.gemm1x1 && ConvAlgo::Gemm1x1.applies(k, true, false) => ConvAlgo::Gemm1x1,
         ConvVariant::Subgroup => ConvAlgo::Subgroup,
     }
 }
 
-/// The dispatch that runs `op` with `algo`.
-pub(crate) fn dispatch(label: &str, op: &ConvOp, algo: ConvAlgo) -> Dispatch {
-    let pixels = op.pixels;
-    let cout4 = op.key.cout.div_ceil(4) as usize;
-    let f32w = WeightFormat::F32;
-    let (kernel, entry, px_tile, groups_y) = match algo {
-        ConvAlgo::Direct => (Kernel::ConvDirect(f32w), "main", 256, cout4),
-        ConvAlgo::Subgroup => (Kernel::ConvSubgroup(f32w), "main", 32, cout4.div_ceil(8)),
-        ConvAlgo::Gemm1x1 => (Kernel::ConvSubgroup(f32w), "gemm1x1", 32, cout4.div_ceil(8)),
-        ConvAlgo::Narrow => (Kernel::ConvSubgroup(f32w), "narrow", 64, 1),
-        ConvAlgo::Tiled => (Kernel::ConvTiled(f32w), "main", 64, cout4.div_ceil(16)),
-    };
-    let (gx, gz, tiles_x) = fold(pixels.div_ceil(px_tile));
-    let mut params = op.params.clone();
-    params.push(tiles_x);
-    let mut reads = vec![op.x];
-    reads.extend(op.res);
-    let x_binding = if algo == ConvAlgo::Gemm1x1 { 6 } else { 0 };
-    Dispatch {
-        kernel,
-        entry,
-        label: label.to_string(),
-        params: pad4(params),
-        binds: vec![
-            (x_binding, Bind::Tensor(op.x)),
-            (1, Bind::Const(op.weights)),
-            (2, Bind::Const(op.bias)),
-            (3, Bind::Tensor(op.y)),
-            (4, op.res.map(Bind::Tensor).unwrap_or(Bind::Dummy)),
-            (5, Bind::Params),
-        ],
-        reads,
-        writes: vec![op.y],
-        groups: [gx, groups_y as u32, gz],
-        flops: op.flops,
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(cin: u32, cout: u32, k: u32, s: u32, p: u32, hw: u32) -> ConvKey {
+        ConvKey {
+            n: 1,
+            cin,
+            h: hw,
+            w: hw,
+            cout,
+            kh: k,
+            kw: k,
+            sh: s,
+            sw: s,
+            ph: p,
+            pw: p,
+            dh: 1,
+            dw: 1,
+        }
+    }
+
+    #[test]
+    fn the_policy_switches_what_it_names_and_nothing_else() {
+        let p = ConvPolicy::default();
+        let narrow = key(32, 16, 1, 1, 0, 12);
+        assert_eq!(rule(ConvVariant::Subgroup, &p, &narrow), ConvAlgo::Narrow);
+        let off = ConvPolicy { narrow: false, ..p };
+        assert_eq!(rule(ConvVariant::Subgroup, &off, &narrow), ConvAlgo::Gemm1x1);
+        let off = ConvPolicy { narrow: false, gemm1x1: false, ..p };
+        assert_eq!(rule(ConvVariant::Subgroup, &off, &narrow), ConvAlgo::Subgroup);
+        let big3 = key(64, 64, 3, 1, 1, 40);
+        assert_eq!(rule(ConvVariant::Subgroup, &p, &big3), ConvAlgo::WinogradSubgroup);
+        assert_eq!(rule(ConvVariant::Direct, &p, &big3), ConvAlgo::Winograd);
+        assert_eq!(rule(ConvVariant::Tiled, &p, &big3), ConvAlgo::Tiled);
+        let never = ConvPolicy { winograd: Winograd::Never, ..p };
+        assert_eq!(rule(ConvVariant::Subgroup, &never, &big3), ConvAlgo::Subgroup);
+        let always = ConvPolicy { winograd: Winograd::Always, ..p };
+        assert_eq!(rule(ConvVariant::Tiled, &always, &big3), ConvAlgo::Winograd);
+        // Forcing never makes an illegal layer Winograd.
+        assert_eq!(rule(ConvVariant::Direct, &always, &key(64, 64, 3, 2, 1, 40)), ConvAlgo::Direct);
+    }
+
+    #[test]
+    fn only_3x3_stride1_dilation1_pad_le_2_is_winograd_legal() {
+        assert!(winograd_legal(&key(4, 4, 3, 1, 1, 16)));
+        assert!(winograd_legal(&ConvKey { ph: 2, pw: 0, ..key(4, 4, 3, 1, 1, 16) }));
+        assert!(!winograd_legal(&ConvKey { ph: 3, ..key(4, 4, 3, 1, 1, 16) }));
+        assert!(!winograd_legal(&key(4, 4, 3, 2, 1, 16)));
+        assert!(!winograd_legal(&key(4, 4, 5, 1, 2, 16)));
+        assert!(!winograd_legal(&ConvKey { dh: 2, dw: 2, ..key(4, 4, 3, 1, 1, 16) }));
+        // Intermediates over the guaranteed binding size stay direct.
+        assert!(!winograd_legal(&ConvKey { n: 64, ..key(4, 4, 3, 1, 1, 512) }));
     }
 }

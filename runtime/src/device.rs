@@ -1,9 +1,9 @@
 //! Adapter discovery and selection, and the opened device.
 //!
 //! Order of preference: discrete GPU, integrated GPU, virtual GPU, CPU (lavapipe). A
-//! substring of the adapter name (`--adapter` or `HPPS_ADAPTER`) overrides the order.
+//! substring of the adapter name ([`GpuOptions::adapter`]) overrides the order.
 use crate::error::{Error, Result};
-use crate::graph::ConvVariant;
+use crate::options::{ConvVariant, GpuOptions, Precision};
 use crate::pipelines::PipelineCache;
 
 /// The device features this runtime asks for when the adapter has them.
@@ -12,37 +12,6 @@ const WANTED_FEATURES: &[(wgpu::Features, &str)] = &[
     (wgpu::Features::SUBGROUP, "subgroups"),
     (wgpu::Features::TIMESTAMP_QUERY, "timestamps"),
 ];
-
-/// Numeric precision of convolution weights and arithmetic; activations stay f32.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Precision {
-    /// f32 everywhere (the default; what the parity tests hold to 1e-4).
-    F32,
-    /// Weights stored as f16, f32 arithmetic. Works on every adapter.
-    F16Storage,
-    /// Weights stored as f16 and, where the adapter has shader-f16, f16 accumulation in the
-    /// kernels that support it (the portable and tiled kernels); f16 storage elsewhere.
-    F16,
-}
-
-impl Precision {
-    pub fn parse(s: &str) -> Result<Precision> {
-        match s {
-            "f32" => Ok(Precision::F32),
-            "f16-storage" => Ok(Precision::F16Storage),
-            "f16" => Ok(Precision::F16),
-            _ => Err(Error::invalid(format!("precision `{s}`: expected f32, f16-storage or f16"))),
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Precision::F32 => "f32",
-            Precision::F16Storage => "f16-storage",
-            Precision::F16 => "f16",
-        }
-    }
-}
 
 /// What `hpps devices` prints for one adapter.
 #[derive(Clone, Debug)]
@@ -96,11 +65,9 @@ impl AdapterSummary {
         self.max_invocations >= TILED_INVOCATIONS && self.max_workgroup_storage >= TILED_SHARED_BYTES
     }
 
-    /// The conv kernel this adapter gets, `HPPS_CONV` included; an invalid override is an error.
-    pub fn conv_variant(&self) -> Result<ConvVariant> {
-        let tiled_fits = self.tiled_fits();
-        let wanted = std::env::var("HPPS_CONV").ok();
-        conv_rule(self.kind, self.subgroup8, tiled_fits, wanted.as_deref())
+    /// The conv kernel family this adapter gets, or `wanted` if it can run it.
+    pub fn conv_variant(&self, wanted: Option<ConvVariant>) -> Result<ConvVariant> {
+        conv_rule(self.kind, self.subgroup8, self.tiled_fits(), wanted)
     }
 }
 
@@ -114,33 +81,30 @@ const TILED_SHARED_BYTES: u32 = (256 + 272) * 16;
 /// and fast shared memory are what it is built for. CPU adapters (lavapipe) get the subgroup
 /// kernel when an 8-lane workgroup is one subgroup (shared memory and barriers cost 3-5x
 /// there), else the portable direct kernel; so do adapters of unknown type and adapters whose
-/// limits are below the tiled kernel's (`tiled_fits`). `wanted` is `HPPS_CONV`
-/// (`direct|subgroup|tiled`); an empty value means no override.
+/// limits are below the tiled kernel's (`tiled_fits`). `wanted` overrides the rule where the
+/// adapter can run it.
 pub fn conv_rule(
     device_type: wgpu::DeviceType,
     subgroup8: bool,
     tiled_fits: bool,
-    wanted: Option<&str>,
+    wanted: Option<ConvVariant>,
 ) -> Result<ConvVariant> {
     use wgpu::DeviceType as T;
     let cpu_rule = if subgroup8 { ConvVariant::Subgroup } else { ConvVariant::Direct };
-    match wanted.map(str::trim).filter(|w| !w.is_empty()) {
+    match wanted {
         None => Ok(match device_type {
             T::DiscreteGpu | T::IntegratedGpu | T::VirtualGpu if tiled_fits => ConvVariant::Tiled,
             _ => cpu_rule,
         }),
-        Some("direct") => Ok(ConvVariant::Direct),
-        Some("subgroup") if subgroup8 => Ok(ConvVariant::Subgroup),
-        Some("subgroup") => Err(Error::invalid(
-            "HPPS_CONV=subgroup: this adapter has no 8-lane subgroups (the subgroup kernel needs them); \
-             use HPPS_CONV=direct or tiled",
+        Some(ConvVariant::Subgroup) if !subgroup8 => Err(Error::invalid(
+            "conv kernel subgroup: this adapter has no 8-lane subgroups (the subgroup kernel needs them); \
+             use direct or tiled",
         )),
-        Some("tiled") if tiled_fits => Ok(ConvVariant::Tiled),
-        Some("tiled") => Err(Error::invalid(format!(
-            "HPPS_CONV=tiled: this adapter allows fewer than {TILED_INVOCATIONS} invocations or \
-             {TILED_SHARED_BYTES} bytes of shared memory per workgroup; use HPPS_CONV=direct"
+        Some(ConvVariant::Tiled) if !tiled_fits => Err(Error::invalid(format!(
+            "conv kernel tiled: this adapter allows fewer than {TILED_INVOCATIONS} invocations or \
+             {TILED_SHARED_BYTES} bytes of shared memory per workgroup; use direct"
         ))),
-        Some(other) => Err(Error::invalid(format!("HPPS_CONV={other:?} is not one of direct, subgroup, tiled"))),
+        Some(v) => Ok(v),
     }
 }
 
@@ -177,21 +141,8 @@ fn rank(t: wgpu::DeviceType) -> u32 {
 }
 
 fn instance() -> wgpu::Instance {
-    // Mesa's WSI prints "XDG_RUNTIME_DIR is invalid or not set" on headless machines even for
-    // compute-only use; point it at a private directory so our output stays readable.
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let dir = std::env::temp_dir().join(format!("hpps-xdg-{}", std::process::id()));
-        if std::fs::create_dir_all(&dir).is_ok() {
-            #[cfg(unix)]
-            {
-                use std::os::unix::fs::PermissionsExt;
-                let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
-            }
-            std::env::set_var("XDG_RUNTIME_DIR", &dir);
-        }
-    }
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-    // Only Vulkan is built in; an inherited WGPU_BACKEND=gl would otherwise find nothing.
+    // Only Vulkan is built in.
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = wgpu::Backends::VULKAN;
     wgpu::Instance::new(desc)
 }
@@ -216,8 +167,7 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
-    /// Precision of the executables compiled from now on (`HPPS_PRECISION`, `--precision`).
-    pub precision: Precision,
+    options: GpuOptions,
     conv: ConvVariant,
     pub(crate) pipelines: PipelineCache,
     arena: std::sync::Mutex<crate::arena::Arena>,
@@ -225,16 +175,14 @@ pub struct Gpu {
 }
 
 impl Gpu {
-    /// Open the adapter picked by `wanted` (a case-insensitive name substring), else by
-    /// `HPPS_ADAPTER`, else the best by device type.
-    pub fn new(wanted: Option<&str>) -> Result<Gpu> {
-        let env = std::env::var("HPPS_ADAPTER").ok().filter(|s| !s.is_empty());
-        let wanted = wanted.map(str::to_string).or(env);
+    /// Open the adapter `options.adapter` names (a case-insensitive name substring), else the
+    /// best by device type. A conv family the adapter cannot run is an error here.
+    pub fn new(options: GpuOptions) -> Result<Gpu> {
         let all = adapters();
         if all.is_empty() {
             return Err(Error::NoAdapter);
         }
-        let adapter = match &wanted {
+        let adapter = match &options.adapter {
             Some(w) => {
                 let lw = w.to_lowercase();
                 let found = all.iter().find(|a| a.get_info().name.to_lowercase().contains(&lw));
@@ -249,17 +197,11 @@ impl Gpu {
             }
             None => all[0].clone(),
         };
-        Self::open(&adapter)
+        Self::open(&adapter, options)
     }
 
-    fn open(adapter: &wgpu::Adapter) -> Result<Gpu> {
+    fn open(adapter: &wgpu::Adapter, options: GpuOptions) -> Result<Gpu> {
         let summary = AdapterSummary::of(adapter);
-        let precision = match std::env::var("HPPS_PRECISION") {
-            Ok(s) if !s.is_empty() => {
-                Precision::parse(&s).map_err(|e| Error::invalid(format!("HPPS_PRECISION: {e}")))?
-            }
-            _ => Precision::F32,
-        };
         let available = adapter.features();
         let mut features = wgpu::Features::empty();
         for (f, _) in WANTED_FEATURES {
@@ -274,14 +216,14 @@ impl Gpu {
             required_limits: limits.clone(),
             ..Default::default()
         };
+        let conv = summary.conv_variant(options.conv.family)?;
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| Error::Device { adapter: summary.name.clone(), reason: e.to_string() })?;
         device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
             eprintln!("hpps: uncaptured GPU error: {}", error_chain(&e));
         }));
         let subgroup8 = summary.subgroup8 && features.contains(wgpu::Features::SUBGROUP);
-        let conv = summary.conv_variant()?;
-        let mut gpu = Gpu {
+        Ok(Gpu {
             device,
             queue,
             summary,
@@ -289,32 +231,41 @@ impl Gpu {
             limits,
             subgroup8,
             conv,
-            precision,
+            options,
             pipelines: PipelineCache::default(),
             arena: std::sync::Mutex::new(crate::arena::Arena::new()),
             tuner: None,
-        };
-        if std::env::var("HPPS_AUTOTUNE").as_deref() == Ok("1") {
-            gpu.enable_autotune(None);
+        })
+    }
+
+    /// Carry `tuner`, so that [`Gpu::tune`] binds the convolutions of graphs built for this
+    /// device to the fastest algorithms measured here.
+    pub fn set_tuner(&mut self, tuner: crate::tune::Tuner) {
+        self.tuner = Some(std::sync::Mutex::new(tuner));
+    }
+
+    /// The autotune step: with a tuner (see [`Gpu::set_tuner`]), time and bind `graph`'s
+    /// convolutions; without one, leave them to the rule. Call it before compiling.
+    pub fn tune(self: &std::sync::Arc<Self>, graph: &mut crate::Graph) -> Result<()> {
+        match &self.tuner {
+            Some(t) => t.lock().unwrap_or_else(|e| e.into_inner()).tune(self, graph),
+            None => Ok(()),
         }
-        Ok(gpu)
     }
 
-    /// Time every applicable conv algorithm per new layer shape when graphs are compiled,
-    /// and keep the fastest, cached in `path` (default: `tune::default_path()`).
-    pub fn enable_autotune(&mut self, path: Option<std::path::PathBuf>) {
-        let path = path.unwrap_or_else(crate::tune::default_path);
-        self.tuner = Some(std::sync::Mutex::new(crate::tune::Tuner::open(path, crate::tune::device_id(self))));
+    /// What the tuner has done, if the device carries one.
+    pub fn autotune_stats(&self) -> Option<crate::tune::TuneStats> {
+        Some(self.tuner.as_ref()?.lock().unwrap_or_else(|e| e.into_inner()).stats().clone())
     }
 
-    pub(crate) fn tuner(&self) -> Option<&std::sync::Mutex<crate::tune::Tuner>> {
-        self.tuner.as_ref()
+    /// The options the device was opened with.
+    pub fn options(&self) -> &GpuOptions {
+        &self.options
     }
 
-    /// With autotune on: (cache file, layer shapes measured, layers whose choice came from the cache).
-    pub fn autotune_stats(&self) -> Option<(std::path::PathBuf, usize, usize)> {
-        let t = self.tuner.as_ref()?.lock().unwrap_or_else(|e| e.into_inner());
-        Some((t.path().to_path_buf(), t.measured, t.reused))
+    /// Precision of the convolutions of every executable compiled on this device.
+    pub fn precision(&self) -> Precision {
+        self.options.precision
     }
 
     pub(crate) fn arena(&self) -> std::sync::MutexGuard<'_, crate::arena::Arena> {
@@ -337,9 +288,9 @@ impl Gpu {
     }
 
     /// The conv weight format `precision` comes to on this adapter.
-    pub fn weight_format(&self) -> crate::kernels::WeightFormat {
-        use crate::kernels::WeightFormat;
-        match self.precision {
+    pub fn weight_format(&self) -> crate::ops::WeightFormat {
+        use crate::ops::WeightFormat;
+        match self.options.precision {
             Precision::F32 => WeightFormat::F32,
             Precision::F16Storage => WeightFormat::F16,
             Precision::F16 if self.features.contains(wgpu::Features::SHADER_F16) => WeightFormat::F16Arith,
@@ -358,8 +309,12 @@ impl Gpu {
             "adapter: {} ({}, {}, {}), conv kernel {:?}",
             s.name, s.device_type, s.backend, s.driver_info, self.conv
         );
-        if self.precision != Precision::F32 {
-            line.push_str(&format!(", precision {} (conv weights {:?})", self.precision.name(), self.weight_format()));
+        if self.precision() != Precision::F32 {
+            line.push_str(&format!(
+                ", precision {} (conv weights {:?})",
+                self.precision().name(),
+                self.weight_format()
+            ));
         }
         if s.is_software() {
             line.push_str(
@@ -408,22 +363,19 @@ mod tests {
             assert_eq!(conv_rule(t, true, true, None).unwrap(), ConvVariant::Subgroup, "{t:?}");
             assert_eq!(conv_rule(t, false, true, None).unwrap(), ConvVariant::Direct, "{t:?}");
         }
-        // An empty HPPS_CONV is no override.
-        assert_eq!(conv_rule(T::Cpu, true, true, Some("")).unwrap(), ConvVariant::Subgroup);
     }
 
     #[test]
-    fn hpps_conv_overrides_the_rule_and_rejects_what_cannot_run() {
+    fn a_wanted_family_overrides_the_rule_unless_it_cannot_run() {
+        use ConvVariant as V;
         for t in [T::DiscreteGpu, T::Cpu] {
-            assert_eq!(conv_rule(t, true, true, Some("direct")).unwrap(), ConvVariant::Direct);
-            assert_eq!(conv_rule(t, true, true, Some("subgroup")).unwrap(), ConvVariant::Subgroup);
-            assert_eq!(conv_rule(t, true, true, Some("tiled")).unwrap(), ConvVariant::Tiled);
+            for v in [V::Direct, V::Subgroup, V::Tiled] {
+                assert_eq!(conv_rule(t, true, true, Some(v)).unwrap(), v);
+            }
         }
-        let e = conv_rule(T::DiscreteGpu, false, true, Some("subgroup")).unwrap_err().to_string();
-        assert!(e.contains("HPPS_CONV=subgroup") && e.contains("8-lane"), "{e}");
-        let e = conv_rule(T::Cpu, true, false, Some("tiled")).unwrap_err().to_string();
-        assert!(e.contains("HPPS_CONV=tiled") && e.contains("256"), "{e}");
-        let e = conv_rule(T::Cpu, true, true, Some("fast")).unwrap_err().to_string();
-        assert!(e.contains("\"fast\"") && e.contains("direct, subgroup, tiled"), "{e}");
+        let e = conv_rule(T::DiscreteGpu, false, true, Some(V::Subgroup)).unwrap_err().to_string();
+        assert!(e.contains("subgroup") && e.contains("8-lane"), "{e}");
+        let e = conv_rule(T::Cpu, true, false, Some(V::Tiled)).unwrap_err().to_string();
+        assert!(e.contains("tiled") && e.contains("256"), "{e}");
     }
 }

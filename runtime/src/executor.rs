@@ -9,8 +9,10 @@
 use crate::arena::{storage_buffer, Arena};
 use crate::device::Gpu;
 use crate::error::{Error, Result};
-use crate::graph::{Bind, Graph, Shape, TensorId};
-use crate::kernels::{Kernel, WeightFormat};
+use crate::graph::{Graph, Node};
+use crate::ir::{Bind, Dispatch, Shape, TensorId};
+use crate::ops::{conv2d, Kernel, WeightFormat};
+use crate::plan::{MemoryPlan, Place};
 use crate::weights::HostTensor;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -57,7 +59,8 @@ pub struct Executable {
     /// Buffer and root of every tensor.
     tensor_buf: Vec<Loc>,
     tensor_shape: Vec<Shape>,
-    consts: Vec<wgpu::Buffer>,
+    /// Constants some op binds (a convolution bound to Winograd leaves its packed weights out).
+    consts: Vec<Option<wgpu::Buffer>>,
     dummy: wgpu::Buffer,
     uniforms: wgpu::Buffer,
     ops: Vec<Recorded>,
@@ -79,176 +82,52 @@ pub struct Executable {
 }
 
 impl Executable {
-    /// Compile `graph`; with autotune on, its convolutions first get the fastest algorithm
-    /// for their shapes on this adapter.
-    pub fn compile(gpu: &Arc<Gpu>, mut graph: Graph) -> Result<Executable> {
-        crate::tune::apply(gpu, &mut graph)?;
-        Self::compile_as_is(gpu, graph)
-    }
-
-    /// Compile with the algorithms the graph already has.
-    pub(crate) fn compile_as_is(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
+    /// Compile `graph`: convolutions not bound yet (by [`crate::tune`] or
+    /// [`Graph::set_conv_algo`]) get the device's rule; memory is planned, constants uploaded,
+    /// pipelines created and every op dispatched once, so the first real run is not slower.
+    pub fn compile(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
         gpu.checked("compiling the graph", || Self::compile_unchecked(gpu, graph))
     }
 
-    fn compile_unchecked(gpu: &Arc<Gpu>, graph: Graph) -> Result<Executable> {
+    fn compile_unchecked(gpu: &Arc<Gpu>, mut graph: Graph) -> Result<Executable> {
         let device = &gpu.device;
-        let limit = gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size);
-        let nops = graph.ops.len();
-
-        // Liveness of each root: first and last op that touches it.
-        let nroots = graph.roots.len();
-        let mut first = vec![usize::MAX; nroots];
-        let mut last = vec![0usize; nroots];
-        for (i, op) in graph.ops.iter().enumerate() {
-            for t in op.reads.iter().chain(&op.writes) {
-                let r = graph.tensors[t.0].root;
-                first[r] = first[r].min(i);
-                last[r] = last[r].max(i);
-            }
-        }
-        for (_, t) in &graph.inputs {
-            first[graph.tensors[t.0].root] = 0;
-        }
-        for (_, t) in &graph.outputs {
-            let r = graph.tensors[t.0].root;
-            last[r] = nops;
-            first[r] = first[r].min(nops);
-        }
-        for (r, root) in graph.roots.iter().enumerate() {
-            let bytes = root.numel() as u64 * 4;
-            if first[r] != usize::MAX && bytes > limit {
-                return Err(Error::LimitExceeded { bytes, limit });
-            }
-        }
-
-        // Inputs get buffers of their own; the rest are assigned to slots greedily (best
-        // fit, in op order).
-        let mut private_of = vec![usize::MAX; nroots];
-        let mut private = vec![];
-        for (name, t) in &graph.inputs {
-            let r = graph.tensors[t.0].root;
-            if private_of[r] == usize::MAX {
-                private_of[r] = private.len();
-                private.push(storage_buffer(device, &format!("input {name}"), graph.roots[r].numel() as u64 * 4));
-            }
-        }
-        let mut slot_size: Vec<u64> = vec![];
-        let mut free: Vec<usize> = vec![];
-        let mut root_slot = vec![usize::MAX; nroots];
-        let mut by_first: Vec<Vec<usize>> = vec![vec![]; nops + 1];
-        let mut by_last: Vec<Vec<usize>> = vec![vec![]; nops + 1];
-        for r in 0..nroots {
-            if first[r] != usize::MAX {
-                by_first[first[r]].push(r);
-                by_last[last[r]].push(r);
-            }
-        }
-        let (mut live, mut peak) = (0u64, 0u64);
-        for i in 0..=nops {
-            for &r in &by_first[i] {
-                let need = graph.roots[r].numel() as u64 * 4;
-                live += need;
-                if private_of[r] != usize::MAX {
-                    continue;
-                }
-                let fit = free
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &s)| slot_size[s] >= need)
-                    .min_by_key(|(_, &s)| slot_size[s])
-                    .map(|(k, _)| k)
-                    .or_else(|| free.iter().enumerate().max_by_key(|(_, &s)| slot_size[s]).map(|(k, _)| k));
-                let slot = match fit {
-                    Some(k) => free.swap_remove(k),
-                    None => {
-                        slot_size.push(0);
-                        slot_size.len() - 1
-                    }
-                };
-                slot_size[slot] = slot_size[slot].max(need);
-                root_slot[r] = slot;
-            }
-            peak = peak.max(live);
-            for &r in &by_last[i] {
-                live -= graph.roots[r].numel() as u64 * 4;
-                if private_of[r] == usize::MAX {
-                    free.push(root_slot[r]);
-                }
-            }
-        }
-        let arena_slot = gpu.arena().lease(device, &slot_size);
-        let input_bytes: u64 = private.iter().map(|b| b.size()).sum();
-        let activation_bytes = slot_size.iter().map(|s| s.max(&16).div_ceil(16) * 16).sum::<u64>() + input_bytes;
-
-        // Convolution kernels take the device's weight format; their weights (binding 1)
-        // are converted to match here, so graphs stay precision-agnostic.
-        let wfmt = gpu.weight_format();
-        let mut half = vec![false; graph.consts.len()];
-        let kernels: Vec<Kernel> = graph
-            .ops
-            .iter()
-            .map(|op| {
-                let k = op.kernel.with_weights(wfmt);
-                if k.weight_format().is_some_and(|f| f != WeightFormat::F32) {
-                    for (b, bind) in &op.binds {
-                        if let (1, Bind::Const(c)) = (b, bind) {
-                            half[*c] = true;
-                        }
-                    }
-                }
-                k
+        graph.lower(&gpu.options().conv);
+        let plan = MemoryPlan::build(&graph);
+        plan.check_limit(gpu.limits.max_storage_buffer_binding_size.min(gpu.limits.max_buffer_size))?;
+        let ops: Vec<Dispatch> = graph
+            .nodes
+            .drain(..)
+            .map(|n| match n {
+                Node::Kernel(d) => d,
+                Node::Conv(..) => unreachable!("lowered"),
             })
             .collect();
-        let consts: Vec<wgpu::Buffer> = graph
-            .consts
+
+        let private: Vec<wgpu::Buffer> = graph
+            .inputs
             .iter()
-            .enumerate()
-            .map(|(i, c)| {
-                let bytes: Vec<u8> = if half[i] {
-                    c.iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect()
-                } else {
-                    bytemuck::cast_slice(c).to_vec()
-                };
-                let b = storage_buffer(device, &format!("const{i}"), bytes.len() as u64);
-                gpu.queue.write_buffer(&b, 0, &bytes);
-                b
-            })
+            .zip(&plan.inputs)
+            .map(|((name, _), &bytes)| storage_buffer(device, &format!("input {name}"), bytes))
             .collect();
-        let const_bytes = consts.iter().map(|b| b.size()).sum();
-        let dummy = storage_buffer(device, "dummy", 16);
-
-        // One uniform buffer, one aligned slot per op.
-        let align = gpu.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
-        let slot_of = |op: &crate::graph::Dispatch| (op.params.len() as u64 * 4).div_ceil(align) * align;
-        let total: u64 = graph.ops.iter().map(slot_of).sum::<u64>().max(align);
-        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("uniforms"),
-            size: total,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let mut offsets = Vec::with_capacity(nops);
-        let mut off = 0u64;
-        let mut bytes = vec![0u8; total as usize];
-        for op in &graph.ops {
-            offsets.push(off);
-            let b: &[u8] = bytemuck::cast_slice(&op.params);
-            bytes[off as usize..off as usize + b.len()].copy_from_slice(b);
-            off += slot_of(op);
-        }
-        gpu.queue.write_buffer(&uniforms, 0, &bytes);
-
+        let arena_slot = gpu.arena().lease(device, &plan.slots);
         let tensor_buf: Vec<Loc> = graph
             .tensors
             .iter()
-            .map(|t| match private_of[t.root] {
-                usize::MAX => Loc::Arena(arena_slot.get(root_slot[t.root]).copied().unwrap_or(0)),
-                k => Loc::Private(k),
+            .map(|t| match plan.roots[t.root] {
+                Place::Input(k) => Loc::Private(k),
+                Place::Slot(s) => Loc::Arena(arena_slot[s]),
+                // Never bound: no op touches it.
+                Place::Unused => Loc::Arena(0),
             })
             .collect();
-        let mut ops = Vec::with_capacity(nops);
-        for (i, (op, &kernel)) in graph.ops.iter().zip(&kernels).enumerate() {
+
+        let kernels: Vec<Kernel> = ops.iter().map(|op| op.kernel.with_weights(gpu.weight_format())).collect();
+        let consts = upload_consts(gpu, &graph.consts, &ops, &kernels);
+        let const_bytes = consts.iter().flatten().map(|b| b.size()).sum();
+        let (uniforms, offsets) = upload_uniforms(gpu, &ops);
+
+        let mut recorded = Vec::with_capacity(ops.len());
+        for ((op, &kernel), &offset) in ops.iter().zip(&kernels).zip(&offsets) {
             if kernel.needs_subgroups() && !gpu.subgroup8 {
                 return Err(Error::invalid(format!("{}: the subgroup kernel needs subgroups of 8 or more", op.label)));
             }
@@ -257,46 +136,18 @@ impl Executable {
             }
             let pipeline = gpu.pipelines.get(device, kernel, op.entry);
             let layout = pipeline.get_bind_group_layout(0);
-            ops.push(Recorded {
+            recorded.push(Recorded {
                 pipeline,
                 layout,
                 binds: op.binds.clone(),
-                params: (offsets[i], op.params.len() as u64 * 4),
+                params: (offset, op.params.len() as u64 * 4),
                 groups: op.groups,
                 label: op.label.clone(),
                 flops: op.flops,
             });
         }
 
-        // Output readback plan: one staging buffer for all outputs.
-        let mut outputs = vec![];
-        let mut staging_size = 0u64;
-        for (name, t) in &graph.outputs {
-            let info = &graph.tensors[t.0];
-            let root = &graph.roots[info.root];
-            let s = info.shape;
-            let numel = if root.flat > 0 { root.flat } else { s.numel() };
-            let shape = if root.flat > 0 { flat_shape(s) } else { s.dims() };
-            let mut runs = vec![];
-            let start = staging_size;
-            if root.flat > 0 || (info.coff == 0 && s.c == root.ctot) {
-                runs.push((tensor_buf[t.0], 0, start, numel as u64 * 4));
-            } else {
-                let plane = (s.h * s.w) as u64 * 4;
-                for b in 0..s.n {
-                    let src = ((b * root.ctot + info.coff) as u64) * plane;
-                    runs.push((tensor_buf[t.0], src, start + b as u64 * s.c as u64 * plane, s.c as u64 * plane));
-                }
-            }
-            staging_size += numel as u64 * 4;
-            outputs.push(OutputCopy {
-                name: name.clone(),
-                shape,
-                runs,
-                staging_offset: start,
-                numel,
-            });
-        }
+        let (outputs, staging_size) = readback_plan(&graph, &tensor_buf);
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
             size: staging_size.max(16),
@@ -304,25 +155,26 @@ impl Executable {
             mapped_at_creation: false,
         });
 
+        let input_bytes: u64 = private.iter().map(|b| b.size()).sum();
         let exe = Executable {
             gpu: gpu.clone(),
             private,
             tensor_buf,
             tensor_shape: graph.tensors.iter().map(|t| t.shape).collect(),
             consts,
-            dummy,
+            dummy: storage_buffer(device, "dummy", 16),
             uniforms,
-            ops,
+            ops: recorded,
             bound: Mutex::new((u64::MAX, vec![])),
             inputs: graph.inputs.iter().cloned().collect(),
             outputs,
             staging,
             staging_size,
-            activation_bytes,
+            activation_bytes: plan.bytes(),
             input_bytes,
             const_bytes,
-            peak_live_bytes: peak,
-            flops: graph.flops(),
+            peak_live_bytes: plan.peak_live_bytes,
+            flops: ops.iter().map(|o| o.flops).sum(),
         };
         // Warm-up: every pipeline is dispatched once now, not on the first frame.
         exe.submit(|_| {}, false)?;
@@ -363,7 +215,9 @@ impl Executable {
                         .map(|(binding, b)| {
                             let resource = match b {
                                 Bind::Tensor(t) => self.buffer(arena, self.tensor_buf[t.0]).as_entire_binding(),
-                                Bind::Const(c) => self.consts[*c].as_entire_binding(),
+                                Bind::Const(c) => {
+                                    self.consts[*c].as_ref().expect("bound constants are uploaded").as_entire_binding()
+                                }
                                 Bind::Dummy => self.dummy.as_entire_binding(),
                                 Bind::Params => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                                     buffer: &self.uniforms,
@@ -442,25 +296,16 @@ impl Executable {
     }
 
     fn read_staging(&self) -> Result<Vec<(String, HostTensor)>> {
-        let slice = self.staging.slice(..self.staging_size.max(16));
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.gpu.wait()?;
-        rx.recv().map_err(|e| Error::Gpu(e.to_string()))?.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
-        let mut out = Vec::with_capacity(self.outputs.len());
-        {
-            let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-            for o in &self.outputs {
-                let start = o.staging_offset as usize;
-                let bytes = &view[start..start + o.numel * 4];
-                let data: Vec<f32> = bytemuck::pod_collect_to_vec(bytes);
-                out.push((o.name.clone(), HostTensor::new(o.shape.clone(), data)));
-            }
-        }
-        self.staging.unmap();
-        Ok(out)
+        read_back(&self.gpu, &self.staging, self.staging_size.max(16), |view| {
+            self.outputs
+                .iter()
+                .map(|o| {
+                    let start = o.staging_offset as usize;
+                    let data: Vec<f32> = bytemuck::pod_collect_to_vec(&view[start..start + o.numel * 4]);
+                    (o.name.clone(), HostTensor::new(o.shape.clone(), data))
+                })
+                .collect()
+        })
     }
 
     /// Run once with the given inputs; returns every output, by name.
@@ -522,18 +367,8 @@ impl Executable {
         enc.copy_buffer_to_buffer(&resolve, 0, &read, 0, bytes);
         self.gpu.queue.submit([enc.finish()]);
         drop((bound, arena));
-        let slice = read.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        self.gpu.wait()?;
-        rx.recv().map_err(|e| Error::Gpu(e.to_string()))?.map_err(|e| Error::Gpu(e.to_string()))?;
+        let ticks: Vec<u64> = read_back(&self.gpu, &read, bytes, bytemuck::pod_collect_to_vec)?;
         let period = self.gpu.queue.get_timestamp_period() as f64 * 1e-9;
-        let ticks: Vec<u64> = bytemuck::pod_collect_to_vec(
-            &slice.get_mapped_range().map_err(|e| Error::Gpu(format!("timestamps: {e}")))?,
-        );
-        read.unmap();
         Ok(Some(
             self.ops[..n]
                 .iter()
@@ -550,6 +385,115 @@ impl Executable {
     pub fn num_ops(&self) -> usize {
         self.ops.len()
     }
+}
+
+/// Map `bytes` of `buffer` (a MAP_READ buffer whose copies are submitted), wait, and hand
+/// the mapped bytes to `f`.
+fn read_back<T>(gpu: &Gpu, buffer: &wgpu::Buffer, bytes: u64, f: impl FnOnce(&[u8]) -> T) -> Result<T> {
+    let slice = buffer.slice(..bytes);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    gpu.wait()?;
+    rx.recv().map_err(|e| Error::Gpu(e.to_string()))?.map_err(|e| Error::Gpu(format!("readback failed: {e}")))?;
+    let out = {
+        let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("readback: {e}")))?;
+        f(&view)
+    };
+    buffer.unmap();
+    Ok(out)
+}
+
+/// Upload every constant some op binds. Convolution kernels take the device's weight
+/// format and their weights are converted to match here, so graphs stay precision-agnostic.
+fn upload_consts(gpu: &Gpu, consts: &[Vec<f32>], ops: &[Dispatch], kernels: &[Kernel]) -> Vec<Option<wgpu::Buffer>> {
+    let mut used = vec![false; consts.len()];
+    let mut half = vec![false; consts.len()];
+    for (op, k) in ops.iter().zip(kernels) {
+        let f16 = k.weight_format().is_some_and(|f| f != WeightFormat::F32);
+        for &(binding, bind) in &op.binds {
+            if let Bind::Const(c) = bind {
+                used[c] = true;
+                half[c] |= f16 && binding == conv2d::slot::WEIGHTS;
+            }
+        }
+    }
+    consts
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            if !used[i] {
+                return None;
+            }
+            let bytes: Vec<u8> = if half[i] {
+                c.iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect()
+            } else {
+                bytemuck::cast_slice(c).to_vec()
+            };
+            let b = storage_buffer(&gpu.device, &format!("const{i}"), bytes.len() as u64);
+            gpu.queue.write_buffer(&b, 0, &bytes);
+            Some(b)
+        })
+        .collect()
+}
+
+/// One uniform buffer with an aligned slot per op; returns it and each op's offset.
+fn upload_uniforms(gpu: &Gpu, ops: &[Dispatch]) -> (wgpu::Buffer, Vec<u64>) {
+    let align = gpu.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
+    let slot_of = |op: &Dispatch| (op.params.len() as u64 * 4).div_ceil(align) * align;
+    let total: u64 = ops.iter().map(slot_of).sum::<u64>().max(align);
+    let uniforms = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("uniforms"),
+        size: total,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut offsets = Vec::with_capacity(ops.len());
+    let mut off = 0u64;
+    let mut bytes = vec![0u8; total as usize];
+    for op in ops {
+        offsets.push(off);
+        let b: &[u8] = bytemuck::cast_slice(&op.params);
+        bytes[off as usize..off as usize + b.len()].copy_from_slice(b);
+        off += slot_of(op);
+    }
+    gpu.queue.write_buffer(&uniforms, 0, &bytes);
+    (uniforms, offsets)
+}
+
+/// How each output is copied into one staging buffer: whole roots in one run, channel
+/// views in one run per batch item. Returns the copies and the staging size.
+fn readback_plan(graph: &Graph, tensor_buf: &[Loc]) -> (Vec<OutputCopy>, u64) {
+    let mut outputs = vec![];
+    let mut staging_size = 0u64;
+    for (name, t) in &graph.outputs {
+        let info = &graph.tensors[t.0];
+        let root = &graph.roots[info.root];
+        let s = info.shape;
+        let numel = if root.flat > 0 { root.flat } else { s.numel() };
+        let shape = if root.flat > 0 { flat_shape(s) } else { s.dims() };
+        let mut runs = vec![];
+        let start = staging_size;
+        if root.flat > 0 || (info.coff == 0 && s.c == root.ctot) {
+            runs.push((tensor_buf[t.0], 0, start, numel as u64 * 4));
+        } else {
+            let plane = (s.h * s.w) as u64 * 4;
+            for b in 0..s.n {
+                let src = ((b * root.ctot + info.coff) as u64) * plane;
+                runs.push((tensor_buf[t.0], src, start + b as u64 * s.c as u64 * plane, s.c as u64 * plane));
+            }
+        }
+        staging_size += numel as u64 * 4;
+        outputs.push(OutputCopy {
+            name: name.clone(),
+            shape,
+            runs,
+            staging_offset: start,
+            numel,
+        });
+    }
+    (outputs, staging_size)
 }
 
 fn flat_shape(s: Shape) -> Vec<usize> {

@@ -1,152 +1,78 @@
-//! A network as a list of dispatches over virtual tensors.
+//! A network as a list of ops over virtual tensors.
 //!
-//! Model loaders call the builder methods (`conv`, `maxpool`, `add`, ...) in execution
-//! order. Each call appends one dispatch record: the kernel entry point, its uniform
-//! parameters, its bindings and its grid. Nothing touches the GPU until
-//! [`crate::Executable::compile`], which plans memory by liveness and creates every buffer,
-//! bind group and pipeline once.
+//! Model loaders call the builder methods (`conv`, `maxpool`, `add`, ...; each kernel's in
+//! its module under `crate::ops`) in execution order. Each call appends one op: a resolved
+//! [`Dispatch`], or a convolution whose algorithm is bound later (by an autotune, else by the
+//! rule at compile). Nothing touches the GPU until [`crate::Executable::compile`], which
+//! plans memory by liveness and creates every buffer, bind group and pipeline once.
 //!
 //! Tensors are NCHW f32. A tensor is a channel view (offset `coff`, `c` channels) of a root
 //! allocation with `ctot` channels, so a producer can write straight into its slot of a
 //! concatenation and Concat costs nothing.
-use crate::conv_algo::{self, ConvKey, ConvOp};
+use crate::conv_algo::{self, ConvAlgo, ConvKey};
 use crate::error::{Error, Result};
-use crate::kernels::Kernel;
-use crate::layers::{Act, Conv2d, Residual};
+use crate::ir::{Dispatch, Root, TensorInfo};
+pub use crate::ir::{RootId, Shape, TensorId};
+use crate::layers::{Conv2d, Residual};
+use crate::ops::conv2d::{self, ConvOp, ConvParams};
+use crate::ops::winograd;
+use crate::options::{ConvPolicy, ConvVariant};
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub struct TensorId(pub(crate) usize);
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct RootId(pub(crate) usize);
-
-/// Shape of a tensor, NCHW. Vectors are [n, c, 1, 1].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Shape {
-    pub n: usize,
-    pub c: usize,
-    pub h: usize,
-    pub w: usize,
-}
-
-impl Shape {
-    pub fn new(n: usize, c: usize, h: usize, w: usize) -> Shape {
-        Shape { n, c, h, w }
-    }
-    pub fn numel(&self) -> usize {
-        self.n * self.c * self.h * self.w
-    }
-    pub fn dims(&self) -> Vec<usize> {
-        vec![self.n, self.c, self.h, self.w]
-    }
-}
-
+/// One op of a graph.
 #[derive(Clone, Debug)]
-pub(crate) struct Root {
-    pub n: usize,
-    pub ctot: usize,
-    pub h: usize,
-    pub w: usize,
-    /// Extra f32 elements for roots that are not NCHW (pred, keypoints); 0 otherwise.
-    pub flat: usize,
+pub(crate) enum Node {
+    Kernel(Dispatch),
+    /// A convolution and, once bound, its algorithm.
+    Conv(ConvOp, Option<ConvAlgo>),
 }
 
-impl Root {
-    pub fn numel(&self) -> usize {
-        if self.flat > 0 {
-            self.flat
-        } else {
-            self.n * self.ctot * self.h * self.w
+impl Node {
+    pub fn reads(&self) -> Vec<TensorId> {
+        match self {
+            Node::Kernel(d) => d.reads.clone(),
+            Node::Conv(c, _) => std::iter::once(c.x).chain(c.res).collect(),
         }
     }
-}
-
-#[derive(Clone, Debug)]
-pub(crate) struct TensorInfo {
-    pub shape: Shape,
-    pub root: usize,
-    pub coff: usize,
-}
-
-/// What a binding slot refers to.
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum Bind {
-    /// A tensor's root allocation (whole buffer; kernels index with ctot/coff).
-    Tensor(TensorId),
-    /// A constant buffer uploaded once at compile (weights, bias).
-    Const(usize),
-    /// The op's uniform parameters.
-    Params,
-    /// A placeholder for an unused optional binding.
-    Dummy,
-}
-
-#[derive(Clone, Debug)]
-pub(crate) struct Dispatch {
-    pub kernel: Kernel,
-    pub entry: &'static str,
-    pub label: String,
-    pub params: Vec<u32>,
-    pub binds: Vec<(u32, Bind)>,
-    pub reads: Vec<TensorId>,
-    pub writes: Vec<TensorId>,
-    pub groups: [u32; 3],
-    pub flops: f64,
-}
-
-/// WebGPU guarantees at least this many workgroups per dimension on every device; larger
-/// 1-D grids are folded into x and z and the kernels rebuild the index from `tiles_x`.
-pub const MAX_GROUPS: u32 = 65535;
-
-pub(crate) fn fold(groups: usize) -> (u32, u32, u32) {
-    let g = groups.max(1) as u64;
-    let x = g.min(MAX_GROUPS as u64);
-    let z = g.div_ceil(x);
-    (x as u32, z as u32, x as u32)
-}
-
-pub(crate) fn pad4(mut v: Vec<u32>) -> Vec<u32> {
-    while !v.len().is_multiple_of(4) {
-        v.push(0);
+    pub fn writes(&self) -> Vec<TensorId> {
+        match self {
+            Node::Kernel(d) => d.writes.clone(),
+            Node::Conv(c, _) => vec![c.y],
+        }
     }
-    v
-}
-
-/// Which conv entry point a graph uses. Chosen per adapter when the graph is built.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ConvVariant {
-    /// Portable: no subgroups, no shared memory.
-    Direct,
-    /// 8-lane subgroup broadcast, no shared memory: fastest on lavapipe.
-    Subgroup,
-    /// Shared-memory tiled implicit GEMM (16x16 workgroups): for real GPUs.
-    Tiled,
+    fn flops(&self) -> f64 {
+        match self {
+            Node::Kernel(d) => d.flops,
+            Node::Conv(c, _) => c.flops,
+        }
+    }
 }
 
 pub struct Graph {
     pub(crate) roots: Vec<Root>,
     pub(crate) tensors: Vec<TensorInfo>,
     pub(crate) consts: Vec<Vec<f32>>,
-    pub(crate) ops: Vec<Dispatch>,
+    pub(crate) nodes: Vec<Node>,
     pub(crate) inputs: Vec<(String, TensorId)>,
     pub(crate) outputs: Vec<(String, TensorId)>,
-    /// Every convolution (op index, layer), so that compile can swap its algorithm.
-    pub(crate) conv_ops: Vec<(usize, ConvOp)>,
-    pub conv_variant: ConvVariant,
+    family: ConvVariant,
 }
 
 impl Graph {
-    pub fn new(conv_variant: ConvVariant) -> Graph {
+    /// An empty graph whose convolutions use the `family` kernels (`Gpu::conv_variant`).
+    pub fn new(family: ConvVariant) -> Graph {
         Graph {
             roots: vec![],
             tensors: vec![],
             consts: vec![],
-            ops: vec![],
+            nodes: vec![],
             inputs: vec![],
             outputs: vec![],
-            conv_ops: vec![],
-            conv_variant,
+            family,
         }
+    }
+
+    pub fn conv_variant(&self) -> ConvVariant {
+        self.family
     }
 
     pub fn shape(&self, t: TensorId) -> Shape {
@@ -176,7 +102,8 @@ impl Graph {
         TensorId(self.tensors.len() - 1)
     }
 
-    fn flat_tensor(&mut self, s: Shape, numel: usize) -> TensorId {
+    /// A tensor whose root is `numel` values that are not NCHW (predictions, keypoints).
+    pub(crate) fn flat_tensor(&mut self, s: Shape, numel: usize) -> TensorId {
         self.roots.push(Root { n: s.n, ctot: s.c, h: s.h, w: s.w, flat: numel });
         self.tensors.push(TensorInfo { shape: s, root: self.roots.len() - 1, coff: 0 });
         TensorId(self.tensors.len() - 1)
@@ -194,14 +121,10 @@ impl Graph {
         self.outputs.push((name.to_string(), t));
     }
 
-    fn root_of(&self, t: TensorId) -> &Root {
-        &self.roots[self.tensors[t.0].root]
-    }
-    fn ctot(&self, t: TensorId) -> u32 {
-        self.root_of(t).ctot as u32
-    }
-    fn coff(&self, t: TensorId) -> u32 {
-        self.tensors[t.0].coff as u32
+    /// The (ctot, coff) of a tensor's view, as the kernels' params take them.
+    pub(crate) fn view_of(&self, t: TensorId) -> (u32, u32) {
+        let info = &self.tensors[t.0];
+        (self.roots[info.root].ctot as u32, info.coff as u32)
     }
 
     pub(crate) fn add_const(&mut self, data: Vec<f32>) -> usize {
@@ -209,7 +132,12 @@ impl Graph {
         self.consts.len() - 1
     }
 
-    fn out_or_new(&mut self, out: Option<TensorId>, s: Shape, what: &str) -> Result<TensorId> {
+    pub(crate) fn push(&mut self, d: Dispatch) {
+        self.nodes.push(Node::Kernel(d));
+    }
+
+    /// `out` if it has shape `s`, else a new tensor of shape `s`.
+    pub(crate) fn out_or_new(&mut self, out: Option<TensorId>, s: Shape, what: &str) -> Result<TensorId> {
         match out {
             Some(o) => {
                 let os = self.shape(o);
@@ -254,9 +182,6 @@ impl Graph {
                 )));
             }
         }
-        if crate::winograd::applies(conv, xs, self.conv_variant) {
-            return self.conv_winograd(label, x, conv, residual, y);
-        }
         let (kh, kw) = conv.kernel();
         let u = |v: usize| v as u32;
         let key = ConvKey {
@@ -274,370 +199,120 @@ impl Graph {
             dh: u(conv.dilation.0),
             dw: u(conv.dilation.1),
         };
-        let (res_t, res_mode) = match residual {
-            Some((r, m)) => (Some(r), m as u32),
-            None => (None, 0),
+        let res = residual.map(|(r, _)| r);
+        let (in_ctot, in_coff) = self.view_of(x);
+        let (out_ctot, out_coff) = self.view_of(y);
+        let (res_ctot, res_coff) = res.map(|r| self.view_of(r)).unwrap_or((0, 0));
+        let params = ConvParams {
+            n: key.n,
+            cin: key.cin,
+            h: key.h,
+            w: key.w,
+            cout: key.cout,
+            oh: u(oh),
+            ow: u(ow),
+            k: u(conv.cin() * kh * kw),
+            kh: key.kh,
+            kw: key.kw,
+            sh: key.sh,
+            sw: key.sw,
+            ph: key.ph,
+            pw: key.pw,
+            dh: key.dh,
+            dw: key.dw,
+            in_ctot,
+            in_coff,
+            out_ctot,
+            out_coff,
+            res_ctot,
+            res_coff,
+            act: conv.act as u32,
+            res_mode: residual.map(|(_, m)| m as u32).unwrap_or(0),
+            ..Default::default()
         };
-        let params = vec![
-            key.n,
-            key.cin,
-            key.h,
-            key.w,
-            key.cout,
-            u(oh),
-            u(ow),
-            u(conv.cin() * kh * kw),
-            key.kh,
-            key.kw,
-            key.sh,
-            key.sw,
-            key.ph,
-            key.pw,
-            key.dh,
-            key.dw,
-            self.ctot(x),
-            self.coff(x),
-            self.ctot(y),
-            self.coff(y),
-            res_t.map(|r| self.ctot(r)).unwrap_or(0),
-            res_t.map(|r| self.coff(r)).unwrap_or(0),
-            conv.act as u32,
-            res_mode,
-        ];
         let op = ConvOp {
+            label: label.to_string(),
             key,
             pixels: xs.n * oh * ow,
             params,
             x,
             y,
-            res: res_t,
+            res,
             weights: self.add_const(conv.packed_weights()),
             bias: self.add_const(conv.packed_bias()),
             flops: conv.flops(xs.n, oh, ow),
         };
-        let algo = conv_algo::rule(self.conv_variant, &key);
-        self.ops.push(conv_algo::dispatch(label, &op, algo));
-        self.conv_ops.push((self.ops.len() - 1, op));
+        self.nodes.push(Node::Conv(op, None));
         Ok(y)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn elementwise(
-        &mut self,
-        label: &str,
-        entry: &'static str,
-        a: TensorId,
-        b: Option<TensorId>,
-        y: TensorId,
-        f: usize,
-        act: Act,
-        bh: usize,
-        bw: usize,
-    ) {
-        let ys = self.shape(y);
-        // One invocation per run of 4 elements of a row, 64 per workgroup (elementwise.wgsl).
-        let (gx, gz, tiles_x) = fold((ys.n * ys.c * ys.h * ys.w.div_ceil(4)).div_ceil(64));
-        let params = pad4(vec![
-            ys.n as u32,
-            ys.c as u32,
-            ys.h as u32,
-            ys.w as u32,
-            self.ctot(a),
-            self.coff(a),
-            b.map(|b| self.ctot(b)).unwrap_or(0),
-            b.map(|b| self.coff(b)).unwrap_or(0),
-            self.ctot(y),
-            self.coff(y),
-            f as u32,
-            act as u32,
-            bh as u32,
-            bw as u32,
-            tiles_x,
-        ]);
-        let mut binds = vec![(0, Bind::Tensor(a)), (2, Bind::Tensor(y)), (3, Bind::Params)];
-        let mut reads = vec![a];
-        if let Some(b) = b {
-            binds.push((1, Bind::Tensor(b)));
-            reads.push(b);
-        }
-        self.ops.push(Dispatch {
-            kernel: Kernel::Elementwise,
-            entry,
-            label: label.to_string(),
-            params,
-            binds,
-            reads,
-            writes: vec![y],
-            groups: [gx, 1, gz],
-            flops: ys.numel() as f64,
+    /// The shape of every convolution, in order.
+    pub fn conv_keys(&self) -> Vec<ConvKey> {
+        self.nodes
+            .iter()
+            .filter_map(|n| match n {
+                Node::Conv(c, _) => Some(c.key),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Bind convolution `i` (in [`Graph::conv_keys`] order) to `algo` instead of the rule's
+    /// choice. Whether the adapter can run it is checked at compile.
+    pub fn set_conv_algo(&mut self, i: usize, algo: ConvAlgo) -> Result<()> {
+        let conv = self.nodes.iter_mut().filter_map(|n| match n {
+            Node::Conv(c, a) => Some((c, a)),
+            _ => None,
         });
-    }
-
-    /// Nearest upsample by an integer factor `f` (f = 1 copies, e.g. into a concat slot).
-    pub fn upsample(&mut self, label: &str, x: TensorId, f: usize, out: Option<TensorId>) -> Result<TensorId> {
-        let xs = self.shape(x);
-        let y = self.out_or_new(out, Shape::new(xs.n, xs.c, xs.h * f, xs.w * f), label)?;
-        self.elementwise(label, "upsample", x, None, y, f, Act::Identity, xs.h, xs.w);
-        Ok(y)
-    }
-
-    /// y = act(a + nearest_upsample(b, f)); b must be a's size divided by f.
-    pub fn add(&mut self, label: &str, a: TensorId, b: TensorId, f: usize, act: Act) -> Result<TensorId> {
-        let (as_, bs) = (self.shape(a), self.shape(b));
-        if bs.n != as_.n || bs.c != as_.c || bs.h * f != as_.h || bs.w * f != as_.w {
-            return Err(Error::invalid(format!("{label}: cannot add {bs:?} upsampled by {f} to {as_:?}")));
-        }
-        let y = self.tensor(as_);
-        self.elementwise(label, "add_act", a, Some(b), y, f, act, bs.h, bs.w);
-        Ok(y)
-    }
-
-    /// y = act(x)
-    pub fn activation(&mut self, label: &str, x: TensorId, act: Act) -> TensorId {
-        let xs = self.shape(x);
-        let y = self.tensor(xs);
-        self.elementwise(label, "unary", x, None, y, 1, act, xs.h, xs.w);
-        y
-    }
-
-    /// Max-pool with -inf padding.
-    pub fn maxpool(
-        &mut self,
-        label: &str,
-        x: TensorId,
-        k: usize,
-        s: usize,
-        pad: usize,
-        out: Option<TensorId>,
-    ) -> Result<TensorId> {
-        let xs = self.shape(x);
-        if xs.h + 2 * pad < k || xs.w + 2 * pad < k || s == 0 || pad * 2 > k {
-            return Err(Error::invalid(format!("{label}: bad max-pool k={k} s={s} pad={pad} on {xs:?}")));
-        }
-        let oh = (xs.h + 2 * pad - k) / s + 1;
-        let ow = (xs.w + 2 * pad - k) / s + 1;
-        let y = self.out_or_new(out, Shape::new(xs.n, xs.c, oh, ow), label)?;
-        let ys = self.shape(y);
-        // One invocation per run of 4 outputs of a row, 64 per workgroup (pool.wgsl).
-        let (gx, gz, tiles_x) = fold((ys.n * ys.c * ys.h * ys.w.div_ceil(4)).div_ceil(64));
-        let params = pad4(vec![
-            xs.n as u32,
-            xs.c as u32,
-            xs.h as u32,
-            xs.w as u32,
-            oh as u32,
-            ow as u32,
-            k as u32,
-            s as u32,
-            pad as u32,
-            self.ctot(x),
-            self.coff(x),
-            self.ctot(y),
-            self.coff(y),
-            tiles_x,
-        ]);
-        self.pool_op(label, "maxpool", params, x, y, [gx, 1, gz], (ys.numel() * k * k) as f64);
-        Ok(y)
-    }
-
-    /// Global average pool: [n, c, h, w] -> [n, c, 1, 1].
-    pub fn global_avg(&mut self, label: &str, x: TensorId) -> TensorId {
-        let xs = self.shape(x);
-        let y = self.tensor(Shape::new(xs.n, xs.c, 1, 1));
-        let (gx, gz, tiles_x) = fold((xs.n * xs.c).div_ceil(64));
-        let params = pad4(vec![
-            xs.n as u32,
-            xs.c as u32,
-            xs.h as u32,
-            xs.w as u32,
-            1,
-            1,
-            0,
-            0,
-            0,
-            self.ctot(x),
-            self.coff(x),
-            xs.c as u32,
-            0,
-            tiles_x,
-        ]);
-        self.pool_op(label, "global_avg", params, x, y, [gx, 1, gz], xs.numel() as f64);
-        y
-    }
-
-    /// A pool.wgsl dispatch: x (binding 0) -> y (binding 1), parameters at binding 2.
-    #[allow(clippy::too_many_arguments)]
-    fn pool_op(
-        &mut self,
-        label: &str,
-        entry: &'static str,
-        params: Vec<u32>,
-        x: TensorId,
-        y: TensorId,
-        groups: [u32; 3],
-        flops: f64,
-    ) {
-        self.ops.push(Dispatch {
-            kernel: Kernel::Pool,
-            entry,
-            label: label.to_string(),
-            params,
-            binds: vec![(0, Bind::Tensor(x)), (1, Bind::Tensor(y)), (2, Bind::Params)],
-            reads: vec![x],
-            writes: vec![y],
-            groups,
-            flops,
-        });
-    }
-
-    /// Fully connected: x [n, k, 1, 1] (a whole tensor), weight [m, k], bias [m].
-    pub fn linear(&mut self, label: &str, x: TensorId, weight: &[f32], bias: &[f32], act: Act) -> Result<TensorId> {
-        let xs = self.shape(x);
-        let k = xs.c * xs.h * xs.w;
-        let m = bias.len();
-        if weight.len() != m * k || self.ctot(x) as usize != xs.c || self.coff(x) != 0 {
+        let Some((c, a)) = conv.into_iter().nth(i) else {
+            return Err(Error::invalid(format!("the graph has no convolution {i}")));
+        };
+        if !algo.applies(&c.key, true, true) {
             return Err(Error::invalid(format!(
-                "{label}: linear layer of {} weights and {m} outputs does not fit an input of {k} features",
-                weight.len()
+                "{}: the {} algorithm cannot compute this layer",
+                c.label,
+                algo.name()
             )));
         }
-        let y = self.tensor(Shape::new(xs.n, m, 1, 1));
-        let (gx, gz, tiles_x) = fold((xs.n * m).div_ceil(64));
-        let wi = self.add_const(weight.to_vec());
-        let bi = self.add_const(bias.to_vec());
-        self.ops.push(Dispatch {
-            kernel: Kernel::Linear,
-            entry: "linear",
-            label: label.to_string(),
-            params: pad4(vec![xs.n as u32, k as u32, m as u32, act as u32, tiles_x]),
-            binds: vec![
-                (0, Bind::Tensor(x)),
-                (1, Bind::Const(wi)),
-                (2, Bind::Const(bi)),
-                (3, Bind::Tensor(y)),
-                (4, Bind::Params),
-            ],
-            reads: vec![x],
-            writes: vec![y],
-            groups: [gx, 1, gz],
-            flops: (2 * xs.n * m * k) as f64,
-        });
-        Ok(y)
-    }
-
-    /// Softmax over the channels of [n, m, 1, 1].
-    pub fn softmax(&mut self, label: &str, x: TensorId) -> TensorId {
-        let xs = self.shape(x);
-        let m = xs.c * xs.h * xs.w;
-        let y = self.tensor(xs);
-        let (gx, gz, tiles_x) = fold(xs.n.div_ceil(64));
-        self.ops.push(Dispatch {
-            kernel: Kernel::Linear,
-            entry: "softmax",
-            label: label.to_string(),
-            params: pad4(vec![xs.n as u32, m as u32, m as u32, 0, tiles_x]),
-            binds: vec![(0, Bind::Tensor(x)), (3, Bind::Tensor(y)), (4, Bind::Params)],
-            reads: vec![x],
-            writes: vec![y],
-            groups: [gx, 1, gz],
-            flops: (3 * xs.n * m) as f64,
-        });
-        y
-    }
-
-    /// A [n, a_total, no] prediction tensor for [`Graph::detect`] to fill level by level.
-    pub fn pred_tensor(&mut self, n: usize, a_total: usize, no: usize) -> TensorId {
-        self.flat_tensor(Shape::new(n, a_total, no, 1), n * a_total * no)
-    }
-
-    /// Decode one YOLOv5 Detect level from the head conv output `x` into rows
-    /// `a_base..` of `pred`. `anchors` are in input pixels.
-    pub fn detect(
-        &mut self,
-        label: &str,
-        x: TensorId,
-        pred: TensorId,
-        a_base: usize,
-        stride: f32,
-        anchors: &[(f32, f32)],
-    ) -> Result<()> {
-        let xs = self.shape(x);
-        let ps = self.shape(pred);
-        let na = anchors.len();
-        let no = ps.h;
-        if na == 0 || na > 4 || xs.c != na * no || a_base + na * xs.h * xs.w > ps.c {
-            return Err(Error::invalid(format!(
-                "{label}: a head of {} channels does not match {na} anchors x {no} outputs",
-                xs.c
-            )));
-        }
-        let mut anc = [0f32; 8];
-        for (i, (w, h)) in anchors.iter().enumerate() {
-            anc[2 * i] = *w;
-            anc[2 * i + 1] = *h;
-        }
-        let (gx, gz, tiles_x) = fold((xs.n * na * xs.h * xs.w).div_ceil(64));
-        let mut params = vec![
-            xs.n as u32,
-            na as u32,
-            no as u32,
-            xs.h as u32,
-            xs.w as u32,
-            ps.c as u32,
-            a_base as u32,
-            stride.to_bits(),
-            self.ctot(x),
-            self.coff(x),
-            tiles_x,
-            0,
-        ];
-        params.extend(anc.iter().map(|v| v.to_bits()));
-        self.ops.push(Dispatch {
-            kernel: Kernel::Detect,
-            entry: "detect",
-            label: label.to_string(),
-            params,
-            binds: vec![(0, Bind::Tensor(x)), (1, Bind::Tensor(pred)), (2, Bind::Params)],
-            reads: vec![x, pred],
-            writes: vec![pred],
-            groups: [gx, 1, gz],
-            flops: xs.numel() as f64,
-        });
+        *a = Some(algo);
         Ok(())
     }
 
-    /// HRNet heatmap decode: heatmaps [n, k, h, w] and per-crop (cx, cy, sx, sy) in `cs`
-    /// (an input of shape [n, 4, 1, 1]) give keypoints [n, k, 3] = (x, y, maxval) in
-    /// original image pixels.
-    pub fn heatmap_decode(&mut self, label: &str, hm: TensorId, cs: TensorId) -> Result<TensorId> {
-        let hs = self.shape(hm);
-        if self.coff(hm) != 0 || self.ctot(hm) as usize != hs.c || self.shape(cs) != Shape::new(hs.n, 4, 1, 1) {
-            return Err(Error::invalid(format!("{label}: heatmap decode needs whole heatmaps and [n,4] crops")));
+    /// Bind every convolution not yet bound by the rule for this graph's family under
+    /// `policy`, and expand each into its dispatches.
+    pub(crate) fn lower(&mut self, policy: &ConvPolicy) {
+        let nodes = std::mem::take(&mut self.nodes);
+        let mut out = Vec::with_capacity(nodes.len());
+        for n in nodes {
+            match n {
+                Node::Kernel(d) => out.push(Node::Kernel(d)),
+                Node::Conv(op, algo) => {
+                    let algo = algo.unwrap_or_else(|| conv_algo::rule(self.family, policy, &op.key));
+                    match algo {
+                        ConvAlgo::Winograd | ConvAlgo::WinogradSubgroup => {
+                            out.extend(winograd::lower(self, &op, algo).into_iter().map(Node::Kernel))
+                        }
+                        _ => out.push(Node::Kernel(conv2d::dispatch(&op, algo))),
+                    }
+                }
+            }
         }
-        let y = self.flat_tensor(Shape::new(hs.n, hs.c, 3, 1), hs.n * hs.c * 3);
-        self.ops.push(Dispatch {
-            kernel: Kernel::Heatmap,
-            entry: "decode",
-            label: label.to_string(),
-            params: vec![hs.n as u32, hs.c as u32, hs.h as u32, hs.w as u32],
-            binds: vec![(0, Bind::Tensor(hm)), (1, Bind::Tensor(cs)), (2, Bind::Tensor(y)), (3, Bind::Params)],
-            reads: vec![hm, cs],
-            writes: vec![y],
-            groups: [(hs.n * hs.c) as u32, 1, 1],
-            flops: hs.numel() as f64,
-        });
-        if hs.n * hs.c > MAX_GROUPS as usize {
-            return Err(Error::invalid(format!("{label}: more than {MAX_GROUPS} heatmaps in one batch")));
-        }
-        Ok(y)
+        self.nodes = out;
     }
 
     /// Total floating-point operations of one run (multiply-add = 2).
     pub fn flops(&self) -> f64 {
-        self.ops.iter().map(|o| o.flops).sum()
+        self.nodes.iter().map(Node::flops).sum()
     }
 
+    /// Ops so far; a convolution counts its algorithm's dispatches once bound, else one.
     pub fn num_ops(&self) -> usize {
-        self.ops.len()
+        self.nodes
+            .iter()
+            .map(|n| match n {
+                Node::Conv(_, Some(a)) => a.dispatches(),
+                _ => 1,
+            })
+            .sum()
     }
 }

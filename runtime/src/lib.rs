@@ -1,12 +1,15 @@
 //! GPU compute runtime for HPPS: wgpu on Vulkan, hand-written WGSL kernels.
 //!
-//! * [`Gpu`] picks and opens an adapter (discrete, integrated, then CPU/lavapipe).
+//! * [`Gpu`] picks and opens an adapter (discrete, integrated, then CPU/lavapipe) with the
+//!   [`GpuOptions`] a caller passes; the library reads no environment variables.
 //! * [`Weights`] reads safetensors (f32/f16/bf16) memory-mapped, with errors that name the
 //!   file and the tensor.
 //! * [`Graph`] is a network as a list of dispatches over NCHW f32 tensors (channel views, so
-//!   Concat is free); [`Executable`] is that graph compiled: liveness-planned buffers, all
-//!   pipelines created and warmed at load, one encoder and one submit per forward pass.
-//!   All executables on a device share one activation arena.
+//!   Concat is free), built from the ops in [`ops`] (one module per kernel file);
+//!   [`Executable`] is that graph compiled: a [`MemoryPlan`] by liveness, all pipelines
+//!   created and warmed at load, one encoder and one submit per forward pass. All
+//!   executables on a device share one activation arena.
+//! * [`Tuner`] is the optional autotune step between building a graph and compiling it.
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
 //! * [`reference`] holds plain f64 CPU versions of every kernel, for tests.
 mod arena;
@@ -15,19 +18,26 @@ pub mod device;
 pub mod error;
 pub mod executor;
 pub mod graph;
-pub mod kernels;
+pub mod ir;
 pub mod layers;
+pub mod ops;
+pub mod options;
 mod pipelines;
+pub mod plan;
 pub mod preprocess;
 pub mod reference;
 pub mod tune;
 pub mod weights;
-mod winograd;
 
-pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu, Precision};
+pub use conv_algo::{ConvAlgo, ConvKey};
+pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu};
 pub use error::{Error, Result};
 pub use executor::{Executable, OpTiming};
-pub use graph::{ConvVariant, Graph, RootId, Shape, TensorId};
+pub use graph::Graph;
+pub use ir::{RootId, Shape, TensorId};
 pub use layers::{Act, BatchNorm, Conv2d, Residual};
+pub use options::{ConvPolicy, ConvVariant, GpuOptions, Precision, Winograd};
+pub use plan::MemoryPlan;
 pub use preprocess::{Image, Preprocessor};
+pub use tune::{TuneStats, Tuner};
 pub use weights::{HostTensor, Weights};

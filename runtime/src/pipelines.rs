@@ -1,7 +1,7 @@
 //! Compute pipelines, created once per (kernel, entry point) and shared by every layer:
 //! dimensions travel in uniforms, so one compiled pipeline serves all shapes. That keeps
 //! the number of first-dispatch JIT compiles (0.2-0.7 s each on lavapipe) small.
-use crate::kernels::Kernel;
+use crate::ops::Kernel;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 

@@ -6,7 +6,9 @@
 //! submit.
 use crate::device::Gpu;
 use crate::error::{Error, Result};
-use crate::kernels::Kernel;
+use crate::ir::{fold, Params};
+use crate::ops::preprocess::{slot, PreprocessParams, MODULE, WG};
+use crate::ops::Kernel;
 use std::sync::Arc;
 
 /// An 8-bit RGBA image, row-major.
@@ -145,11 +147,6 @@ fn ensure(gpu: &Gpu, slot: &mut Option<wgpu::Buffer>, bytes: u64, usage: wgpu::B
     }
 }
 
-fn fold(groups: u32) -> (u32, u32, u32) {
-    let x = groups.clamp(1, crate::graph::MAX_GROUPS);
-    (x, groups.div_ceil(x).max(1), x)
-}
-
 impl Preprocessor {
     pub fn new(gpu: &Arc<Gpu>) -> Preprocessor {
         Preprocessor {
@@ -184,10 +181,10 @@ impl Preprocessor {
         Ok(offsets)
     }
 
-    /// Bytes per uniform slot: the 80-byte parameter block rounded up to the alignment.
+    /// Bytes per uniform slot: the parameter block rounded up to the alignment.
     fn param_slot(&self) -> u64 {
         let a = self.gpu.limits.min_uniform_buffer_offset_alignment.max(16) as u64;
-        80u64.div_ceil(a) * a
+        (std::mem::size_of::<PreprocessParams>() as u64).div_ceil(a) * a
     }
 
     /// Letterbox `images` (one per batch slot) into `dst` [N, 3, out_h, out_w].
@@ -205,17 +202,26 @@ impl Preprocessor {
         let offsets = self.upload_images(images)?;
         let mut boxes = vec![];
         let mut params = vec![];
-        let groups = (out_w * out_h).div_ceil(256);
-        let (gx, gz, tiles_x) = fold(groups);
+        let groups = (out_w * out_h).div_ceil(WG);
+        let (gx, gz, tiles_x) = fold(groups as usize);
         for (b, img) in images.iter().enumerate() {
             let lb = Letterbox::fit(img.width, img.height, out_w, out_h);
             boxes.push(lb);
-            let mut p = [0u32; 20];
-            p[..12].copy_from_slice(&[
-                img.width, img.height, out_w, out_h, lb.new_w, lb.new_h, lb.left, lb.top, b as u32, 1, tiles_x,
-                offsets[b],
-            ]);
-            params.push(p);
+            params.push(PreprocessParams {
+                src_w: img.width,
+                src_h: img.height,
+                out_w,
+                out_h,
+                new_w: lb.new_w,
+                new_h: lb.new_h,
+                left: lb.left,
+                top: lb.top,
+                batch: b as u32,
+                count: 1,
+                tiles_x,
+                src_off: offsets[b],
+                ..Default::default()
+            });
         }
         let gpu = self.gpu.clone();
         gpu.checked("letterbox", || self.record_all("letterbox", &params, dst, [gx, 1, gz], None))?;
@@ -250,27 +256,20 @@ impl Preprocessor {
         }
         ensure(&self.gpu, &mut self.mats, m.len() as u64 * 4, wgpu::BufferUsages::STORAGE, "crop matrices");
         self.gpu.queue.write_buffer(self.mats.as_ref().expect("ensured"), 0, bytemuck::cast_slice(&m));
-        let groups = (out_w * out_h * crops.len() as u32).div_ceil(256);
-        let (gx, gz, tiles_x) = fold(groups);
-        let mut p = [0u32; 20];
-        p[..12].copy_from_slice(&[
-            image.width,
-            image.height,
+        let groups = (out_w * out_h * crops.len() as u32).div_ceil(WG);
+        let (gx, gz, tiles_x) = fold(groups as usize);
+        let p = PreprocessParams {
+            src_w: image.width,
+            src_h: image.height,
             out_w,
             out_h,
-            0,
-            0,
-            0,
-            0,
-            0,
-            crops.len() as u32,
+            count: crops.len() as u32,
             tiles_x,
-            offsets[0],
-        ]);
-        for i in 0..3 {
-            p[12 + i] = mean[i].to_bits();
-            p[16 + i] = (1.0 / std[i]).to_bits();
-        }
+            src_off: offsets[0],
+            mean: [mean[0], mean[1], mean[2], 0.0],
+            inv_std: [1.0 / std[0], 1.0 / std[1], 1.0 / std[2], 0.0],
+            ..Default::default()
+        };
         let gpu = self.gpu.clone();
         gpu.checked("crops", || self.record_all("affine_crop", &[p], dst, [gx, 1, gz], Some(())))
     }
@@ -278,7 +277,7 @@ impl Preprocessor {
     fn record_all(
         &mut self,
         entry: &'static str,
-        params: &[[u32; 20]],
+        params: &[PreprocessParams],
         dst: &wgpu::Buffer,
         groups: [u32; 3],
         mats: Option<()>,
@@ -289,29 +288,29 @@ impl Preprocessor {
             self.gpu.queue.write_buffer(
                 self.params.as_ref().expect("ensured"),
                 slot * i as u64,
-                bytemuck::cast_slice(p),
+                bytemuck::cast_slice(&p.words()),
             );
         }
-        let pipeline = self.gpu.pipelines.get(&self.gpu.device, Kernel::Preprocess, entry);
+        let pipeline = self.gpu.pipelines.get(&self.gpu.device, Kernel::of(&MODULE), entry);
         let layout = pipeline.get_bind_group_layout(0);
         let src = self.src.as_ref().expect("uploaded");
         let pbuf = self.params.as_ref().expect("ensured");
         for i in 0..params.len() {
             let mut entries = vec![
-                wgpu::BindGroupEntry { binding: 0, resource: src.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: dst.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: slot::SRC, resource: src.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: slot::Y, resource: dst.as_entire_binding() },
                 wgpu::BindGroupEntry {
-                    binding: 2,
+                    binding: slot::PARAMS,
                     resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                         buffer: pbuf,
                         offset: slot * i as u64,
-                        size: wgpu::BufferSize::new(80),
+                        size: wgpu::BufferSize::new(std::mem::size_of::<PreprocessParams>() as u64),
                     }),
                 },
             ];
             if mats.is_some() {
                 entries.push(wgpu::BindGroupEntry {
-                    binding: 3,
+                    binding: slot::MATRICES,
                     resource: self.mats.as_ref().expect("written").as_entire_binding(),
                 });
             }

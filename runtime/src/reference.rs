@@ -1,6 +1,6 @@
 //! Plain f64 CPU versions of every kernel, written for clarity, not speed. The kernel
 //! tests compare the GPU against these; they also document what each kernel computes.
-use crate::graph::Shape;
+use crate::ir::Shape;
 use crate::layers::{Act, Conv2d, Residual};
 use crate::preprocess::{Crop, Image, Letterbox};
 

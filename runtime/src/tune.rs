@@ -1,16 +1,20 @@
-//! Optional one-time autotune of each convolution layer's algorithm, cached on disk.
+//! Autotune: each convolution layer's algorithm measured on this adapter, once per shape,
+//! and cached on disk.
 //!
 //! The rule in `conv_algo` is right for the adapters it was measured on; a user's device may
-//! differ. With autotune on (`--autotune`, `HPPS_AUTOTUNE=1`), compiling a graph times every
-//! algorithm that applies to each new layer shape on this adapter (timestamp queries,
-//! median of 3), keeps the fastest, and records it in a JSON file keyed by adapter, driver
-//! and hpps version, so the cost is paid once per device. A file that cannot be read is
-//! left untouched: tuning then lives in memory for this process only, with a warning.
-use crate::conv_algo::{self, ConvAlgo, ConvKey};
+//! differ. [`Tuner::tune`] times every algorithm that applies to each new layer shape of a
+//! graph (timestamp queries, median of 3), Winograd included, binds the fastest, and records
+//! it in a JSON file keyed by adapter, driver and hpps version, so the cost is paid once per
+//! device. It is a step of its own, before `Executable::compile`; a device can carry a tuner
+//! ([`Gpu::set_tuner`]) so that every graph built for it can be tuned with [`Gpu::tune`].
+//! A file that cannot be read is left untouched: tuning then lives in memory, and
+//! [`TuneStats::problem`] says why.
+use crate::conv_algo::{ConvAlgo, ConvKey};
 use crate::device::Gpu;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::executor::Executable;
-use crate::graph::{Graph, Shape};
+use crate::graph::Graph;
+use crate::ir::Shape;
 use crate::layers::{Act, Conv2d};
 use crate::weights::HostTensor;
 use serde_json::{json, Map, Value};
@@ -20,23 +24,25 @@ use std::path::{Path, PathBuf};
 const FORMAT: &str = "hpps-autotune-1";
 
 pub struct Tuner {
-    path: PathBuf,
+    /// The cache file; `None` keeps the choices in memory.
+    path: Option<PathBuf>,
     device: String,
     table: HashMap<String, ConvAlgo>,
     /// False when the file exists but is not ours to rewrite (unreadable or malformed).
     writable: bool,
-    pub(crate) measured: usize,
-    pub(crate) reused: usize,
+    stats: TuneStats,
 }
 
-/// `$HPPS_CACHE_DIR`, else `$XDG_CACHE_HOME/hpps`, else `~/.cache/hpps`, else the temp dir.
-pub fn default_path() -> PathBuf {
-    let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
-    let dir = env("HPPS_CACHE_DIR")
-        .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("hpps")))
-        .or_else(|| env("HOME").map(|d| d.join(".cache").join("hpps")))
-        .unwrap_or_else(|| std::env::temp_dir().join("hpps"));
-    dir.join("autotune.json")
+/// What a tuner has done so far.
+#[derive(Clone, Debug, Default)]
+pub struct TuneStats {
+    pub path: Option<PathBuf>,
+    /// Layer shapes timed.
+    pub measured: usize,
+    /// Layers whose algorithm came from the cache.
+    pub reused: usize,
+    /// Why the cache file is not used or could not be written, if it is not or could not.
+    pub problem: Option<String>,
 }
 
 fn read(path: &Path) -> std::result::Result<Option<Value>, String> {
@@ -52,16 +58,17 @@ fn read(path: &Path) -> std::result::Result<Option<Value>, String> {
 }
 
 impl Tuner {
-    pub fn open(path: PathBuf, device: String) -> Tuner {
+    /// A tuner for `gpu`'s adapter, reading and updating the cache file `path` if given.
+    pub fn open(gpu: &Gpu, path: Option<PathBuf>) -> Tuner {
         let mut t = Tuner {
-            path,
-            device,
+            device: device_id(gpu),
             table: HashMap::new(),
             writable: true,
-            measured: 0,
-            reused: 0,
+            stats: TuneStats { path: path.clone(), ..Default::default() },
+            path,
         };
-        match read(&t.path) {
+        let Some(path) = &t.path else { return t };
+        match read(path) {
             Ok(Some(v)) => {
                 if let Some(Value::Object(m)) = v.get("devices").and_then(|d| d.get(&t.device)) {
                     for (k, a) in m {
@@ -73,23 +80,21 @@ impl Tuner {
             }
             Ok(None) => {}
             Err(e) => {
-                eprintln!("hpps: autotune cache {e}; leaving it as it is and tuning in memory only");
+                t.stats.problem = Some(format!("autotune cache {e}; left as it is, tuning in memory only"));
                 t.writable = false;
             }
         }
         t
     }
 
-    pub fn path(&self) -> &Path {
-        &self.path
+    pub fn stats(&self) -> &TuneStats {
+        &self.stats
     }
 
     /// Write this device's choices, keeping every other device's entries in the file.
     fn save(&self) -> std::result::Result<(), String> {
-        if !self.writable {
-            return Ok(());
-        }
-        let mut root = match read(&self.path)? {
+        let Some(path) = self.path.as_ref().filter(|_| self.writable) else { return Ok(()) };
+        let mut root = match read(path)? {
             Some(v) => v,
             None => json!({"format": FORMAT, "devices": {}}),
         };
@@ -98,13 +103,54 @@ impl Tuner {
         if let Some(Value::Object(devs)) = root.get_mut("devices") {
             devs.insert(self.device.clone(), Value::Object(mine));
         }
-        if let Some(dir) = self.path.parent() {
+        if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         }
-        let tmp = self.path.with_extension(format!("json.tmp{}", std::process::id()));
+        let tmp = path.with_extension(format!("json.tmp{}", std::process::id()));
         let text = serde_json::to_string_pretty(&root).map_err(|e| e.to_string())?;
         std::fs::write(&tmp, text).map_err(|e| format!("{}: {e}", tmp.display()))?;
-        std::fs::rename(&tmp, &self.path).map_err(|e| format!("{}: {e}", self.path.display()))
+        std::fs::rename(&tmp, path).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Bind every convolution of `graph` to the fastest algorithm for its shape on `gpu`,
+    /// timing the shapes not in the cache, and save the cache if anything was timed.
+    pub fn tune(&mut self, gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> {
+        let tiled_fits = gpu.summary.tiled_fits();
+        let mut measured = 0;
+        for (i, key) in graph.conv_keys().iter().enumerate() {
+            let cands: Vec<ConvAlgo> =
+                ConvAlgo::ALL.into_iter().filter(|a| a.applies(key, gpu.subgroup8, tiled_fits)).collect();
+            if cands.len() < 2 {
+                continue;
+            }
+            let id = key.id();
+            let best = match self.table.get(&id).copied().filter(|a| cands.contains(a)) {
+                Some(a) => {
+                    self.stats.reused += 1;
+                    a
+                }
+                None => {
+                    let mut best = (f64::INFINITY, cands[0]);
+                    for &a in &cands {
+                        let t = time(gpu, key, a)?;
+                        if t < best.0 {
+                            best = (t, a);
+                        }
+                    }
+                    self.table.insert(id, best.1);
+                    self.stats.measured += 1;
+                    measured += 1;
+                    best.1
+                }
+            };
+            graph.set_conv_algo(i, best)?;
+        }
+        if measured > 0 {
+            if let Err(e) = self.save() {
+                self.stats.problem = Some(format!("could not save the autotune cache: {e}"));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -114,8 +160,8 @@ pub(crate) fn device_id(gpu: &Gpu) -> String {
     format!("{} | {} | {} | hpps {}", s.name, s.backend, s.driver_info, env!("CARGO_PKG_VERSION"))
 }
 
-/// Seconds one dispatch of `algo` takes on layer `key` (median of 3), on a one-layer graph
-/// built by `Graph::conv` (zero weights: speed does not depend on values) and rebound to `algo`.
+/// Seconds `algo` takes on layer `key` (median of 3), on a one-layer graph built by
+/// `Graph::conv` (zero weights: speed does not depend on values) and bound to `algo`.
 fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64> {
     let u = |v: u32| v as usize;
     let conv = Conv2d {
@@ -133,13 +179,13 @@ fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64>
     let x = g.input("x", Shape::new(u(key.n), u(key.cin), u(key.h), u(key.w)));
     let y = g.conv("tune", x, &conv, None, None)?;
     g.output("y", y);
-    let (i, op) = g.conv_ops.first().cloned().ok_or_else(|| Error::invalid("internal: autotune graph has no conv"))?;
-    g.ops[i] = conv_algo::dispatch("tune", &op, algo);
-    let exe = Executable::compile_as_is(gpu, g)?;
+    g.set_conv_algo(0, algo)?;
+    let exe = Executable::compile(gpu, g)?;
     let mut t = vec![];
     for _ in 0..3 {
         t.push(match exe.profile()? {
-            Some(ops) => ops[i].seconds,
+            // Every dispatch of the layer (Winograd has three).
+            Some(ops) => ops.iter().map(|o| o.seconds).sum(),
             None => {
                 let t0 = std::time::Instant::now();
                 exe.run(&[])?;
@@ -149,56 +195,4 @@ fn time(gpu: &std::sync::Arc<Gpu>, key: &ConvKey, algo: ConvAlgo) -> Result<f64>
     }
     t.sort_by(f64::total_cmp);
     Ok(t[1])
-}
-
-/// Rebind every convolution of `graph` to the fastest algorithm for its shape on `gpu`.
-pub(crate) fn apply(gpu: &std::sync::Arc<Gpu>, graph: &mut Graph) -> Result<()> {
-    let Some(tuner) = gpu.tuner() else { return Ok(()) };
-    let lock = || tuner.lock().unwrap_or_else(|e| e.into_inner());
-    let tiled_fits = gpu.summary.tiled_fits();
-    let mut measured = 0;
-    for (i, op) in &graph.conv_ops {
-        let cands: Vec<ConvAlgo> =
-            ConvAlgo::ALL.into_iter().filter(|a| a.applies(&op.key, gpu.subgroup8, tiled_fits)).collect();
-        if cands.len() < 2 {
-            continue;
-        }
-        let id = op.key.id();
-        let known = {
-            let mut t = lock();
-            let a = t.table.get(&id).copied().filter(|a| cands.contains(a));
-            t.reused += a.is_some() as usize;
-            a
-        };
-        let best = match known {
-            Some(a) => a,
-            None => {
-                let mut best = (f64::INFINITY, cands[0]);
-                for &a in &cands {
-                    let t = time(gpu, &op.key, a)?;
-                    if t < best.0 {
-                        best = (t, a);
-                    }
-                }
-                let mut t = lock();
-                t.table.insert(id, best.1);
-                t.measured += 1;
-                measured += 1;
-                best.1
-            }
-        };
-        let label = graph.ops[*i].label.clone();
-        graph.ops[*i] = conv_algo::dispatch(&label, op, best);
-    }
-    if measured > 0 {
-        let t = lock();
-        match t.save() {
-            Ok(()) if t.writable => {
-                eprintln!("autotune: {measured} new layer shapes measured, saved to {}", t.path.display())
-            }
-            Ok(()) => eprintln!("autotune: {measured} new layer shapes measured (kept in memory)"),
-            Err(e) => eprintln!("hpps: could not save the autotune cache: {e}"),
-        }
-    }
-    Ok(())
 }

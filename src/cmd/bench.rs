@@ -89,7 +89,8 @@ fn yolo(
         let _ = std::fs::remove_file(&path);
     }
     let s = Shape::new(batch, 3, size.0, size.1);
-    let graph = hpps_models::yolov5::graph::build(net.model(), gpu.conv_variant(), s, false)?;
+    let mut graph = hpps_models::yolov5::graph::build(net.model(), gpu.conv_variant(), s, false)?;
+    gpu.tune(&mut graph)?;
     let exe = Executable::compile(gpu, graph)?;
     let input = (0..s.numel()).map(|i| ((i * 7919) % 256) as f32 / 255.0).collect();
     Ok(Loaded {
@@ -128,7 +129,9 @@ fn pose(
         orientation,
         decode: false,
     };
-    let exe = Executable::compile(gpu, model.build(gpu.conv_variant(), s, &opt)?)?;
+    let mut graph = model.build(gpu.conv_variant(), s, &opt)?;
+    gpu.tune(&mut graph)?;
+    let exe = Executable::compile(gpu, graph)?;
     let input = vec![0.1f32; s.numel()];
     Ok(Loaded {
         label: format!("{name} {}x{} b{batch}", size.0, size.1),
@@ -197,8 +200,8 @@ pub fn run(a: Args) -> CliResult {
         let report = json!({
             "device": {"name": s.name, "type": s.device_type, "backend": s.backend, "driver": s.driver,
                        "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant()),
-                       "precision": gpu.precision.name(),
-                       "autotune": gpu.autotune_stats().map(|(p, m, r)| json!({"cache": p, "measured": m, "reused": r}))},
+                       "precision": gpu.precision().name(),
+                       "autotune": gpu.autotune_stats().map(|t| json!({"cache": t.path, "measured": t.measured, "reused": t.reused}))},
             "model": a.model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
             "gflop_per_frame": flops / 1e9,
             "load_s": load_s, "first_frame_s": first, "median_s": median, "p90_s": p90, "runs": a.runs,
@@ -216,7 +219,7 @@ pub fn run(a: Args) -> CliResult {
         s.device_type,
         s.driver_info,
         gpu.conv_variant(),
-        gpu.precision.name()
+        gpu.precision().name()
     );
     for n in &nets {
         println!(
@@ -236,8 +239,12 @@ pub fn run(a: Args) -> CliResult {
         a.runs,
         flops / median / 1e9
     );
-    if let Some((path, measured, reused)) = gpu.autotune_stats() {
-        println!("autotune: {measured} layer shapes measured, {reused} layers chosen from {}", path.display());
+    if let Some(t) = gpu.autotune_stats() {
+        let from = t.path.map(|p| p.display().to_string()).unwrap_or_else(|| "memory".into());
+        println!("autotune: {} layer shapes measured, {} layers chosen from {from}", t.measured, t.reused);
+        if let Some(p) = t.problem {
+            println!("autotune: {p}");
+        }
     }
     let mib = |b: u64| b as f64 / (1u64 << 20) as f64;
     println!(

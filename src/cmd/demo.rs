@@ -68,7 +68,7 @@ impl Default for Args {
 }
 
 pub fn run_default() -> CliResult {
-    run(Args::default())
+    run(Args { device: DeviceArgs::from_env()?, ..Args::default() })
 }
 
 /// File that marks a folder as this demo's output, so a rerun may replace it.

@@ -7,9 +7,14 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Show what this conv kernel family override would do on each adapter.
+    #[arg(long = "conv", env = "HPPS_CONV", value_enum)]
+    pub conv: Option<super::ConvArg>,
 }
 
 pub fn run(args: Args) -> CliResult {
+    super::quiet_headless_vulkan();
+    let wanted = super::DeviceArgs { conv: args.conv, ..Default::default() }.options().conv.family;
     let adapters = list_adapters();
     if adapters.is_empty() {
         return Err(Error::NoAdapter.into());
@@ -27,7 +32,7 @@ pub fn run(args: Args) -> CliResult {
                     "max_compute_workgroups_per_dimension": a.max_workgroups_per_dim,
                     "max_compute_invocations_per_workgroup": a.max_invocations,
                     "max_compute_workgroup_storage_size": a.max_workgroup_storage,
-                    "conv_kernel": conv_kernel(a),
+                    "conv_kernel": conv_kernel(a, wanted),
                 })
             })
             .collect();
@@ -47,18 +52,18 @@ pub fn run(args: Args) -> CliResult {
             a.max_workgroups_per_dim,
             a.max_invocations
         );
-        println!("    conv kernel: {}", conv_kernel(a));
+        println!("    conv kernel: {}", conv_kernel(a, wanted));
         if a.is_software() {
             println!("    note: software adapter (runs on the CPU)");
         }
     }
-    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING; the conv kernel with HPPS_CONV=direct|subgroup|tiled.");
+    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING; the conv kernel with --conv or HPPS_CONV=direct|subgroup|tiled.");
     Ok(())
 }
 
-/// The conv kernel `a` would run, or why the `HPPS_CONV` override cannot run there.
-fn conv_kernel(a: &AdapterSummary) -> String {
-    match a.conv_variant() {
+/// The conv kernel `a` would run, or why the `--conv` override cannot run there.
+fn conv_kernel(a: &AdapterSummary, wanted: Option<hpps_runtime::ConvVariant>) -> String {
+    match a.conv_variant(wanted) {
         Ok(v) => format!("{v:?}"),
         Err(e) => format!("error: {e}"),
     }

@@ -15,33 +15,173 @@ pub mod track;
 /// Every subcommand returns this; the message is printed as `error: ...`.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
-/// `--adapter`, shared by every command that runs on the GPU.
-#[derive(clap::Args, Clone, Debug, Default)]
+/// The device options shared by every command that runs on the GPU: each flag also reads
+/// its `HPPS_*` environment variable, and a value that is not one of the listed ones is an
+/// error that names it.
+#[derive(clap::Args, Clone, Debug)]
 pub struct DeviceArgs {
     /// Adapter to use: a case-insensitive substring of its name (see `hpps devices`).
     #[arg(long, env = "HPPS_ADAPTER")]
     pub adapter: Option<String>,
-    /// Convolution precision: f32 (default), f16-storage (f16 weights, f32 arithmetic) or
-    /// f16 (also f16 arithmetic where the adapter and kernel support it). Also HPPS_PRECISION.
-    #[arg(long, value_parser = ["f32", "f16-storage", "f16"])]
-    pub precision: Option<String>,
-    /// Time every conv algorithm on each new layer shape once and keep the fastest, cached
-    /// per adapter in $HPPS_CACHE_DIR (default ~/.cache/hpps)/autotune.json. Also HPPS_AUTOTUNE=1.
-    #[arg(long)]
-    pub autotune: bool,
+    /// Convolution precision: f32, f16-storage (f16 weights, f32 arithmetic) or f16 (also f16
+    /// arithmetic where the adapter and kernel support it).
+    #[arg(long, env = "HPPS_PRECISION", value_enum, default_value_t = PrecisionArg::F32)]
+    pub precision: PrecisionArg,
+    /// Convolution kernel family instead of the adapter's rule (see `hpps devices`).
+    #[arg(long = "conv", env = "HPPS_CONV", value_enum)]
+    pub conv: Option<ConvArg>,
+    /// Winograd F(2x2,3x3) for 3x3 stride-1 convolutions: where measured faster (auto),
+    /// wherever legal (on, also 1) or never (off, also 0).
+    #[arg(long, env = "HPPS_WINOGRAD", value_enum, default_value_t = WinogradArg::Auto)]
+    pub winograd: WinogradArg,
+    /// The subgroup kernels' 1x1 GEMM for 1x1 stride-1 layers (off: for A/B measurements).
+    #[arg(long, env = "HPPS_CONV_GEMM", value_enum, default_value_t = Toggle::On)]
+    pub conv_gemm: Toggle,
+    /// The subgroup kernels' narrow form for layers of at most 16 output channels.
+    #[arg(long, env = "HPPS_CONV_NARROW", value_enum, default_value_t = Toggle::On)]
+    pub conv_narrow: Toggle,
+    /// Time every conv algorithm on each new layer shape once and keep the fastest, cached per
+    /// adapter in the autotune cache. `--autotune` alone means on.
+    #[arg(long, env = "HPPS_AUTOTUNE", value_enum, default_value_t = Toggle::Off, num_args = 0..=1,
+          require_equals = true, default_missing_value = "on")]
+    pub autotune: Toggle,
+    /// Folder of the autotune cache (autotune.json) [default: $XDG_CACHE_HOME/hpps, else ~/.cache/hpps].
+    #[arg(long, env = "HPPS_CACHE_DIR")]
+    pub cache_dir: Option<std::path::PathBuf>,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrecisionArg {
+    F32,
+    F16Storage,
+    F16,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConvArg {
+    Direct,
+    Subgroup,
+    Tiled,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WinogradArg {
+    Auto,
+    #[value(alias = "1")]
+    On,
+    #[value(alias = "0")]
+    Off,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Toggle {
+    #[value(alias = "1", alias = "true")]
+    On,
+    #[value(alias = "0", alias = "false")]
+    Off,
+}
+
+/// Only the device options, to read them from the environment alone.
+#[derive(clap::Parser)]
+struct DeviceOnly {
+    #[command(flatten)]
+    device: DeviceArgs,
+}
+
+impl Default for DeviceArgs {
+    fn default() -> Self {
+        DeviceArgs {
+            adapter: None,
+            precision: PrecisionArg::F32,
+            conv: None,
+            winograd: WinogradArg::Auto,
+            conv_gemm: Toggle::On,
+            conv_narrow: Toggle::On,
+            autotune: Toggle::Off,
+            cache_dir: None,
+        }
+    }
 }
 
 impl DeviceArgs {
-    /// Open the adapter and say on stderr which one runs (and whether it is software).
-    pub fn open(&self) -> Result<std::sync::Arc<hpps_runtime::Gpu>, hpps_runtime::Error> {
-        let mut gpu = hpps_runtime::Gpu::new(self.adapter.as_deref())?;
-        if let Some(p) = &self.precision {
-            gpu.precision = hpps_runtime::Precision::parse(p)?;
+    /// The options as the environment alone sets them (for commands run without flags).
+    pub fn from_env() -> Result<DeviceArgs, clap::Error> {
+        use clap::Parser;
+        Ok(DeviceOnly::try_parse_from(["hpps"])?.device)
+    }
+
+    /// The runtime's options for these flags.
+    pub fn options(&self) -> hpps_runtime::GpuOptions {
+        use hpps_runtime::{ConvPolicy, ConvVariant, Precision, Winograd};
+        hpps_runtime::GpuOptions {
+            adapter: self.adapter.clone().filter(|a| !a.is_empty()),
+            precision: match self.precision {
+                PrecisionArg::F32 => Precision::F32,
+                PrecisionArg::F16Storage => Precision::F16Storage,
+                PrecisionArg::F16 => Precision::F16,
+            },
+            conv: ConvPolicy {
+                family: self.conv.map(|c| match c {
+                    ConvArg::Direct => ConvVariant::Direct,
+                    ConvArg::Subgroup => ConvVariant::Subgroup,
+                    ConvArg::Tiled => ConvVariant::Tiled,
+                }),
+                winograd: match self.winograd {
+                    WinogradArg::Auto => Winograd::Auto,
+                    WinogradArg::On => Winograd::Always,
+                    WinogradArg::Off => Winograd::Never,
+                },
+                gemm1x1: self.conv_gemm == Toggle::On,
+                narrow: self.conv_narrow == Toggle::On,
+            },
         }
-        if self.autotune && gpu.autotune_stats().is_none() {
-            gpu.enable_autotune(None);
+    }
+
+    /// The autotune cache file: `--cache-dir`, else `$XDG_CACHE_HOME/hpps`, else
+    /// `~/.cache/hpps`, else the temp dir.
+    pub fn cache_file(&self) -> std::path::PathBuf {
+        let env = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(std::path::PathBuf::from);
+        let dir = self
+            .cache_dir
+            .clone()
+            .filter(|d| !d.as_os_str().is_empty())
+            .or_else(|| env("XDG_CACHE_HOME").map(|d| d.join("hpps")))
+            .or_else(|| env("HOME").map(|d| d.join(".cache").join("hpps")))
+            .unwrap_or_else(|| std::env::temp_dir().join("hpps"));
+        dir.join("autotune.json")
+    }
+
+    /// Open the adapter (with a tuner when autotune is on) and say on stderr which one runs
+    /// (and whether it is software).
+    pub fn open(&self) -> Result<std::sync::Arc<hpps_runtime::Gpu>, hpps_runtime::Error> {
+        quiet_headless_vulkan();
+        let mut gpu = hpps_runtime::Gpu::new(self.options())?;
+        if self.autotune == Toggle::On {
+            let tuner = hpps_runtime::Tuner::open(&gpu, Some(self.cache_file()));
+            if let Some(p) = &tuner.stats().problem {
+                eprintln!("hpps: {p}");
+            }
+            gpu.set_tuner(tuner);
         }
         eprintln!("{}", gpu.describe());
         Ok(std::sync::Arc::new(gpu))
+    }
+}
+
+/// Mesa's WSI prints "XDG_RUNTIME_DIR is invalid or not set" on headless machines even for
+/// compute-only use; point it at a private directory so our output stays readable. Called
+/// before the first adapter is enumerated, while this process has one thread.
+pub fn quiet_headless_vulkan() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("hpps-xdg-{}", std::process::id()));
+    if std::fs::create_dir_all(&dir).is_ok() {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+        }
+        std::env::set_var("XDG_RUNTIME_DIR", &dir);
     }
 }

@@ -1,14 +1,24 @@
 //! Shared test helpers: the GPU (one per test binary), a seeded PRNG and error metrics.
 #![allow(dead_code)]
-use hpps_cli::runtime::{Gpu, HostTensor};
+use hpps_cli::runtime::{Gpu, GpuOptions, HostTensor};
 use std::path::PathBuf;
 use std::sync::{Arc, OnceLock};
 
-/// The test GPU. In CI (`CI` set) a missing adapter fails the test; on a developer machine
-/// without a Vulkan driver the GPU tests skip with a loud message.
+/// The test GPU, with default options. In CI (`CI` set) a missing adapter fails the test; on
+/// a developer machine without a Vulkan driver the GPU tests skip with a loud message.
 pub fn gpu() -> Option<Arc<Gpu>> {
     static GPU: OnceLock<Option<Arc<Gpu>>> = OnceLock::new();
-    GPU.get_or_init(|| match Gpu::new(None) {
+    GPU.get_or_init(|| open(GpuOptions::default())).clone()
+}
+
+/// A device of its own with `options` (after [`gpu`] has found that one exists).
+pub fn gpu_with(options: GpuOptions) -> Option<Arc<Gpu>> {
+    gpu()?;
+    Some(Arc::new(Gpu::new(options).expect("the adapter opened once")))
+}
+
+fn open(options: GpuOptions) -> Option<Arc<Gpu>> {
+    match Gpu::new(options) {
         Ok(g) => {
             eprintln!("{}", g.describe());
             Some(Arc::new(g))
@@ -20,8 +30,7 @@ pub fn gpu() -> Option<Arc<Gpu>> {
             eprintln!("\n!!!!!!!! SKIPPING GPU TEST: {e} !!!!!!!!\n");
             None
         }
-    })
-    .clone()
+    }
 }
 
 /// SplitMix64: small, seeded, good enough for test data.

@@ -320,7 +320,7 @@ impl Backbone {
                 taps.push((format!("{sn}.{b}"), t));
             }
             let b0 = match branch0_out {
-                Some(slots) => g.upsample(&format!("{sn}.0.concat"), xs_[0], 1, Some(slots[si]))?,
+                Some(slots) => g.copy(&format!("{sn}.0.concat"), xs_[0], slots[si])?,
                 None => xs_[0],
             };
             branch0.push(b0);
@@ -349,11 +349,11 @@ fn record_module(g: &mut Graph, p: &str, m: &HrModule, xs: &[TensorId]) -> Resul
             let label = format!("{p}.fuse_layers.{i}.{j}");
             acc = Some(match (term, acc) {
                 (FuseTerm::Identity, None) => br[j],
-                (FuseTerm::Identity, Some(a)) => g.add(&label, a, br[j], 1, act)?,
+                (FuseTerm::Identity, Some(a)) => g.add(&label, a, br[j], act)?,
                 (FuseTerm::Up { conv, factor }, a) => {
                     let t = g.conv(&label, br[j], conv, None, None)?;
                     match a {
-                        Some(a) => g.add(&format!("{label}.add"), a, t, *factor, act)?,
+                        Some(a) => g.add_upsampled(&format!("{label}.add"), a, t, *factor, act)?,
                         None => g.upsample(&format!("{label}.up"), t, *factor, None)?,
                     }
                 }

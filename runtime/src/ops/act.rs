@@ -1,0 +1,3 @@
+//! kernels/act.wgsl: the fused activations, codes as in [`crate::Act`]. A part of every
+//! module whose epilogue applies one; it has no entry point of its own.
+pub(crate) const SRC: &str = include_str!("../../../kernels/act.wgsl");

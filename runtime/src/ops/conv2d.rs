@@ -1,0 +1,133 @@
+//! kernels/conv2d.wgsl (parameters, bindings, shared loads and the fused epilogue) and the
+//! single-dispatch algorithms built on it: conv2d_direct.wgsl, conv2d_subgroup.wgsl
+//! (`main`, `gemm1x1`, `narrow`) and conv2d_tiled.wgsl, each with weights through one of
+//! the conv_weights_*.wgsl parts.
+use crate::conv_algo::{ConvAlgo, ConvKey};
+use crate::ir::{fold, params, Bind, Dispatch, Params, TensorId};
+use crate::ops::{act, Kernel, ShaderModule};
+
+pub(crate) const SRC: &str = include_str!("../../../kernels/conv2d.wgsl");
+
+pub const DIRECT: ShaderModule = ShaderModule {
+    name: "conv2d_direct",
+    parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_direct.wgsl")],
+    entries: &["main"],
+    needs_subgroups: false,
+    conv_weights: true,
+    f16_arith: true,
+};
+
+pub const SUBGROUP: ShaderModule = ShaderModule {
+    name: "conv2d_subgroup",
+    parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_subgroup.wgsl")],
+    entries: &["main", "gemm1x1", "narrow"],
+    needs_subgroups: true,
+    conv_weights: true,
+    f16_arith: false,
+};
+
+pub const TILED: ShaderModule = ShaderModule {
+    name: "conv2d_tiled",
+    parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_tiled.wgsl")],
+    entries: &["main"],
+    needs_subgroups: false,
+    conv_weights: true,
+    f16_arith: true,
+};
+
+/// Binding slots of conv2d.wgsl (and of the Winograd kernels, which share it).
+pub mod slot {
+    pub const X: u32 = 0;
+    /// Packed weights: converted to f16 at compile for the f16 weight formats.
+    pub const WEIGHTS: u32 = 1;
+    pub const BIAS: u32 = 2;
+    pub const Y: u32 = 3;
+    pub const RES: u32 = 4;
+    pub const PARAMS: u32 = 5;
+    /// `x` as vec4s (gemm1x1's vector loads); Winograd's transformed input.
+    pub const XV: u32 = 6;
+    /// Winograd's GEMM output.
+    pub const M: u32 = 7;
+}
+
+params! {
+    /// Mirror of `struct P` in kernels/conv2d.wgsl. `k` is the reduction length
+    /// (cin x kh x kw; cin for the Winograd GEMM); views are (ctot, coff) pairs.
+    pub struct ConvParams = "P" in DIRECT {
+        n: u32, cin: u32, h: u32, w: u32,
+        cout: u32, oh: u32, ow: u32, k: u32,
+        kh: u32, kw: u32, sh: u32, sw: u32,
+        ph: u32, pw: u32, dh: u32, dw: u32,
+        in_ctot: u32, in_coff: u32, out_ctot: u32, out_coff: u32,
+        res_ctot: u32, res_coff: u32, act: u32, res_mode: u32,
+        tiles_x: u32, _p0: u32, _p1: u32, _p2: u32,
+    }
+}
+
+/// Output pixels per workgroup and output channels per workgroup of each algorithm (the
+/// shaders' workgroup shapes: 64 invocations x 4 px x 4 oc; 8 lanes x 4 px x 32 oc; ...).
+const fn tile(algo: ConvAlgo) -> (usize, usize) {
+    match algo {
+        ConvAlgo::Direct => (256, 4),
+        ConvAlgo::Subgroup | ConvAlgo::Gemm1x1 => (32, 32),
+        // One workgroup covers all (at most 16) output channels.
+        ConvAlgo::Narrow => (64, usize::MAX),
+        ConvAlgo::Tiled => (64, 64),
+        ConvAlgo::Winograd | ConvAlgo::WinogradSubgroup => (0, 0),
+    }
+}
+
+/// A convolution as recorded in a graph, before an algorithm is bound to it.
+#[derive(Clone, Debug)]
+pub(crate) struct ConvOp {
+    pub label: String,
+    pub key: ConvKey,
+    /// Output pixels over the batch (n x OH x OW).
+    pub pixels: usize,
+    /// The kernel parameters without `tiles_x` (set per dispatch).
+    pub params: ConvParams,
+    pub x: TensorId,
+    pub y: TensorId,
+    pub res: Option<TensorId>,
+    /// Packed weights and bias (constants of the graph).
+    pub weights: usize,
+    pub bias: usize,
+    pub flops: f64,
+}
+
+/// The one dispatch that runs `op` with a single-dispatch `algo`.
+pub(crate) fn dispatch(op: &ConvOp, algo: ConvAlgo) -> Dispatch {
+    let (kernel, entry) = match algo {
+        ConvAlgo::Direct => (Kernel::of(&DIRECT), "main"),
+        ConvAlgo::Subgroup => (Kernel::of(&SUBGROUP), "main"),
+        ConvAlgo::Gemm1x1 => (Kernel::of(&SUBGROUP), "gemm1x1"),
+        ConvAlgo::Narrow => (Kernel::of(&SUBGROUP), "narrow"),
+        ConvAlgo::Tiled => (Kernel::of(&TILED), "main"),
+        ConvAlgo::Winograd | ConvAlgo::WinogradSubgroup => unreachable!("Winograd has its own lowering"),
+    };
+    let (px_tile, oc_tile) = tile(algo);
+    let groups_y = if oc_tile == usize::MAX { 1 } else { (op.key.cout as usize).div_ceil(oc_tile) };
+    let (gx, gz, tiles_x) = fold(op.pixels.div_ceil(px_tile));
+    let params = ConvParams { tiles_x, ..op.params };
+    let mut reads = vec![op.x];
+    reads.extend(op.res);
+    let x_binding = if algo == ConvAlgo::Gemm1x1 { slot::XV } else { slot::X };
+    Dispatch {
+        kernel,
+        entry,
+        label: op.label.clone(),
+        params: params.words(),
+        binds: vec![
+            (x_binding, Bind::Tensor(op.x)),
+            (slot::WEIGHTS, Bind::Const(op.weights)),
+            (slot::BIAS, Bind::Const(op.bias)),
+            (slot::Y, Bind::Tensor(op.y)),
+            (slot::RES, op.res.map(Bind::Tensor).unwrap_or(Bind::Dummy)),
+            (slot::PARAMS, Bind::Params),
+        ],
+        reads,
+        writes: vec![op.y],
+        groups: [gx, groups_y as u32, gz],
+        flops: op.flops,
+    }
+}
