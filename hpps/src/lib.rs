@@ -15,6 +15,7 @@ pub mod error;
 pub mod filter;
 pub mod geometry;
 pub mod kpfile;
+pub mod odometry;
 pub mod orientation;
 pub mod planner;
 pub mod pose;

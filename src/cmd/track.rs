@@ -4,8 +4,10 @@
 //! camera) and filtered by each track's MMAF. Writes one JSON line per frame:
 //! `{"frame": "000012.png", "target": 1, "trolleys": [{"track": 1, "confirmed": true,
 //!   "x": .., "y": .., "theta": .., "frame_of_reference": "world"}]}`.
-//! The `--odometry` file has one JSON line per frame: `{"x": .., "y": .., "theta": ..}`, the
-//! robot base pose in a fixed world frame.
+//! The `--odometry` file is `odometry.jsonl` as `hpps synth --approach` writes it
+//! (`hpps::odometry`): time-stamped robot base poses in the `odom` frame, interpolated at each
+//! frame's stamp from `--stamps` (default: `stamps.jsonl` beside the odometry file). A file
+//! without stamps has one line per frame, `{"x": .., "y": .., "theta": ..}`.
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
@@ -25,9 +27,13 @@ pub struct Args {
     /// Trolley model (TOML); default: the built-in 6-keypoint model.
     #[arg(long)]
     pub trolley: Option<PathBuf>,
-    /// Robot poses, one JSON line per frame; without it the camera is taken as static.
+    /// Robot odometry (`odometry.jsonl`: time-stamped poses, or one pose per frame); without it
+    /// the camera is taken as static.
     #[arg(long)]
     pub odometry: Option<PathBuf>,
+    /// Frame stamps (`stamps.jsonl`); default: the one beside --odometry.
+    #[arg(long)]
+    pub stamps: Option<PathBuf>,
     /// Write the JSON lines here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -57,8 +63,31 @@ fn frames_in(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-fn odometry(path: &Path, frames: usize) -> Result<Vec<Pose2>, String> {
+/// Robot pose per frame: time-stamped odometry interpolated at the frames' stamps, or one pose
+/// per frame when the file has no stamps.
+fn odometry(path: &Path, stamps: Option<&Path>, frames: &[PathBuf]) -> Result<Vec<Pose2>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+    if serde_json::from_str::<serde_json::Value>(first).ok().and_then(|v| v.get("stamp").cloned()).is_some() {
+        let samples = hpps::odometry::read_odometry(path).map_err(|e| e.to_string())?;
+        let sp = stamps.map(Path::to_path_buf).unwrap_or_else(|| path.with_file_name("stamps.jsonl"));
+        let st = hpps::odometry::read_stamps(&sp)
+            .map_err(|e| format!("{e} (frame stamps for the odometry; see --stamps)"))?;
+        let by_name: std::collections::HashMap<&str, f64> = st.iter().map(|s| (s.frame.as_str(), s.stamp)).collect();
+        return frames
+            .iter()
+            .map(|f| {
+                let name = f.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+                let t = *by_name
+                    .get(name.as_str())
+                    .ok_or_else(|| format!("{}: no stamp for frame {name}", sp.display()))?;
+                hpps::odometry::pose_at(&samples, t).ok_or_else(|| {
+                    format!("{}: frame {name} at stamp {t} is outside the odometry's time span", path.display())
+                })
+            })
+            .collect();
+    }
+    let frames = frames.len();
     let mut poses = vec![];
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let v: serde_json::Value =
@@ -84,7 +113,7 @@ pub fn run(a: Args) -> CliResult {
         None => TrolleyModel::default(),
     };
     let odo = match &a.odometry {
-        Some(p) => odometry(p, frames.len())?,
+        Some(p) => odometry(p, a.stamps.as_deref(), &frames)?,
         None => vec![Pose2::new(0.0, 0.0, 0.0); frames.len()],
     };
     let mut out: Box<dyn Write> = match &a.out {

@@ -81,3 +81,43 @@ def log(msg, file=None):
     if file:
         with open(file, "a") as f:
             f.write(line + "\n")
+
+
+def save_curves(logfile, png, fields):
+    """Training curves from a run's log as a PNG drawn with OpenCV (no plotting library needed):
+    one panel per (name, title) in `fields`, where the log lines read `step N ... name VALUE`."""
+    import re
+
+    import cv2
+    rows = []
+    try:
+        with open(logfile) as f:
+            for line in f:
+                m = re.search(r"step (\d+) ", line)
+                vals = [re.search(rf" {re.escape(k)} ([-0-9.e]+)", line) for k, _ in fields]
+                if m and all(vals):
+                    rows.append([int(m.group(1))] + [float(v.group(1)) for v in vals])
+    except OSError:
+        return
+    if len(rows) < 2:
+        return
+    rows.sort()
+    w, h, pad = 900, 300, 50
+    img = np.full((h * len(fields), w, 3), 255, np.uint8)
+    steps = np.array([r[0] for r in rows], float)
+    span = max(1.0, steps[-1] - steps[0])
+    for k, (_, title) in enumerate(fields):
+        v = np.array([r[k + 1] for r in rows], float)
+        lo, hi = float(v.min()), float(v.max())
+        hi = hi if hi > lo else lo + 1.0
+        y0 = k * h
+        cv2.rectangle(img, (pad, y0 + pad // 2), (w - pad // 2, y0 + h - pad), (0, 0, 0), 1)
+        pts = [(int(pad + (s - steps[0]) / span * (w - 1.5 * pad)),
+                int(y0 + h - pad - (x - lo) / (hi - lo) * (h - 1.5 * pad))) for s, x in zip(steps, v)]
+        cv2.polylines(img, [np.array(pts, np.int32)], False, (200, 60, 20), 2)
+        cv2.putText(img, title, (pad + 8, y0 + pad // 2 + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
+        cv2.putText(img, f"{hi:.4g}", (2, y0 + pad // 2 + 10), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+        cv2.putText(img, f"{lo:.4g}", (2, y0 + h - pad), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+        cv2.putText(img, f"step {int(steps[0])} .. {int(steps[-1])}", (w // 2 - 60, y0 + h - pad + 20),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)
+    cv2.imwrite(png, img)

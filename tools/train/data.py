@@ -161,6 +161,22 @@ def hsv_jitter(img, rng, hgain=0.015, sgain=0.5, vgain=0.35):
 # Crops for the keypoint / orientation net
 # ---------------------------------------------------------------------------------------------
 
+def randomise_domain(crop, rng):
+    """Photometric domain randomisation on a uint8 RGB crop: Gaussian blur or motion-free defocus,
+    per-pixel sensor noise, and JPEG re-encoding, each with its own probability, so the nets do
+    not learn the renderer's exact sharpness and noise."""
+    if rng.uniform() < 0.3:
+        k = int(rng.choice([3, 5]))
+        crop = cv2.GaussianBlur(crop, (k, k), rng.uniform(0.5, 1.5))
+    if rng.uniform() < 0.3:
+        crop = np.clip(crop.astype(np.float32) + rng.normal(0, rng.uniform(2, 12), crop.shape), 0, 255).astype(np.uint8)
+    if rng.uniform() < 0.3:
+        ok, enc = cv2.imencode(".jpg", crop, [cv2.IMWRITE_JPEG_QUALITY, int(rng.uniform(30, 90))])
+        if ok:
+            crop = cv2.imdecode(enc, cv2.IMREAD_COLOR)
+    return crop
+
+
 def box_to_center_scale(x0, y0, x1, y1, aspect=CROP_W / CROP_H, pixel_std=200.0, padding=1.25):
     """HRNet `_xywh2cs` (see tools/goldens/decode.py)."""
     w, h = x1 - x0, y1 - y0
@@ -228,10 +244,12 @@ class CropSampler:
     """Keypoint/orientation samples from the visible boxes, with optional augmentation
     (centre shift, scale jitter, horizontal flip, HSV jitter). Images are cached in memory."""
 
-    def __init__(self, datasets, augment, seed=0, cache=True):
-        """`datasets`: one SynthDataset or a list of them (e.g. renders of two renderer versions)."""
+    def __init__(self, datasets, augment, seed=0, cache=True, randomise=False):
+        """`datasets`: one SynthDataset or a list of them (e.g. renders of two renderer versions);
+        `randomise`: also blur, noise and JPEG (see `randomise_domain`)."""
         datasets = datasets if isinstance(datasets, (list, tuple)) else [datasets]
         self.augment = augment
+        self.randomise = randomise
         self.items = [(d, im, a) for d in datasets for im, a in d.crop_items()]
         if not self.items:
             raise DataError(f"{', '.join(d.root for d in datasets)}: no trolley with a visible box in the chosen split")
@@ -240,6 +258,17 @@ class CropSampler:
 
     def __len__(self):
         return len(self.items)
+
+    def hard_weights(self, hard=2.0):
+        """Sampling weights: trolleys under 80 % visible or touching the image edge count `hard`
+        times, so the rarer hard cases (occlusion, truncation) are seen more often."""
+        w = np.ones(len(self.items))
+        for i, (ds, im, a) in enumerate(self.items):
+            x, y, bw, bh = a["bbox"]
+            edge = x < 2 or y < 2 or x + bw > im["width"] - 2 or y + bh > im["height"] - 2
+            if a["visibility_level"] != "gt80" or edge:
+                w[i] = hard
+        return w / w.sum()
 
     def image(self, ds, im):
         if self.cache is None:
@@ -274,6 +303,8 @@ class CropSampler:
             alpha = -alpha
         if self.augment:
             crop = hsv_jitter(crop, self.rng)
+        if self.randomise:
+            crop = randomise_domain(crop, self.rng)
         target, weight = heatmap_targets(hxy, vis)
         meta = {"center": center, "src_w": src_w, "level": a["visibility_level"], "vis": vis,
                 "kps": kps, "occupied": a["category_id"] == 2, "bbox_full": a.get("bbox_full")}

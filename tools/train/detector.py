@@ -18,8 +18,9 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import TOOLS, Budget, export_state, log, refuse_existing, save_checkpoint, save_weights, setup  # noqa: E402
-from data import NAMES, DataError, SynthDataset, hsv_jitter, load_detection_set  # noqa: E402
+from common import (TOOLS, Budget, export_state, log, refuse_existing, save_checkpoint, save_curves,  # noqa: E402
+                    save_weights, setup)
+from data import NAMES, DataError, SynthDataset, hsv_jitter, load_detection_set, randomise_domain  # noqa: E402
 from yolo_loss import YoloLoss, init_detect_biases, raw_forward  # noqa: E402
 
 sys.path.insert(0, TOOLS)
@@ -47,7 +48,7 @@ class ModelEMA:
                     v.copy_(msd[k])
 
 
-def make_batch(imgs, labels, idx, rng, augment, size):
+def make_batch(imgs, labels, idx, rng, augment, size, randomise=False):
     """uint8 images -> float tensor [B,3,S,S] /255 and targets [nt, 6] (normalised cxcywh)."""
     xs, ts = [], []
     for bi, i in enumerate(idx):
@@ -58,6 +59,8 @@ def make_batch(imgs, labels, idx, rng, augment, size):
                 img = img[:, ::-1]
                 b[:, [1, 3]] = size - b[:, [3, 1]]
             img = hsv_jitter(np.ascontiguousarray(img), rng)
+            if randomise:
+                img = randomise_domain(img, rng)
         xs.append(np.ascontiguousarray(img).transpose(2, 0, 1))
         for c, x0, y0, x1, y1 in b:
             ts.append([bi, c, (x0 + x1) / 2 / size, (y0 + y1) / 2 / size, (x1 - x0) / size, (y1 - y0) / size])
@@ -99,6 +102,9 @@ def main():
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--wd", type=float, default=5e-4)
+    ap.add_argument("--init-from", help="start from these weights (a yolov5n safetensors, e.g. the bundled detector)")
+    ap.add_argument("--randomise", action="store_true", help="blur, noise and JPEG domain randomisation")
+    ap.add_argument("--curves", help="training curves PNG (default: beside --out)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
@@ -113,6 +119,15 @@ def main():
     ema = ModelEMA(model)
     opt = build_optimizer(model, args.lr, args.wd)
     step, epoch, spent = 0, 0, 0.0
+    if args.init_from and not (args.resume or args.export_only):
+        from safetensors.torch import load_file
+        sd = {k: v.float() for k, v in load_file(args.init_from).items()}
+        missing, unexpected = model.load_state_dict(sd, strict=False)
+        missing = [k for k in missing if not k.endswith("num_batches_tracked")]
+        if missing or unexpected:
+            raise SystemExit(f"error: {args.init_from} does not fit the net: missing {missing[:4]}, unexpected {unexpected[:4]}")
+        ema.ema.load_state_dict(model.state_dict())
+        log(f"initialised from {args.init_from}")
     if args.resume or args.export_only:
         ck = torch.load(args.ckpt, weights_only=False)
         model.load_state_dict(ck["model"])
@@ -143,6 +158,8 @@ def main():
     total = args.minutes * 60.0 + spent
     last_ck = budget.elapsed()
     logfile = os.path.splitext(args.ckpt)[0] + ".log"
+    curves = args.curves or os.path.splitext(args.out)[0] + "-curves.png"
+    fields = [("box", "box loss (EMA)"), ("obj", "objectness loss (EMA)"), ("cls", "class loss (EMA)")]
     run = np.zeros(3)
     model.train()
     while budget.left():
@@ -153,7 +170,7 @@ def main():
             frac = (spent + budget.elapsed()) / total
             for gi, g in enumerate(opt.param_groups):
                 g["lr"] = args.lr * lr_factor(frac)
-            x, t = make_batch(imgs, labels, perm[s:s + args.batch], rng, True, args.imgsz)
+            x, t = make_batch(imgs, labels, perm[s:s + args.batch], rng, True, args.imgsz, args.randomise)
             loss, parts = loss_fn(raw_forward(model, x), t)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -169,6 +186,7 @@ def main():
                 save_checkpoint(args.ckpt, model, opt, step, epoch,
                                 {"ema": ema.ema.state_dict(), "ema_updates": ema.updates,
                                  "spent_s": spent + budget.elapsed()})
+                save_curves(logfile, curves, fields)
                 last_ck = budget.elapsed()
         else:
             epoch += 1
@@ -176,7 +194,10 @@ def main():
     save_checkpoint(args.ckpt, model, opt, step, epoch,
                     {"ema": ema.ema.state_dict(), "ema_updates": ema.updates, "spent_s": spent})
     export(ema.ema, args.out, args.imgsz, {"train_steps": str(step), "train_epochs": str(epoch),
-                                           "train_minutes": f"{spent / 60:.1f}", "seed": str(args.seed)})
+                                           "train_minutes": f"{spent / 60:.1f}", "seed": str(args.seed),
+                                           "init_from": os.path.basename(args.init_from) if args.init_from else "scratch",
+                                           "augment": "flip, HSV" + (", blur, noise, JPEG" if args.randomise else "")})
+    save_curves(logfile, curves, fields)
     log(f"done: {step} steps, {epoch} epochs, {spent / 60:.1f} min; wrote {args.out} and {args.ckpt}", logfile)
 
 

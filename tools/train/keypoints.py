@@ -19,7 +19,8 @@ import torch
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
-from common import TOOLS, Budget, export_state, log, refuse_existing, save_checkpoint, save_weights, setup  # noqa: E402
+from common import (TOOLS, Budget, export_state, log, refuse_existing, save_checkpoint, save_curves,  # noqa: E402
+                    save_weights, setup)
 from data import CropSampler, DataError, SynthDataset  # noqa: E402
 from orientation import circular_gaussian_target, paper_loss  # noqa: E402
 
@@ -50,6 +51,39 @@ def joints_mse(pred, target, weight, fg=0.0):
     if fg > 0:
         err = err * (1.0 + fg * target)
     return 0.5 * err.mean()
+
+
+# Symmetric pairs of the trolley model (left/right of the front wheels, rear wheels, handle ends).
+SYM_PAIRS = [(0, 1), (2, 3), (4, 5)]
+
+
+def swap_invariant_mse(pred, target, weight, fg=0.0, labelled=0.1):
+    """Per-sample heatmap loss that does not care which joint of a symmetric pair gets which
+    peak: for each pair, the cheaper of the two assignments. The net then learns two sharp
+    peaks where it cannot tell left from right, instead of their average, and the assignment is
+    left to geometry and orientation (`hpps::relabel`). `labelled` adds that much of the
+    labelled loss, so the net keeps the true labels where the image does tell them apart."""
+    w = weight[:, :, None, None]
+
+    def per_joint(p, t, ww):
+        err = (p * ww - t * ww) ** 2
+        if fg > 0:
+            err = err * (1.0 + fg * t)
+        return 0.5 * err.mean(dim=(2, 3))  # [B, J]
+
+    direct = per_joint(pred, target, w)
+    total = torch.zeros(pred.shape[0], dtype=pred.dtype)
+    used = set()
+    for a, b in SYM_PAIRS:
+        sw = [b, a]
+        crossed = per_joint(pred[:, [a, b]], target[:, sw], w[:, sw]).sum(1)
+        total = total + torch.minimum(direct[:, [a, b]].sum(1), crossed)
+        used.update((a, b))
+    rest = [j for j in range(pred.shape[1]) if j not in used]
+    if rest:
+        total = total + direct[:, rest].sum(1)
+    inv = total.mean() / pred.shape[1]
+    return inv + labelled * direct.mean()
 
 
 def ce_to_target(probs, psi):
@@ -109,6 +143,13 @@ def main():
     ap.add_argument("--new-optimizer", action="store_true", help="on --resume, start a fresh optimiser")
     ap.add_argument("--reinit-head", action="store_true",
                     help="on --resume, re-initialise the orientation head (e.g. after its ReLUs died)")
+    ap.add_argument("--swap-invariant", type=float, default=None, metavar="LABELLED",
+                    help="swap-invariant heatmap loss over the symmetric pairs, plus LABELLED x the labelled loss")
+    ap.add_argument("--init-from", help="start from these weights (a `mebow` safetensors, e.g. the bundled orientation file)")
+    ap.add_argument("--randomise", action="store_true", help="blur, noise and JPEG domain randomisation")
+    ap.add_argument("--hard", type=float, default=1.0,
+                    help="sampling weight of hard crops (under 80 %% visible or at the image edge)")
+    ap.add_argument("--curves", help="training curves PNG (default: beside --out-keypoints)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
@@ -126,6 +167,14 @@ def main():
     # thousands of steps, so it learns --head-lr-mult times faster.
     opt = torch.optim.Adam([{"params": body, "mult": 1.0}, {"params": head, "mult": args.head_lr_mult}], lr=args.lr)
     step, epoch, spent = 0, 0, 0.0
+    if args.init_from and not (args.resume or args.export_only):
+        from safetensors.torch import load_file
+        sd = load_file(args.init_from)
+        missing, unexpected = model.load_state_dict({k: v.float() for k, v in sd.items()}, strict=False)
+        missing = [k for k in missing if not k.endswith("num_batches_tracked")]
+        if missing or unexpected:
+            raise SystemExit(f"error: {args.init_from} does not fit the net: missing {missing[:4]}, unexpected {unexpected[:4]}")
+        log(f"initialised from {args.init_from}")
     if args.resume or args.export_only:
         ck = torch.load(args.ckpt, weights_only=False)
         model.load_state_dict(ck["model"])
@@ -141,14 +190,20 @@ def main():
     meta = lambda: {"train_steps": str(step), "train_epochs": str(epoch), "train_minutes": f"{spent / 60:.1f}",  # noqa: E731
                     "seed": str(args.seed), "sigma_deg": str(args.sigma_deg),
                     "orientation_loss": f"kp_mse + {args.orientation_weight} * J + {args.ce_weight} * CE",
-                    "fg_weight": str(args.fg_weight), "head_lr_mult": str(args.head_lr_mult)}
+                    "fg_weight": str(args.fg_weight), "head_lr_mult": str(args.head_lr_mult),
+                    "keypoint_loss": ("labelled JointsMSE" if args.swap_invariant is None else
+                                      f"swap-invariant over symmetric pairs + {args.swap_invariant} x labelled"),
+                    "augment": "shift, scale, flip, HSV" + (", blur, noise, JPEG" if args.randomise else "")
+                    + (f", hard crops x{args.hard}" if args.hard != 1.0 else ""),
+                    "init_from": os.path.basename(args.init_from) if args.init_from else "scratch"}
     if args.export_only:
         model.eval()
         export(model, args.out_keypoints, args.out_orientation, meta())
         log(f"wrote {args.out_keypoints} and {args.out_orientation}")
         return
     try:
-        sampler = CropSampler([SynthDataset(d, splits=("train",)) for d in args.data], augment=True, seed=args.seed + 7 * epoch)
+        sampler = CropSampler([SynthDataset(d, splits=("train",)) for d in args.data], augment=True,
+                              seed=args.seed + 7 * epoch, randomise=args.randomise)
     except DataError as e:
         raise SystemExit(f"error: {e}")
     n = len(sampler)
@@ -158,10 +213,11 @@ def main():
     total = args.minutes * 60.0 + spent
     last_ck = budget.elapsed()
     logfile = os.path.splitext(args.ckpt)[0] + ".log"
+    curves = args.curves or os.path.join(os.path.dirname(os.path.abspath(args.out_keypoints)), "keypoints-curves.png")
     run = None
     model.train()
     while budget.left():
-        perm = rng.permutation(n)
+        perm = rng.permutation(n) if args.hard == 1.0 else rng.choice(n, n, p=sampler.hard_weights(args.hard))
         for s in range(0, n - args.batch + 1, args.batch):
             if not budget.left():
                 break
@@ -169,7 +225,10 @@ def main():
                 g["lr"] = args.lr * g.get("mult", 1.0) * lr_factor((spent + budget.elapsed()) / total)
             x, t, w, alpha = batch(sampler, perm[s:s + args.batch])
             heat, probs, _ = model(x)
-            lk = joints_mse(heat, t, w, args.fg_weight)
+            if args.swap_invariant is None:
+                lk = joints_mse(heat, t, w, args.fg_weight)
+            else:
+                lk = swap_invariant_mse(heat, t, w, args.fg_weight, args.swap_invariant)
             psi = circular_gaussian_target(BINS, alpha, args.sigma_deg)
             lo = paper_loss(probs, psi)
             loss = lk + args.orientation_weight * lo
@@ -193,6 +252,7 @@ def main():
                     logfile)
             if budget.elapsed() - last_ck > args.ckpt_minutes * 60:
                 save_checkpoint(args.ckpt, model, opt, step, epoch, {"spent_s": spent + budget.elapsed()})
+                save_curves(logfile, curves, [("kp", "keypoint heatmap loss (EMA)"), ("train-err", "orientation train error, deg (EMA)")])
                 last_ck = budget.elapsed()
         else:
             epoch += 1
@@ -200,6 +260,7 @@ def main():
     save_checkpoint(args.ckpt, model, opt, step, epoch, {"spent_s": spent})
     model.eval()
     export(model, args.out_keypoints, args.out_orientation, meta())
+    save_curves(logfile, curves, [("kp", "keypoint heatmap loss (EMA)"), ("train-err", "orientation train error, deg (EMA)")])
     log(f"done: {step} steps, {epoch} epochs, {spent / 60:.1f} min; wrote {args.out_keypoints}, "
         f"{args.out_orientation} and {args.ckpt}", logfile)
 

@@ -8,6 +8,7 @@ use super::render::{render, Rendered};
 use super::rng::Rng;
 use super::scene::{random_light, PersonPlacement, PropKind, PropPlacement, Scene, SynthConfig};
 use hpps::error::Result;
+use hpps::odometry::{odometry_line, pose_at, stamp_line, FrameStamp, OdometrySample};
 use hpps::pose::{wrap_angle, Pose2};
 use serde_json::json;
 use std::path::Path;
@@ -199,9 +200,88 @@ impl ApproachSequence {
     }
 }
 
+/// Wheel-odometry noise of an approach sequence: a scale error and a yaw drift per metre drawn
+/// once per sequence (the systematic part: wheel radius, track width), plus white noise on
+/// every increment. All standard deviations.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdometryNoise {
+    /// Odometry samples per second.
+    pub rate_hz: f64,
+    /// Translation scale error of the whole sequence (fraction).
+    pub scale: f64,
+    /// Heading drift per metre driven, rad/m, for the whole sequence.
+    pub yaw_per_metre: f64,
+    /// Translation noise of each increment, as a fraction of it.
+    pub step_translation: f64,
+    /// Heading noise of each increment, rad.
+    pub step_yaw: f64,
+}
+
+impl Default for OdometryNoise {
+    fn default() -> Self {
+        OdometryNoise {
+            rate_hz: 20.0,
+            scale: 0.01,
+            yaw_per_metre: 0.005,
+            step_translation: 0.02,
+            step_yaw: 0.0005,
+        }
+    }
+}
+
+impl OdometryNoise {
+    pub fn describe(&self) -> String {
+        format!(
+            "{} Hz; per sequence: translation scale N(1, {}^2), heading drift N(0, {}^2) rad/m; per increment: \
+             translation x N(1, {}^2), heading + N(0, {}^2) rad; odom = world at stamp 0",
+            self.rate_hz, self.scale, self.yaw_per_metre, self.step_translation, self.step_yaw
+        )
+    }
+}
+
+impl ApproachSequence {
+    /// The true robot pose at `t` seconds (frames at `k * dt`, linear in between).
+    pub fn robot_pose_at(&self, t: f64) -> Option<Pose2> {
+        let samples: Vec<OdometrySample> = self
+            .robot_poses
+            .iter()
+            .enumerate()
+            .map(|(k, p)| OdometrySample { stamp: k as f64 * self.dt, pose: *p })
+            .collect();
+        pose_at(&samples, t)
+    }
+
+    /// Simulated wheel odometry over the sequence (robot base in the `odom` frame, which
+    /// coincides with the world frame at stamp 0), seeded: the increments of the true path
+    /// with `noise`. Samples run from stamp 0 to the last frame's stamp.
+    pub fn odometry(&self, noise: &OdometryNoise, seed: u64) -> Vec<OdometrySample> {
+        let mut rng = Rng::derive(seed, 0x0d0);
+        let scale = 1.0 + noise.scale * rng.normal() as f64;
+        let drift = noise.yaw_per_metre * rng.normal() as f64;
+        let t_end = (self.len().saturating_sub(1)) as f64 * self.dt;
+        let n = ((t_end * noise.rate_hz).ceil() as usize).max(1);
+        let mut prev = self.robot_poses[0];
+        let mut odom = prev;
+        let mut out = vec![OdometrySample { stamp: 0.0, pose: odom }];
+        for i in 1..=n {
+            let t = (i as f64 / noise.rate_hz).min(t_end);
+            let cur = self.robot_pose_at(t).unwrap_or(prev);
+            let d = prev.inverse().compose(&cur);
+            let dist = d.x.hypot(d.y);
+            let f = scale * (1.0 + noise.step_translation * rng.normal() as f64);
+            let dth = d.theta + drift * dist + noise.step_yaw * rng.normal() as f64;
+            odom = odom.compose(&Pose2::new(d.x * f, d.y * f, dth));
+            out.push(OdometrySample { stamp: t, pose: odom });
+            prev = cur;
+        }
+        out
+    }
+}
+
 /// Writes an approach sequence: `frames/NNNNNN.png`, `truth.jsonl` (one line per frame:
 /// `frame`, `time`, then the [`super::ImageLabels`] fields, project pixel-centre
-/// coordinates), `sequence.json`, `camera.toml`, `trolley.toml`.
+/// coordinates), `stamps.jsonl` and `odometry.jsonl` (the formats of [`hpps::odometry`], noise
+/// [`OdometryNoise::default`]), `sequence.json`, `camera.toml`, `trolley.toml`.
 pub fn write_sequence(
     cfg: &SynthConfig,
     out: &Path,
@@ -216,6 +296,7 @@ pub fn write_sequence(
     mkdir(&dir)?;
     write_setup(cfg, out)?;
     let mut lines = String::new();
+    let mut stamps = String::new();
     for k in 0..seq.len() {
         let r = seq.render(cfg, k);
         save_png(&r.image, &dir.join(format!("{k:06}.png")))?;
@@ -227,9 +308,15 @@ pub fn write_sequence(
         }
         lines.push_str(&serde_json::to_string(&v).unwrap_or_default());
         lines.push('\n');
+        stamps.push_str(&stamp_line(&FrameStamp { frame: format!("{k:06}.png"), stamp: k as f64 * seq.dt }));
+        stamps.push('\n');
         progress(k + 1, seq.len());
     }
     write(&out.join("truth.jsonl"), &lines)?;
+    write(&out.join("stamps.jsonl"), &stamps)?;
+    let noise = OdometryNoise::default();
+    let odo: String = seq.odometry(&noise, seed).iter().map(|s| odometry_line(s) + "\n").collect();
+    write(&out.join("odometry.jsonl"), &odo)?;
     let meta = json!({
         "generator": "hpps synth --approach",
         "seed": seed,
@@ -237,8 +324,39 @@ pub fn write_sequence(
         "dt": seq.dt,
         "target_trolley": seq.target,
         "occupied_trolley": seq.distractor,
+        "odometry": "odometry.jsonl (robot base_footprint in the odom frame) and stamps.jsonl; hpps track --odometry reads them",
+        "odometry_noise": noise.describe(),
         "coordinates": "pixel-centre: integer coordinates are pixel centres (the project's Camera convention)",
     });
     write(&out.join("sequence.json"), &serde_json::to_string_pretty(&meta).unwrap_or_default())?;
     Ok(seq)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn odometry_follows_the_path_with_bounded_drift() {
+        let cfg = SynthConfig::default();
+        let seq = ApproachSequence::new(&cfg, 20, 5).unwrap();
+        let odo = seq.odometry(&OdometryNoise::default(), 5);
+        assert_eq!(odo[0].pose, seq.robot_poses[0]);
+        let last = seq.robot_poses.last().unwrap();
+        let t_end = (seq.len() - 1) as f64 * seq.dt;
+        let o = pose_at(&odo, t_end).unwrap();
+        let path: f64 = seq.robot_poses.windows(2).map(|w| (w[1].x - w[0].x).hypot(w[1].y - w[0].y)).sum();
+        let err = (o.x - last.x).hypot(o.y - last.y);
+        // Noisy (not the truth) but within 5 % of the distance driven.
+        assert!(err > 1e-4 && err < 0.05 * path, "end error {err} m over {path} m");
+        let noiseless = OdometryNoise {
+            scale: 0.0,
+            yaw_per_metre: 0.0,
+            step_translation: 0.0,
+            step_yaw: 0.0,
+            ..Default::default()
+        };
+        let exact = pose_at(&seq.odometry(&noiseless, 5), t_end).unwrap();
+        assert!((exact.x - last.x).hypot(exact.y - last.y) < 1e-9);
+    }
 }
