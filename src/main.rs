@@ -16,6 +16,8 @@ enum Command {
     Devices(cmd::devices::Args),
     /// Reproduce the paper's localisation table (HPPS vs EPnP) on synthetic occlusion sequences.
     EvalLocalization(cmd::eval_localization::Args),
+    /// The paper's evaluation from rendered pixels: localisation table, keypoint and orientation accuracy, detector mAP, approach.
+    EvalPipeline(cmd::eval_pipeline::Args),
     /// Trolley pose from keypoints (kp.json) and a camera file: the geometry alone, as JSON.
     Locate(cmd::locate::Args),
     /// Closed-loop planner benchmark: Multi-Risk-RRT vs Risk-RRT on scenario files.
@@ -45,6 +47,7 @@ fn main() {
         None => cmd::demo::run_default(),
         Some(Command::Devices(a)) => cmd::devices::run(a),
         Some(Command::EvalLocalization(a)) => cmd::eval_localization::run(a),
+        Some(Command::EvalPipeline(a)) => cmd::eval_pipeline::run(a),
         Some(Command::Locate(a)) => cmd::locate::run(a),
         Some(Command::SimPlan(a)) => cmd::sim_plan::run(a),
         Some(Command::Synth(a)) => cmd::synth::run(a),

@@ -75,23 +75,20 @@ fn track_writes_one_json_line_per_frame() {
     if common::gpu().is_none() {
         return;
     }
-    use hpps_cli::hpps_sim::synth::{approach::ApproachSequence, scene::SynthConfig};
+    use hpps_cli::hpps_sim::synth::scene::SynthConfig;
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("track-test");
     let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(dir.join("frames")).unwrap();
     let cfg = SynthConfig::default();
-    let seq = ApproachSequence::new(&cfg, 3, 5).unwrap();
-    for k in 0..3 {
-        seq.render(&cfg, k).image.save(dir.join(format!("frames/{k:03}.png"))).unwrap();
-    }
+    // As a user would: `hpps synth --approach` writes frames, camera.toml and the odometry.
+    hpps_cli::hpps_sim::synth::approach::write_sequence(&cfg, &dir, 3, 5, false, &mut |_, _| {}).unwrap();
     std::fs::write(dir.join("frames/readme.txt"), "not an image").unwrap();
-    cfg.setup.save(&dir.join("camera.toml"), true).unwrap();
     let out = dir.join("poses.jsonl");
     let args = || hpps_cli::cmd::track::Args {
         frames: dir.join("frames"),
         camera: dir.join("camera.toml"),
         trolley: None,
-        odometry: None,
+        odometry: Some(dir.join("odometry.jsonl")),
+        stamps: None,
         out: Some(out.clone()),
         force: false,
         nets: nets(),
@@ -101,7 +98,7 @@ fn track_writes_one_json_line_per_frame() {
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("JSON line")).collect();
     assert_eq!(lines.len(), 3, "one line per image, the .txt skipped");
-    assert_eq!(lines[0]["frame"], "000.png");
+    assert_eq!(lines[0]["frame"], "000000.png");
     assert!(lines[2]["trolleys"].is_array());
     let e = hpps_cli::cmd::track::run(args()).expect_err("existing output").to_string();
     assert!(e.contains("already exists"), "{e}");

@@ -106,6 +106,13 @@ pub struct GeometryParams {
     pub max_range: f64,
     /// Assumed keypoint pixel noise (1σ) for the uncertainty estimate.
     pub pixel_sigma: f64,
+    /// Resolve the symmetric labels and a front/rear yaw flip first ([`crate::relabel`]).
+    #[serde(default = "yes")]
+    pub relabel: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for GeometryParams {
@@ -116,6 +123,7 @@ impl Default for GeometryParams {
             min_height_gap: 0.05,
             max_range: 30.0,
             pixel_sigma: 1.5,
+            relabel: true,
         }
     }
 }
@@ -162,6 +170,9 @@ pub struct TrolleyEstimate {
     /// RMS distance of the per-keypoint centre estimates C_i from C, metres
     /// (0 for one keypoint): a consistency check independent of the noise model.
     pub spread: f64,
+    /// What [`crate::relabel::resolve`] changed before the estimate (empty when it was off).
+    #[serde(default)]
+    pub relabel: crate::relabel::Relabeling,
 }
 
 impl TrolleyEstimate {
@@ -305,6 +316,25 @@ pub fn locate(
     yaw: &YawInput,
     p: &GeometryParams,
 ) -> Located {
+    if p.relabel {
+        let (kps, yaw, relabel) = crate::relabel::resolve(setup, model, kps, yaw, p);
+        let mut out = locate_labelled(setup, model, &kps, &yaw, p);
+        if let Some(e) = out.estimate.as_mut() {
+            e.relabel = relabel;
+        }
+        return out;
+    }
+    locate_labelled(setup, model, kps, yaw, p)
+}
+
+/// [`locate`] with the keypoint labels and the yaw taken as given.
+pub fn locate_labelled(
+    setup: &CameraSetup,
+    model: &TrolleyModel,
+    kps: &[KeypointObs],
+    yaw: &YawInput,
+    p: &GeometryParams,
+) -> Located {
     let outcomes = screen_keypoints(setup, model, kps, p);
     let pts: Vec<(usize, DVec3, f64, DVec2)> = outcomes
         .iter()
@@ -388,6 +418,7 @@ pub fn locate(
         sigma_theta: yaw.sigma,
         used: pts.iter().map(|t| t.0).collect(),
         spread,
+        relabel: Default::default(),
     };
     Located { estimate: Some(est), keypoints: outcomes }
 }

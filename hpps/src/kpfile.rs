@@ -28,7 +28,7 @@
 use crate::camera::CameraSetup;
 use crate::error::{read_text, Error, Result};
 use crate::geometry::{locate, GeometryParams, KeypointObs, Located, Rejection, YawFrame, YawInput};
-use crate::orientation::{decode, Refine};
+use crate::orientation::decode_standard;
 use crate::trolley::TrolleyModel;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -137,7 +137,7 @@ impl KpFile {
     /// The yaw input this file describes.
     pub fn yaw_input(&self) -> Result<YawInput> {
         if let Some(bins) = &self.orientation {
-            return Ok(decode(bins, Refine::LogParabola)?.yaw_input());
+            return Ok(decode_standard(bins)?.yaw_input());
         }
         let yaw = self.yaw_deg.ok_or_else(|| Error::invalid("yaw_deg", "missing"))?;
         Ok(YawInput {

@@ -19,6 +19,7 @@ pub mod odometry;
 pub mod orientation;
 pub mod planner;
 pub mod pose;
+pub mod relabel;
 pub mod rng;
 pub mod tracker;
 pub mod trolley;

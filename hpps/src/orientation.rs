@@ -29,8 +29,24 @@ pub enum Refine {
     /// (circular) Gaussian peak such as the training target; falls back to
     /// `Argmax` when a neighbour is zero.
     LogParabola,
-    /// Probability-weighted circular mean over the peak ± `half_window` bins.
+    /// Probability-weighted circular mean around the peak, under a Gaussian window of
+    /// `half_window` bins re-centred on the mean; σ is the
+    /// circular standard deviation √(−2 ln R̄) of the *whole* distribution (at most π), so a
+    /// flat or two-peaked (front/rear) output says it is unsure.
     CircularMean { half_window: usize },
+}
+
+impl Refine {
+    /// The one decoding every HPPS path uses (the GPU pipeline, `hpps locate`, the
+    /// evaluations): the circular mean over the peak ± 10°.
+    pub fn standard(bins: usize) -> Refine {
+        Refine::CircularMean { half_window: ((bins as f64 / 36.0).round() as usize).max(1) }
+    }
+}
+
+/// [`decode`] with [`Refine::standard`].
+pub fn decode_standard(probs: &[f64]) -> Result<OrientationEstimate> {
+    decode(probs, Refine::standard(probs.len()))
 }
 
 /// A decoded orientation.
@@ -103,22 +119,42 @@ pub fn decode(probs: &[f64], refine: Refine) -> Result<OrientationEstimate> {
             })
         }
         Refine::CircularMean { half_window } => {
-            let hw = half_window.min((b - 1) / 2) as isize;
-            let (mut s, mut cc, mut sum) = (0.0, 0.0, 0.0);
-            for k in -hw..=hw {
-                let p = at(k);
-                let a = (peak as isize + k) as f64 * w;
-                s += p * a.sin();
-                cc += p * a.cos();
-                sum += p;
+            // A smooth (Gaussian, σ = half_window bins) window re-centred on the mean a few
+            // times: it ends symmetric about the answer, so a symmetric peak is decoded without
+            // bias, and a second mode far away (front for rear) does not pull the mean.
+            let hw = (half_window.min((b - 1) / 2) as f64).max(0.5);
+            let mut mean = peak as f64 * w;
+            for _ in 0..10 {
+                let (mut s, mut cc) = (0.0, 0.0);
+                for (j, &p) in probs.iter().enumerate() {
+                    let a = j as f64 * w;
+                    let d = wrap_angle(a - mean).abs() / w;
+                    let wt = (-0.5 * (d / hw).powi(2)).exp();
+                    s += wt * p * a.sin();
+                    cc += wt * p * a.cos();
+                }
+                if s * s + cc * cc > 0.0 {
+                    mean = s.atan2(cc);
+                }
             }
-            let rlen = (s * s + cc * cc).sqrt() / sum;
-            let sigma = if rlen > 0.0 && rlen < 1.0 { (-2.0 * rlen.ln()).sqrt() } else { 0.0 };
-            Ok(OrientationEstimate {
-                yaw: wrap_angle(s.atan2(cc)),
-                sigma: sigma.max(min_sigma),
-                ..argmax
-            })
+            // Spread of the whole distribution, not of the window: the window alone would
+            // call a flat output sharp.
+            let (mut fs, mut fc, mut fsum) = (0.0, 0.0, 0.0);
+            for (j, &p) in probs.iter().enumerate() {
+                let a = j as f64 * w;
+                fs += p * a.sin();
+                fc += p * a.cos();
+                fsum += p;
+            }
+            let rlen = (fs * fs + fc * fc).sqrt() / fsum;
+            let sigma = if rlen >= 1.0 {
+                0.0
+            } else if rlen > (-0.5 * PI * PI).exp() {
+                (-2.0 * rlen.ln()).sqrt()
+            } else {
+                PI
+            };
+            Ok(OrientationEstimate { yaw: wrap_angle(mean), sigma: sigma.max(min_sigma), ..argmax })
         }
     }
 }

@@ -50,3 +50,24 @@ fn bad_distributions_are_errors() {
     v[3] = -0.2;
     assert!(decode(&v, Refine::LogParabola).is_err());
 }
+
+#[test]
+fn standard_decode_sigma_follows_the_spread() {
+    use hpps::orientation::decode_standard;
+    // A Gaussian peak: σ close to its width, the mean on the peak.
+    for sd in [3.0f64, 8.0, 20.0] {
+        let t = normalized(circular_gaussian_target(360, 123.4, sd).unwrap());
+        let e = decode_standard(&t).unwrap();
+        assert!((e.sigma.to_degrees() - sd).abs() < 0.05 * sd + 0.1, "σ {} for {sd}", e.sigma.to_degrees());
+        assert!(angle_diff(e.yaw, 123.4f64.to_radians()).abs() < 0.01);
+    }
+    // Flat: as unsure as it gets (not the bin width's 0.29°).
+    let flat = decode_standard(&vec![1.0; 360]).unwrap();
+    assert!((flat.sigma - PI).abs() < 1e-9, "{}", flat.sigma);
+    // Two equal peaks 180° apart (front or rear): also unsure.
+    let mut two = circular_gaussian_target(360, 30.0, 4.0).unwrap();
+    for (a, b) in two.iter_mut().zip(circular_gaussian_target(360, 210.0, 4.0).unwrap()) {
+        *a += b;
+    }
+    assert!(decode_standard(&two).unwrap().sigma > 1.5);
+}

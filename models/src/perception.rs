@@ -5,7 +5,7 @@ use crate::keypoints::{Keypoint, PoseEstimator};
 use crate::nms::{Detection, NmsConfig};
 use crate::yolov5::Yolov5;
 use hpps::geometry::{locate, GeometryParams, KeypointObs, TrolleyEstimate};
-use hpps::orientation::{decode, OrientationEstimate, Refine};
+use hpps::orientation::{decode_standard, OrientationEstimate};
 use hpps::{CameraSetup, TrolleyModel};
 use hpps_runtime::{Gpu, Image, Weights};
 use std::path::Path;
@@ -20,6 +20,8 @@ pub struct IdleTrolley {
     pub detection: Detection,
     pub keypoints: Vec<Keypoint>,
     pub orientation: Option<OrientationEstimate>,
+    /// The orientation network's bins (softmax), for evaluation and logging.
+    pub orientation_bins: Vec<f32>,
     /// Robot-frame pose, when at least one keypoint passed the geometry's guards.
     pub estimate: Option<TrolleyEstimate>,
 }
@@ -130,7 +132,7 @@ impl Perception {
             .map(|(detection, p)| {
                 let orientation = p.orientation.as_ref().and_then(|probs| {
                     let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
-                    decode(&probs, Refine::CircularMean { half_window: 10 }).ok()
+                    decode_standard(&probs).ok()
                 });
                 let kps: Vec<KeypointObs> = p
                     .keypoints
@@ -141,7 +143,14 @@ impl Perception {
                 let estimate = orientation
                     .as_ref()
                     .and_then(|o| locate(&self.setup, &self.model, &kps, &o.yaw_input(), &self.geometry).estimate);
-                IdleTrolley { detection, keypoints: p.keypoints, orientation, estimate }
+                let orientation_bins = p.orientation.unwrap_or_default();
+                IdleTrolley {
+                    detection,
+                    keypoints: p.keypoints,
+                    orientation,
+                    orientation_bins,
+                    estimate,
+                }
             })
             .collect();
         let geometry_ms = t2.elapsed().as_secs_f64() * 1e3;

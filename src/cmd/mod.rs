@@ -4,6 +4,7 @@ pub mod demo;
 pub mod detect;
 pub mod devices;
 pub mod eval_localization;
+pub mod eval_pipeline;
 pub mod forward;
 pub mod keypoints;
 pub mod locate;

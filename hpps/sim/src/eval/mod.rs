@@ -2,6 +2,7 @@
 //! geometry + orientation bins, raw and with the MMAF) and Xiao's EPnP baseline on
 //! the synthetic sequences of [`scene`], and reports the paper's table (mean ± std
 //! of |x|, |y|, |θ| errors) plus the share of frames with a pose, and plots.
+pub mod pipeline;
 pub mod progressive;
 pub mod scene;
 
@@ -11,7 +12,7 @@ use glam::{DVec2, DVec3};
 use hpps::error::{Error, Result};
 use hpps::filter::{Mmaf, MmafParams};
 use hpps::geometry::{locate, GeometryParams, KeypointObs};
-use hpps::orientation::{decode, Refine};
+use hpps::orientation::decode_standard;
 use hpps::pose::{angle_diff, Pose2};
 use scene::{generate, Condition, Sequence, SequenceConfig};
 use std::fmt::Write as _;
@@ -91,7 +92,7 @@ pub fn run_sequence(seq: Sequence, cfg: &EvalConfig) -> ConditionResult {
     let (mut with_vis, mut with_det, mut hpps_when_det) = (0, 0, 0);
     for (i, f) in seq.frames.iter().enumerate() {
         // HPPS: orientation bins → yaw, keypoints → position.
-        let pose = decode(&f.orientation, Refine::LogParabola)
+        let pose = decode_standard(&f.orientation)
             .ok()
             .and_then(|o| locate(setup, model, &f.hpps_kps, &o.yaw_input(), &cfg.geometry).estimate)
             .map(|e| e.pose);
@@ -192,7 +193,7 @@ pub fn format_report(results: &[ConditionResult], cfg: &EvalConfig) -> String {
     let _ = writeln!(
         s,
         "Methods: Xiao = EPnP + Gauss-Newton on >= 4 keypoints (conf >= {:.1}); HPPS = per-keypoint ground-plane \
-         geometry + 360-bin orientation (log-parabola refinement), one keypoint suffices; MMAF window {}, z threshold {:.1}, max age {:.1} s.",
+         geometry + 360-bin orientation (circular mean over the peak ± 10°) with symmetric relabeling, one keypoint suffices; MMAF window {}, z threshold {:.1}, max age {:.1} s.",
         cfg.geometry.min_conf, cfg.mmaf.window, cfg.mmaf.z_threshold, cfg.mmaf_max_age
     );
     let _ = writeln!(s);

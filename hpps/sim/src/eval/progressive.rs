@@ -6,7 +6,7 @@
 use super::scene::{detect, visible_keypoints, SequenceConfig};
 use hpps::filter::{Mmaf, MmafParams, WorldFilter};
 use hpps::geometry::{locate, yaw_from_robot, GeometryParams, YawFrame};
-use hpps::orientation::{circular_gaussian_target, decode, normalized, Refine};
+use hpps::orientation::{circular_gaussian_target, decode_standard, normalized};
 use hpps::pose::{angle_diff, Pose2};
 use hpps::rng::Rng;
 use std::fmt::Write as _;
@@ -50,7 +50,7 @@ pub fn run_approach(cfg: &SequenceConfig, geometry: &GeometryParams, mmaf: MmafP
         let a_deg = alpha.to_degrees() + rng.gauss(0.0, cfg.noise.orient_sigma_deg);
         let bins =
             normalized(circular_gaussian_target(cfg.noise.bins, a_deg, cfg.noise.bin_sigma_deg).unwrap_or_default());
-        let obs = decode(&bins, Refine::LogParabola)
+        let obs = decode_standard(&bins)
             .ok()
             .and_then(|o| locate(&cfg.setup, &cfg.model, &kps, &o.yaw_input(), geometry).estimate)
             .map(|e| e.pose);

@@ -1,0 +1,630 @@
+//! The evaluation from pixels behind `hpps eval-pipeline`: the paper's three conditions and
+//! the progressive approach are rendered as image sequences, the caller runs the networks
+//! on every frame ([`NetFrame`]), and this module scores what came out: the localisation
+//! table of [`super::run_sequence`] (HPPS, HPPS + MMAF, Xiao's EPnP on the same network
+//! keypoints), keypoint accuracy and orientation error per visibility bucket, and the
+//! detector's AP per class. No GPU here: the networks run in the caller.
+use super::scene::{loop_pose, Condition, Frame, Sequence};
+use crate::synth::approach::ApproachSequence;
+use crate::synth::labels::{ImageLabels, TrolleyLabel};
+use crate::synth::render::{render, Rendered};
+use crate::synth::rng::Rng;
+use crate::synth::scene::{random_light, PersonPlacement, PropKind, PropPlacement, Scene, SynthConfig};
+use crate::synth::{background::Room, props::PersonStyle};
+use hpps::geometry::KeypointObs;
+use hpps::pose::{angle_diff, Pose2};
+use std::fmt::Write as _;
+
+/// Visibility buckets of the paper's keypoint table (visible fraction of the trolley).
+pub const BUCKETS: [&str; 3] = ["< 40 %", "40-80 %", "> 80 %"];
+
+pub fn bucket(visible_fraction: f64) -> usize {
+    if visible_fraction < 0.4 {
+        0
+    } else if visible_fraction <= 0.8 {
+        1
+    } else {
+        2
+    }
+}
+
+/// One detection as the caller's detector reported it (pixel edges).
+#[derive(Clone, Copy, Debug)]
+pub struct NetDetection {
+    pub class: usize,
+    pub conf: f64,
+    pub bbox: [f64; 4],
+}
+
+/// What the networks gave for the evaluated trolley of a frame.
+#[derive(Clone, Debug, Default)]
+pub struct NetTrolley {
+    /// Keypoints after the pipeline (pixel centres), one per joint.
+    pub keypoints: Vec<KeypointObs>,
+    /// Orientation bins (viewing-ray convention).
+    pub orientation: Vec<f64>,
+    /// Decoded viewing-ray yaw, radians.
+    pub yaw: Option<f64>,
+    /// Robot-frame pose of the pipeline (after relabeling) and of plain geometry without it.
+    pub pose: Option<Pose2>,
+    pub pose_plain: Option<Pose2>,
+    /// Whether relabeling changed the keypoint assignment or the yaw.
+    pub relabelled: bool,
+}
+
+/// The networks' output on one frame.
+#[derive(Clone, Debug, Default)]
+pub struct NetFrame {
+    pub detections: Vec<NetDetection>,
+    /// The idle detection matched to the evaluated trolley (IoU ≥ 0.3 with its visible box).
+    pub target: Option<NetTrolley>,
+}
+
+/// A rendered frame with its truth: the evaluated trolley is `labels.trolleys[target]`.
+pub struct TruthFrame {
+    pub rendered: Rendered,
+    pub target: usize,
+}
+
+impl TruthFrame {
+    pub fn target_label(&self) -> &TrolleyLabel {
+        &self.rendered.labels.trolleys[self.target]
+    }
+}
+
+/// Index of the label of the trolley placed at `world` (the scene's trolley order).
+fn label_index(labels: &ImageLabels, world: &Pose2) -> usize {
+    labels
+        .trolleys
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            let d = |t: &TrolleyLabel| (t.pose_world.x - world.x).hypot(t.pose_world.y - world.y);
+            d(a.1).total_cmp(&d(b.1))
+        })
+        .map(|(i, _)| i)
+        .unwrap_or(0)
+}
+
+/// The static scene of one condition (the idle trolley is added per frame): the room and
+/// light of `seed`, and the condition's obstacles as rendered objects — two pillars and a
+/// standing person for static obstacles, an occupied trolley with luggage for the last one.
+pub fn condition_scene(condition: Condition, seed: u64) -> Scene {
+    let mut rng = Rng::new(seed ^ (condition as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut room = Room::random(&mut rng);
+    room.x_range = [-4.0, 14.0];
+    room.y_range = [-7.0, 7.0];
+    let light = random_light(&mut rng);
+    let mut scene = Scene {
+        room,
+        light,
+        trolleys: vec![],
+        people: vec![],
+        props: vec![],
+        noise_seed: rng.next_u64(),
+    };
+    match condition {
+        Condition::NoOcclusion => {}
+        Condition::StaticObstacles => {
+            for (x, y) in [(3.0, 0.75), (5.0, -0.1)] {
+                scene.props.push(PropPlacement { x, y, yaw: 0.0, kind: PropKind::Pillar, seed: rng.next_u64() });
+            }
+            let mut st = PersonStyle::random(&mut rng);
+            st.stride = 0.0;
+            scene.people.push(PersonPlacement { x: 3.4, y: -0.9, yaw: 1.2, style: st });
+        }
+        Condition::OccupiedTrolley => {
+            let s = rng.next_u64();
+            scene.add_trolley(Pose2::new(3.2, -0.45, 0.4), true, s);
+        }
+    }
+    scene
+}
+
+/// Renders frame `k` of a condition: the idle trolley at `loop_pose(k * speed / fps)`, the
+/// camera static at the world origin (as the paper's motion-capture experiment).
+pub fn render_condition_frame(cfg: &SynthConfig, base: &Scene, k: usize, speed: f64, fps: f64) -> TruthFrame {
+    let truth = loop_pose(k as f64 * speed / fps);
+    let mut scene = base.clone();
+    let s = Rng::derive(base.noise_seed, 0x7a).next_u64();
+    scene.add_trolley(truth, false, s);
+    scene.noise_seed = Rng::derive(base.noise_seed, k as u64).next_u64();
+    let rendered = render(cfg, &scene, &Pose2::IDENTITY);
+    let target = label_index(&rendered.labels, &truth);
+    TruthFrame { rendered, target }
+}
+
+/// Renders frame `k` of an approach sequence; the evaluated trolley is the target.
+pub fn render_approach_frame(cfg: &SynthConfig, seq: &ApproachSequence, k: usize) -> TruthFrame {
+    let rendered = seq.render(cfg, k);
+    let world = seq.scene.trolleys[seq.target].pose;
+    let target = label_index(&rendered.labels, &world);
+    TruthFrame { rendered, target }
+}
+
+pub fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
+    let u = area(a) + area(b) - inter;
+    if u <= 0.0 {
+        0.0
+    } else {
+        inter / u
+    }
+}
+
+/// Keypoint hits of one bucket by both criteria.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct KeypointCounts {
+    /// Visible keypoints (v = 2) of evaluated trolleys that had a matched detection.
+    pub n: usize,
+    /// Within 0.1 × the longer side of the full box.
+    pub within_box: usize,
+    /// |Δx| + |Δy| ≤ 6 px (the paper's criterion, 640×480 image).
+    pub within_6px: usize,
+}
+
+/// Orientation errors of one bucket (degrees).
+#[derive(Clone, Debug, Default)]
+pub struct OrientationErrors {
+    pub errors_deg: Vec<f64>,
+}
+
+impl OrientationErrors {
+    pub fn ade(&self) -> f64 {
+        mean(&self.errors_deg)
+    }
+
+    pub fn acc(&self, deg: f64) -> f64 {
+        if self.errors_deg.is_empty() {
+            return f64::NAN;
+        }
+        self.errors_deg.iter().filter(|e| **e <= deg).count() as f64 / self.errors_deg.len() as f64
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+fn std(v: &[f64]) -> f64 {
+    if v.len() < 2 {
+        return f64::NAN;
+    }
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+}
+
+/// Detector bookkeeping for AP: per class, (confidence, true positive at each IoU threshold)
+/// and the number of labelled trolleys.
+#[derive(Clone, Debug, Default)]
+pub struct DetectionTally {
+    pub dets: [Vec<(f64, [bool; 10])>; 2],
+    pub gt: [usize; 2],
+}
+
+impl DetectionTally {
+    /// Adds one image: greedy matching by confidence, per IoU threshold 0.50:0.05:0.95,
+    /// against the labelled trolleys' visible boxes (class 0 idle, 1 occupied).
+    pub fn add(&mut self, labels: &ImageLabels, dets: &[NetDetection]) {
+        let gts: Vec<(usize, [f64; 4])> = labels
+            .trolleys
+            .iter()
+            .filter(|t| t.labelled)
+            .filter_map(|t| t.bbox_visible.map(|b| (t.occupied as usize, b)))
+            .collect();
+        for c in 0..2 {
+            self.gt[c] += gts.iter().filter(|g| g.0 == c).count();
+            let mut ds: Vec<&NetDetection> = dets.iter().filter(|d| d.class == c).collect();
+            ds.sort_by(|a, b| b.conf.total_cmp(&a.conf));
+            let mut used = vec![[false; 10]; gts.len()];
+            for d in ds {
+                let mut tp = [false; 10];
+                for (ti, t) in tp.iter_mut().enumerate() {
+                    let thr = 0.5 + 0.05 * ti as f64;
+                    let best = gts
+                        .iter()
+                        .enumerate()
+                        .filter(|(gi, g)| g.0 == c && !used[*gi][ti])
+                        .map(|(gi, g)| (gi, iou(&d.bbox, &g.1)))
+                        .filter(|(_, v)| *v >= thr)
+                        .max_by(|a, b| a.1.total_cmp(&b.1));
+                    if let Some((gi, _)) = best {
+                        used[gi][ti] = true;
+                        *t = true;
+                    }
+                }
+                self.dets[c].push((d.conf, tp));
+            }
+        }
+    }
+
+    /// AP (101-point interpolated, COCO) of class `c` at IoU threshold index `ti`.
+    pub fn ap(&self, c: usize, ti: usize) -> f64 {
+        if self.gt[c] == 0 {
+            return f64::NAN;
+        }
+        let mut d = self.dets[c].clone();
+        d.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut tp, mut fp) = (0.0, 0.0);
+        let mut pr = vec![];
+        for (_, t) in &d {
+            if t[ti] {
+                tp += 1.0;
+            } else {
+                fp += 1.0;
+            }
+            pr.push((tp / self.gt[c] as f64, tp / (tp + fp)));
+        }
+        // Precision envelope, then sampled at recall 0, 0.01, .., 1.
+        for i in (0..pr.len().saturating_sub(1)).rev() {
+            pr[i].1 = pr[i].1.max(pr[i + 1].1);
+        }
+        (0..=100)
+            .map(|r| {
+                let r = r as f64 / 100.0;
+                pr.iter().find(|(rec, _)| *rec >= r).map(|p| p.1).unwrap_or(0.0)
+            })
+            .sum::<f64>()
+            / 101.0
+    }
+
+    pub fn map50(&self, c: usize) -> f64 {
+        self.ap(c, 0)
+    }
+
+    pub fn map50_95(&self, c: usize) -> f64 {
+        (0..10).map(|t| self.ap(c, t)).sum::<f64>() / 10.0
+    }
+}
+
+/// Everything measured on the evaluated trolleys.
+#[derive(Clone, Debug, Default)]
+pub struct PerceptionTally {
+    pub keypoints: [KeypointCounts; 3],
+    pub orientation: [OrientationErrors; 3],
+    pub detection: DetectionTally,
+    /// Evaluated trolleys (with a visible box) and how many got a matched detection.
+    pub targets: [usize; 3],
+    pub matched: [usize; 3],
+    /// Frames where relabeling changed the answer, and the position error with and without
+    /// it on those frames (metres).
+    pub relabelled: usize,
+    pub relabel_err: Vec<f64>,
+    pub plain_err: Vec<f64>,
+}
+
+impl PerceptionTally {
+    /// Scores one frame.
+    pub fn add(&mut self, truth: &TruthFrame, net: &NetFrame) {
+        self.detection.add(&truth.rendered.labels, &net.detections);
+        let t = truth.target_label();
+        if t.bbox_visible.is_none() {
+            return;
+        }
+        let b = bucket(t.visible_fraction);
+        self.targets[b] += 1;
+        let Some(n) = &net.target else { return };
+        self.matched[b] += 1;
+        if let Some(full) = t.bbox_full {
+            let side = (full[2] - full[0]).max(full[3] - full[1]);
+            for (j, k) in t.keypoints.iter().enumerate() {
+                if k.visibility != 2 {
+                    continue;
+                }
+                let c = &mut self.keypoints[b];
+                c.n += 1;
+                if let Some(p) = n.keypoints.iter().find(|p| p.id == j) {
+                    let (dx, dy) = (p.u - k.u, p.v - k.v);
+                    c.within_box += (dx.hypot(dy) <= 0.1 * side) as usize;
+                    c.within_6px += (dx.abs() + dy.abs() <= 6.0) as usize;
+                }
+            }
+        }
+        if let Some(y) = n.yaw {
+            self.orientation[b].errors_deg.push(angle_diff(y, t.yaw_relative).abs().to_degrees());
+        }
+        if n.relabelled {
+            self.relabelled += 1;
+            let e = |p: &Option<Pose2>| p.map(|p| (p.x - t.pose_base.x).hypot(p.y - t.pose_base.y));
+            if let (Some(a), Some(b)) = (e(&n.pose), e(&n.pose_plain)) {
+                self.relabel_err.push(a);
+                self.plain_err.push(b);
+            }
+        }
+    }
+
+    pub fn format(&self, names: &[String]) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "Detector (all rendered frames; AP 101-point, IoU with the labelled visible boxes):");
+        let _ = writeln!(s, "{:<20} {:>8} {:>8} {:>10}", "class", "labelled", "mAP50", "mAP50-95");
+        for c in 0..2 {
+            let _ = writeln!(
+                s,
+                "{:<20} {:>8} {:>8.3} {:>10.3}",
+                names.get(c).map(String::as_str).unwrap_or("?"),
+                self.detection.gt[c],
+                self.detection.map50(c),
+                self.detection.map50_95(c)
+            );
+        }
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "Keypoints of the evaluated idle trolley (pipeline output: crop from the detected box), visible ones:"
+        );
+        let _ = writeln!(
+            s,
+            "{:<10} {:>8} {:>8} {:>6} {:>14} {:>14}",
+            "visibility", "frames", "matched", "kps", "<=0.1 box", "|dx|+|dy|<=6"
+        );
+        for (b, name) in BUCKETS.iter().enumerate() {
+            let k = &self.keypoints[b];
+            let r = |x: usize| if k.n == 0 { f64::NAN } else { x as f64 / k.n as f64 };
+            let _ = writeln!(
+                s,
+                "{:<10} {:>8} {:>8} {:>6} {:>14.3} {:>14.3}",
+                name,
+                self.targets[b],
+                self.matched[b],
+                k.n,
+                r(k.within_box),
+                r(k.within_6px)
+            );
+        }
+        let _ = writeln!(s);
+        let _ = writeln!(s, "Orientation of the evaluated idle trolley (viewing-ray yaw):");
+        let _ = writeln!(
+            s,
+            "{:<10} {:>6} {:>9} {:>7} {:>7} {:>7}",
+            "visibility", "n", "ADE deg", "Acc-5", "Acc-15", "Acc-30"
+        );
+        let mut all = OrientationErrors::default();
+        for (o, name) in self.orientation.iter().zip(BUCKETS) {
+            all.errors_deg.extend(&o.errors_deg);
+            let _ = writeln!(
+                s,
+                "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3}",
+                name,
+                o.errors_deg.len(),
+                o.ade(),
+                o.acc(5.0),
+                o.acc(15.0),
+                o.acc(30.0)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3}",
+            "all",
+            all.errors_deg.len(),
+            all.ade(),
+            all.acc(5.0),
+            all.acc(15.0),
+            all.acc(30.0)
+        );
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "Symmetric relabeling changed the answer in {} of {} matched frames; position error on those frames \
+             {:.3} m with it, {:.3} m without",
+            self.relabelled,
+            self.matched.iter().sum::<usize>(),
+            mean(&self.relabel_err),
+            mean(&self.plain_err)
+        );
+        s
+    }
+
+    pub fn to_json(&self, names: &[String]) -> serde_json::Value {
+        let det: Vec<serde_json::Value> = (0..2)
+            .map(|c| {
+                serde_json::json!({"class": names.get(c), "labelled": self.detection.gt[c],
+                    "map50": nan_null(self.detection.map50(c)), "map50_95": nan_null(self.detection.map50_95(c))})
+            })
+            .collect();
+        let kp: Vec<serde_json::Value> = (0..3)
+            .map(|b| {
+                let k = &self.keypoints[b];
+                let r = |x: usize| nan_null(if k.n == 0 { f64::NAN } else { x as f64 / k.n as f64 });
+                serde_json::json!({"visibility": BUCKETS[b], "frames": self.targets[b], "matched": self.matched[b],
+                    "keypoints": k.n, "within_0.1_box": r(k.within_box), "within_6px_l1": r(k.within_6px)})
+            })
+            .collect();
+        let or: Vec<serde_json::Value> = (0..3)
+            .map(|b| {
+                let o = &self.orientation[b];
+                serde_json::json!({"visibility": BUCKETS[b], "n": o.errors_deg.len(), "ade_deg": nan_null(o.ade()),
+                    "acc5": nan_null(o.acc(5.0)), "acc15": nan_null(o.acc(15.0)), "acc30": nan_null(o.acc(30.0))})
+            })
+            .collect();
+        serde_json::json!({"detector": det, "keypoints": kp, "orientation": or,
+            "relabeling": {"changed_frames": self.relabelled, "err_with_m": nan_null(mean(&self.relabel_err)),
+                "err_without_m": nan_null(mean(&self.plain_err))}})
+    }
+}
+
+fn nan_null(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        serde_json::json!(x)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// The localisation sequence of one condition built from the networks' output, for
+/// [`super::run_sequence`]: HPPS and Xiao get the same network keypoints.
+pub fn sequence_from_net(condition: Condition, truths: &[Pose2], visible: &[usize], nets: &[NetFrame]) -> Sequence {
+    let frames = truths
+        .iter()
+        .zip(visible)
+        .zip(nets)
+        .map(|((t, v), n)| {
+            let (kps, orientation) = match &n.target {
+                Some(tr) => (tr.keypoints.clone(), tr.orientation.clone()),
+                None => (vec![], vec![]),
+            };
+            Frame {
+                truth: *t,
+                hpps_kps: kps.clone(),
+                xiao_kps: kps,
+                xiao_confused: false,
+                orientation,
+                visible: *v,
+            }
+        })
+        .collect();
+    Sequence { condition, frames, obstacles: vec![], occupied: None }
+}
+
+/// One frame of the progressive approach: the distance to the target and the robot-frame
+/// position and yaw errors of the per-frame estimate and of the tracked (MMAF) one.
+#[derive(Clone, Copy, Debug)]
+pub struct ApproachRow {
+    pub distance: f64,
+    pub visible: bool,
+    pub raw: Option<(f64, f64)>,
+    pub filtered: Option<(f64, f64)>,
+}
+
+/// Errors of a robot-frame pose against the truth: (position m, |yaw| rad).
+pub fn pose_error(p: &Pose2, truth: &Pose2) -> (f64, f64) {
+    ((p.x - truth.x).hypot(p.y - truth.y), angle_diff(p.theta, truth.theta).abs())
+}
+
+/// The approach table by thirds of the distance (far, middle, close).
+pub fn format_approach(rows: &[ApproachRow]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<22} {:>7} {:>9} {:>21} {:>21} {:>9}",
+        "approach (distance)", "frames", "visible", "per frame m / deg", "MMAF m / deg", "pose %"
+    );
+    for (label, part) in approach_thirds(rows) {
+        let raw: Vec<(f64, f64)> = part.iter().filter_map(|r| r.raw).collect();
+        let fil: Vec<(f64, f64)> = part.iter().filter_map(|r| r.filtered).collect();
+        let vis = part.iter().filter(|r| r.visible).count();
+        let with = part.iter().filter(|r| r.visible && r.filtered.is_some()).count();
+        let cell = |v: &[(f64, f64)]| {
+            let p: Vec<f64> = v.iter().map(|x| x.0).collect();
+            let y: Vec<f64> = v.iter().map(|x| x.1.to_degrees()).collect();
+            format!("{:.3}±{:.3} / {:.1}", mean(&p), std(&p), mean(&y))
+        };
+        let _ = writeln!(
+            s,
+            "{:<22} {:>7} {:>9} {:>21} {:>21} {:>8.0}%",
+            label,
+            part.len(),
+            vis,
+            cell(&raw),
+            cell(&fil),
+            if vis == 0 { f64::NAN } else { 100.0 * with as f64 / vis as f64 }
+        );
+    }
+    s
+}
+
+fn approach_thirds(rows: &[ApproachRow]) -> Vec<(String, Vec<ApproachRow>)> {
+    let n = rows.len();
+    let mut out = vec![];
+    for (i, name) in ["far third", "middle third", "closest third"].iter().enumerate() {
+        let part: Vec<ApproachRow> = rows[i * n / 3..(i + 1) * n / 3].to_vec();
+        if part.is_empty() {
+            continue;
+        }
+        let (lo, hi) = part.iter().fold((f64::INFINITY, 0.0f64), |a, r| (a.0.min(r.distance), a.1.max(r.distance)));
+        out.push((format!("{name} {lo:.1}-{hi:.1} m"), part));
+    }
+    let all = rows.to_vec();
+    if !all.is_empty() {
+        out.push(("all".to_string(), all));
+    }
+    out
+}
+
+pub fn approach_json(rows: &[ApproachRow]) -> serde_json::Value {
+    let parts: Vec<serde_json::Value> = approach_thirds(rows)
+        .into_iter()
+        .map(|(label, part)| {
+            let f = |g: &dyn Fn(&ApproachRow) -> Option<(f64, f64)>, k: usize| {
+                let v: Vec<f64> =
+                    part.iter().filter_map(g).map(|x| if k == 0 { x.0 } else { x.1.to_degrees() }).collect();
+                nan_null(mean(&v))
+            };
+            let vis = part.iter().filter(|r| r.visible).count();
+            let with = part.iter().filter(|r| r.visible && r.filtered.is_some()).count();
+            serde_json::json!({"part": label, "frames": part.len(), "visible": vis, "with_pose": with,
+                "raw_pos_m": f(&|r| r.raw, 0), "raw_yaw_deg": f(&|r| r.raw, 1),
+                "mmaf_pos_m": f(&|r| r.filtered, 0), "mmaf_yaw_deg": f(&|r| r.filtered, 1)})
+        })
+        .collect();
+    serde_json::json!(parts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ap_is_one_for_perfect_detections_and_drops_with_a_false_positive() {
+        let cfg = SynthConfig::default();
+        let scene = condition_scene(Condition::OccupiedTrolley, 3);
+        let tf = render_condition_frame(&cfg, &scene, 0, 0.4, 10.0);
+        let labels = &tf.rendered.labels;
+        let dets: Vec<NetDetection> = labels
+            .trolleys
+            .iter()
+            .filter(|t| t.labelled)
+            .filter_map(|t| t.bbox_visible.map(|b| NetDetection { class: t.occupied as usize, conf: 0.9, bbox: b }))
+            .collect();
+        assert_eq!(dets.len(), 2, "one idle and one occupied trolley in view");
+        let mut t = DetectionTally::default();
+        t.add(labels, &dets);
+        assert!((t.map50(0) - 1.0).abs() < 1e-12 && (t.map50_95(1) - 1.0).abs() < 1e-12);
+        let mut wrong = dets.clone();
+        wrong.push(NetDetection { class: 0, conf: 0.95, bbox: [0.0, 0.0, 20.0, 20.0] });
+        let mut t2 = DetectionTally::default();
+        t2.add(labels, &wrong);
+        assert!(t2.map50(0) < 0.6, "{}", t2.map50(0));
+        // The evaluated trolley is the idle one.
+        assert!(!tf.target_label().occupied);
+    }
+
+    #[test]
+    fn keypoint_criteria_count_hits() {
+        let cfg = SynthConfig::default();
+        let scene = condition_scene(Condition::NoOcclusion, 4);
+        let tf = render_condition_frame(&cfg, &scene, 0, 0.4, 10.0);
+        let t = tf.target_label();
+        let kps: Vec<KeypointObs> =
+            t.keypoints.iter().enumerate().map(|(j, k)| KeypointObs::new(j, k.u + 5.0, k.v, 1.0)).collect();
+        let vis = t.keypoints.iter().filter(|k| k.visibility == 2).count();
+        assert!(vis >= 3, "{vis} visible keypoints");
+        let net = NetFrame {
+            detections: vec![],
+            target: Some(NetTrolley { keypoints: kps, ..Default::default() }),
+        };
+        let mut tally = PerceptionTally::default();
+        tally.add(&tf, &net);
+        let b = bucket(t.visible_fraction);
+        assert_eq!(tally.keypoints[b].n, vis);
+        assert_eq!(tally.keypoints[b].within_6px, vis, "5 px off passes the 6 px L1 criterion");
+        let far: Vec<KeypointObs> =
+            t.keypoints.iter().enumerate().map(|(j, k)| KeypointObs::new(j, k.u + 4.0, k.v + 4.0, 1.0)).collect();
+        let mut tally = PerceptionTally::default();
+        tally.add(
+            &tf,
+            &NetFrame {
+                detections: vec![],
+                target: Some(NetTrolley { keypoints: far, ..Default::default() }),
+            },
+        );
+        assert_eq!(tally.keypoints[b].within_6px, 0, "4 + 4 px off fails it");
+    }
+}
