@@ -1,8 +1,9 @@
-//! `hpps bench`: the portability report. Latency (first frame, median, p90), GFLOP/s per
-//! layer from timestamp queries, and device memory, for the HPPS networks on the chosen
-//! adapter. Weights are seeded random tensors in the official layout (speed does not depend
-//! on their values), or a real file with `--weights`. `--json` prints the report that users
-//! post for their device.
+//! `hpps bench`: the portability report. Latency (first frame, min, median, mean, p90, max),
+//! GFLOP/s per layer from timestamp queries, and device memory, for the HPPS networks on the
+//! chosen adapter. Weights are seeded random tensors in the official layout (speed does not
+//! depend on their values), or a real file with `--weights`, in which case the report names
+//! the network the file holds. `--model a,b,c` sweeps several models in one call. `--json`
+//! prints the report that users post for their device, with the hpps version and commit.
 use super::{CliResult, DeviceArgs};
 use hpps_models::hrnet::{synth::Spec, GraphOptions, PoseModel};
 use hpps_models::yolov5::{synth as yolo_synth, Yolov5};
@@ -14,10 +15,12 @@ use std::time::Instant;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame (yolov5s + 3 crops through HRNet-W32 and MEBOW).
-    #[arg(long, default_value = "yolov5n")]
-    pub model: String,
-    /// Input size: one number for a square detector input (default 640), or HxW.
+    /// yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame (yolov5s + 3 crops through HRNet-W32 and
+    /// MEBOW); several, comma-separated, sweep them in one call (one report each).
+    #[arg(long, default_value = "yolov5n", value_delimiter = ',')]
+    pub model: Vec<String>,
+    /// Input size: one number for a square input, or WxH (width first, as in every hpps command).
+    /// Default 640 for YOLOv5, 192x256 for HRNet/MEBOW.
     #[arg(long)]
     pub size: Option<String>,
     /// Batch (crops for hrnet-w32 and mebow; default 1).
@@ -39,11 +42,15 @@ pub struct Args {
     pub device: DeviceArgs,
 }
 
+/// `--size` as (height, width): `N` or `WxH`.
 fn parse_size(s: &Option<String>, default: (usize, usize)) -> Result<(usize, usize), String> {
     let Some(s) = s else { return Ok(default) };
-    let parse = |v: &str| v.trim().parse::<usize>().map_err(|_| format!("--size: `{s}` is not N or HxW"));
+    let parse = |v: &str| match v.trim().parse::<usize>() {
+        Ok(n) if n > 0 => Ok(n),
+        _ => Err(format!("--size: `{s}` is not N or WxH with positive numbers")),
+    };
     match s.split_once('x') {
-        Some((h, w)) => Ok((parse(h)?, parse(w)?)),
+        Some((w, h)) => Ok((parse(h)?, parse(w)?)),
         None => {
             let v = parse(s)?;
             Ok((v, v))
@@ -70,7 +77,7 @@ fn temp_weights(
 
 fn yolo(
     gpu: &Arc<Gpu>,
-    variant: &str,
+    name: &str,
     size: (usize, usize),
     batch: usize,
     file: &Option<PathBuf>,
@@ -79,8 +86,8 @@ fn yolo(
     let (path, temp) = match file {
         Some(p) => (p.clone(), false),
         None => {
-            let (gd, gw) = if variant == "yolov5s" { (0.33, 0.50) } else { (0.33, 0.25) };
-            (temp_weights(variant, &yolo_synth::state_dict(gd, gw, 80, 2026))?, true)
+            let (gd, gw) = if name == "yolov5s" { (0.33, 0.50) } else { (0.33, 0.25) };
+            (temp_weights(name, &yolo_synth::state_dict(gd, gw, 80, 2026))?, true)
         }
     };
     let w = Weights::open(&path)?;
@@ -88,12 +95,20 @@ fn yolo(
     if temp {
         let _ = std::fs::remove_file(&path);
     }
+    // Name what the file holds, not what --model said.
+    let variant = match net.model().variant() {
+        Some(v) => format!("yolov5{v}"),
+        None => "yolov5-custom".to_string(),
+    };
+    if file.is_some() && !variant.starts_with(name) {
+        eprintln!("note: --model {name}, but {} holds a {variant}; reporting {variant}", path.display());
+    }
     let s = Shape::new(batch, 3, size.0, size.1);
     let graph = hpps_models::yolov5::graph::build(net.model(), gpu.conv_variant(), s, false)?;
     let exe = Executable::compile(gpu, graph)?;
     let input = (0..s.numel()).map(|i| ((i * 7919) % 256) as f32 / 255.0).collect();
     Ok(Loaded {
-        label: format!("{variant} {}x{} b{batch}", size.0, size.1),
+        label: format!("{variant} {}x{} b{batch}", size.1, size.0),
         exe,
         input,
         load_s: t.elapsed().as_secs_f64(),
@@ -117,7 +132,18 @@ fn pose(
         }
     };
     let w = Weights::open(&path)?;
+    if file.is_some() && !orientation && w.contains("hoe_fc.weight") {
+        eprintln!(
+            "note: {} holds a MEBOW-style network; --model hrnet-w32 times its keypoint part only",
+            path.display()
+        );
+    }
     let model = PoseModel::load(&w, orientation)?;
+    // With a file, name its width (the branch-0 channels: W32, W48, ...), not the --model default.
+    let name = match (file, w.shape("stage2.0.branches.0.0.conv1.weight")) {
+        (Some(_), Ok(s)) => format!("{}-w{}", if orientation { "mebow" } else { "hrnet" }, s[0]),
+        _ => name.to_string(),
+    };
     if temp {
         let _ = std::fs::remove_file(&path);
     }
@@ -131,7 +157,7 @@ fn pose(
     let exe = Executable::compile(gpu, model.build(gpu.conv_variant(), s, &opt)?)?;
     let input = vec![0.1f32; s.numel()];
     Ok(Loaded {
-        label: format!("{name} {}x{} b{batch}", size.0, size.1),
+        label: format!("{name} {}x{} b{batch}", size.1, size.0),
         exe,
         input,
         load_s: t.elapsed().as_secs_f64(),
@@ -142,31 +168,71 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
-pub fn run(a: Args) -> CliResult {
-    if a.batch == 0 || a.runs == 0 {
-        return Err("--batch and --runs must be at least 1".into());
-    }
-    let gpu = a.device.open()?;
-    let nets: Vec<Loaded> = match a.model.as_str() {
-        "yolov5n" | "yolov5s" => vec![yolo(&gpu, &a.model, parse_size(&a.size, (640, 640))?, a.batch, &a.weights)?],
-        "hrnet-w32" => vec![pose(&gpu, false, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
-        "mebow" => vec![pose(&gpu, true, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
+/// The hpps version, and the git commit of the source tree the binary was built in when it is
+/// still a git checkout (`HPPS_COMMIT` at build time overrides).
+fn version() -> (String, Option<String>) {
+    let commit = option_env!("HPPS_COMMIT").map(String::from).or_else(|| {
+        let out = std::process::Command::new("git")
+            .args(["-C", env!("CARGO_MANIFEST_DIR"), "rev-parse", "--short=12", "HEAD"])
+            .output()
+            .ok()?;
+        out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    });
+    (env!("CARGO_PKG_VERSION").to_string(), commit)
+}
+
+fn load(gpu: &Arc<Gpu>, a: &Args, model: &str) -> Result<Vec<Loaded>, Box<dyn std::error::Error>> {
+    Ok(match model {
+        "yolov5n" | "yolov5s" => vec![yolo(gpu, model, parse_size(&a.size, (640, 640))?, a.batch, &a.weights)?],
+        "hrnet-w32" => vec![pose(gpu, false, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
+        "mebow" => vec![pose(gpu, true, parse_size(&a.size, (256, 192))?, a.batch, &a.weights)?],
         "hpps-frame" => {
             if a.weights.is_some() {
                 return Err("--weights does not apply to hpps-frame (three networks)".into());
             }
             vec![
-                yolo(&gpu, "yolov5s", parse_size(&a.size, (640, 640))?, 1, &None)?,
-                pose(&gpu, false, (256, 192), 3, &None)?,
-                pose(&gpu, true, (256, 192), 3, &None)?,
+                yolo(gpu, "yolov5s", parse_size(&a.size, (640, 640))?, 1, &None)?,
+                pose(gpu, false, (256, 192), 3, &None)?,
+                pose(gpu, true, (256, 192), 3, &None)?,
             ]
         }
-        m => {
-            return Err(
-                format!("--model: unknown `{m}`; expected yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame").into()
-            )
-        }
-    };
+        m => return Err(format!("--model: unknown `{m}`; expected {}", MODELS.join(", ")).into()),
+    })
+}
+
+const MODELS: &[&str] = &["yolov5n", "yolov5s", "hrnet-w32", "mebow", "hpps-frame"];
+
+pub fn run(a: Args) -> CliResult {
+    if a.batch == 0 || a.runs == 0 {
+        return Err("--batch and --runs must be at least 1".into());
+    }
+    if let Some(m) = a.model.iter().find(|m| !MODELS.contains(&m.as_str())) {
+        return Err(format!("--model: unknown `{m}`; expected {}", MODELS.join(", ")).into());
+    }
+    if a.model.len() > 1 && a.weights.is_some() {
+        return Err("--weights names one network; sweep several models with seeded weights only".into());
+    }
+    parse_size(&a.size, (1, 1))?;
+    let gpu = a.device.open()?;
+    let mut reports = vec![];
+    for model in &a.model {
+        let nets = load(&gpu, &a, model)?;
+        reports.push(bench_one(&gpu, &a, model, &nets)?);
+    }
+    if a.json {
+        let doc = if reports.len() == 1 { reports.remove(0) } else { serde_json::Value::Array(reports) };
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    }
+    Ok(())
+}
+
+/// Times one model's networks; prints the text report (unless `--json`) and returns the JSON one.
+fn bench_one(
+    gpu: &Arc<Gpu>,
+    a: &Args,
+    model: &str,
+    nets: &[Loaded],
+) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     let frame = |nets: &[Loaded]| -> Result<f64, Box<dyn std::error::Error>> {
         let t = Instant::now();
         for n in nets {
@@ -174,10 +240,12 @@ pub fn run(a: Args) -> CliResult {
         }
         Ok(t.elapsed().as_secs_f64())
     };
-    let first = frame(&nets)?;
-    let mut times = (0..a.runs).map(|_| frame(&nets)).collect::<Result<Vec<f64>, _>>()?;
+    let first = frame(nets)?;
+    let mut times = (0..a.runs).map(|_| frame(nets)).collect::<Result<Vec<f64>, _>>()?;
     times.sort_by(f64::total_cmp);
     let (median, p90) = (percentile(&times, 0.5), percentile(&times, 0.9));
+    let (min, max) = (times[0], times[times.len() - 1]);
+    let mean = times.iter().sum::<f64>() / times.len() as f64;
     let flops: f64 = nets.iter().map(|n| n.exe.flops).sum();
     let weights_b: u64 = nets.iter().map(|n| n.exe.const_bytes).sum();
     // The networks share the device's activation arena; inputs have buffers of their own.
@@ -186,30 +254,32 @@ pub fn run(a: Args) -> CliResult {
     let load_s: f64 = nets.iter().map(|n| n.load_s).sum();
     let mut layers = vec![];
     if a.per_layer {
-        for n in &nets {
+        for n in nets {
             if let Some(t) = n.exe.profile()? {
                 layers.extend(t.into_iter().map(|o| (n.label.clone(), o)));
             }
         }
     }
     let s = &gpu.summary;
+    let (version, commit) = version();
     if a.json {
-        let report = json!({
+        return Ok(json!({
+            "hpps": {"version": version, "commit": commit},
             "device": {"name": s.name, "type": s.device_type, "backend": s.backend, "driver": s.driver,
                        "driver_info": s.driver_info, "features": s.features, "conv_kernel": format!("{:?}", gpu.conv_variant()),
                        "precision": gpu.precision.name(),
                        "autotune": gpu.autotune_stats().map(|(p, m, r)| json!({"cache": p, "measured": m, "reused": r}))},
-            "model": a.model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
+            "model": model, "networks": nets.iter().map(|n| n.label.clone()).collect::<Vec<_>>(),
             "gflop_per_frame": flops / 1e9,
-            "load_s": load_s, "first_frame_s": first, "median_s": median, "p90_s": p90, "runs": a.runs,
+            "load_s": load_s, "first_frame_s": first, "min_s": min, "median_s": median, "mean_s": mean,
+            "p90_s": p90, "max_s": max, "runs": a.runs,
             "gflops": flops / median / 1e9,
             "memory": {"weights_bytes": weights_b, "activation_bytes": act_b, "peak_live_activation_bytes": live_b},
             "layers": layers.iter().map(|(net, o)| json!({"network": net, "layer": o.label, "ms": o.seconds * 1e3,
                 "gflops": if o.seconds > 0.0 { o.flops / o.seconds / 1e9 } else { 0.0 }})).collect::<Vec<_>>(),
-        });
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+        }));
     }
+    println!("hpps {version}{}", commit.as_ref().map(|c| format!(" ({c})")).unwrap_or_default());
     println!(
         "device: {} ({}, {}), conv kernel {:?}, precision {}",
         s.name,
@@ -218,7 +288,7 @@ pub fn run(a: Args) -> CliResult {
         gpu.conv_variant(),
         gpu.precision.name()
     );
-    for n in &nets {
+    for n in nets {
         println!(
             "network: {} — {:.2} GFLOP, {} dispatches, loaded and warmed in {:.2} s",
             n.label,
@@ -228,12 +298,15 @@ pub fn run(a: Args) -> CliResult {
         );
     }
     println!(
-        "frame: first {:.1} ms ({:.2}x median), median {:.1} ms, p90 {:.1} ms over {} runs, {:.1} GFLOP/s",
+        "frame: first {:.1} ms ({:.2}x median); over {} runs min {:.1}, median {:.1}, mean {:.1}, p90 {:.1}, max {:.1} ms; {:.1} GFLOP/s",
         first * 1e3,
         first / median,
-        median * 1e3,
-        p90 * 1e3,
         a.runs,
+        min * 1e3,
+        median * 1e3,
+        mean * 1e3,
+        p90 * 1e3,
+        max * 1e3,
         flops / median / 1e9
     );
     if let Some((path, measured, reused)) = gpu.autotune_stats() {
@@ -257,5 +330,5 @@ pub fn run(a: Args) -> CliResult {
             println!("{net:<24} {:<28} {:>10.3} {g:>10.2}", o.label, o.seconds * 1e3);
         }
     }
-    Ok(())
+    Ok(serde_json::Value::Null)
 }
