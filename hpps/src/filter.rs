@@ -8,7 +8,9 @@
 //! inliers (circular mean for θ) or, if there are none, the latest observation.
 //! A component with σ_Δ ≈ 0 gives Z = 0. Note that with n samples no z-score can
 //! exceed (n − 1)/√n, so outliers are only rejected once the window holds enough
-//! samples (n ≥ 6 for Θz = 2).
+//! samples (n ≥ 6 for Θz = 2). Before the z-scores, observations whose heading is more
+//! than 90° from the window's majority (a front/rear flip) are set aside, so a 180° jump
+//! does not pass through a short window.
 use crate::pose::{angle_diff, circular_mean, Pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
@@ -113,26 +115,46 @@ impl Mmaf {
         self.times.clear();
     }
 
+    /// The observations whose heading agrees (within 90°) with the window's majority. A
+    /// trolley's front/rear flip is a 180° jump, not noise, and with a few samples the
+    /// z-scores cannot reject it, so observations on the other side of the circle from the
+    /// majority are left out until they are the majority themselves; on a tie the older
+    /// heading stands.
+    fn heading_consensus(&self) -> Vec<Pose2> {
+        let w: Vec<Pose2> = self.window.iter().copied().collect();
+        let agree = |a: &Pose2, b: &Pose2| angle_diff(a.theta, b.theta).abs() <= std::f64::consts::FRAC_PI_2;
+        // The anchor with the most agreeing observations; the oldest wins a tie.
+        let mut best = (0usize, 0usize);
+        for (i, a) in w.iter().enumerate() {
+            let c = w.iter().filter(|b| agree(a, b)).count();
+            if c > best.1 {
+                best = (i, c);
+            }
+        }
+        let anchor = w[best.0];
+        w.into_iter().filter(|o| agree(o, &anchor)).collect()
+    }
+
     /// The filtered pose for the current window (`None` when empty).
     pub fn estimate(&mut self) -> Option<Pose2> {
         let latest = *self.window.back()?;
-        let n = self.window.len() as f64;
-        let mx = self.window.iter().map(|o| o.x).sum::<f64>() / n;
-        let my = self.window.iter().map(|o| o.y).sum::<f64>() / n;
-        let mt = circular_mean(self.window.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
-        let sx = (self.window.iter().map(|o| (o.x - mx).powi(2)).sum::<f64>() / n).sqrt();
-        let sy = (self.window.iter().map(|o| (o.y - my).powi(2)).sum::<f64>() / n).sqrt();
-        let st = (self.window.iter().map(|o| angle_diff(o.theta, mt).powi(2)).sum::<f64>() / n).sqrt();
+        let win = self.heading_consensus();
+        let n = win.len() as f64;
+        let mx = win.iter().map(|o| o.x).sum::<f64>() / n;
+        let my = win.iter().map(|o| o.y).sum::<f64>() / n;
+        let mt = circular_mean(win.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
+        let sx = (win.iter().map(|o| (o.x - mx).powi(2)).sum::<f64>() / n).sqrt();
+        let sy = (win.iter().map(|o| (o.y - my).powi(2)).sum::<f64>() / n).sqrt();
+        let st = (win.iter().map(|o| angle_diff(o.theta, mt).powi(2)).sum::<f64>() / n).sqrt();
         let z = |d: f64, s: f64| if s > 1e-12 { d.abs() / s } else { 0.0 };
         let th = self.params.z_threshold;
-        let inliers: Vec<&Pose2> = self
-            .window
+        let inliers: Vec<&Pose2> = win
             .iter()
             .filter(|o| z(o.x - mx, sx) <= th && z(o.y - my, sy) <= th && z(angle_diff(o.theta, mt), st) <= th)
             .collect();
         self.last_inliers = inliers.len();
         if inliers.is_empty() {
-            return Some(latest);
+            return Some(*win.last().unwrap_or(&latest));
         }
         let k = inliers.len() as f64;
         let x = inliers.iter().map(|o| o.x).sum::<f64>() / k;

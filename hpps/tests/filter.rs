@@ -149,3 +149,26 @@ fn max_age_drops_stale_observations() {
     assert_eq!(f.len(), 1);
     assert_eq!(out, Pose2::new(4.0, 0.0, 0.0));
 }
+
+#[test]
+fn a_front_rear_flip_does_not_pass_until_it_is_the_majority() {
+    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5 });
+    let ok = |t: f64| Pose2::new(3.0, 0.1, 0.5 + t);
+    f.push(ok(0.0));
+    f.push(ok(0.01));
+    // The net reads the handle end as the front: θ + π, and a centre off by the relabeling.
+    let flipped = Pose2::new(3.2, 0.1, 0.5 + std::f64::consts::PI);
+    let out = f.push(flipped);
+    assert!(angle_diff(out.theta, 0.505).abs() < 0.02, "flip passed: {out:?}");
+    assert!((out.x - 3.0).abs() < 1e-9);
+    // Even one flip against one good observation: the older heading stands.
+    let mut g = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5 });
+    g.push(ok(0.0));
+    assert!(angle_diff(g.push(flipped).theta, 0.5).abs() < 1e-9);
+    // A real, persistent reversal takes over once it is the majority.
+    let mut out = flipped;
+    for _ in 0..3 {
+        out = f.push(flipped);
+    }
+    assert!(angle_diff(out.theta, flipped.theta).abs() < 1e-9, "{out:?}");
+}
