@@ -23,14 +23,13 @@ import sys
 
 import numpy as np
 import torch
-import torchvision
 from safetensors.torch import load_file
 from safetensors import safe_open
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from common import TOOLS, setup  # noqa: E402
-from data import LEVELS, NAMES, CropSampler, DataError, SynthDataset, load_detection_set  # noqa: E402
+from data import FLIP_PAIRS, LEVELS, NAMES, CropSampler, DataError, SynthDataset, load_detection_set  # noqa: E402
 from orientation import angle_error_deg, decode_deg  # noqa: E402
 
 sys.path.insert(0, TOOLS)
@@ -66,13 +65,34 @@ def detect(model, imgs, conf=0.001, iou=0.6, max_det=300, batch=8):
                 p, c, cls = p[keep], c[keep], cls[keep]
                 boxes = torch.stack([p[:, 0] - p[:, 2] / 2, p[:, 1] - p[:, 3] / 2,
                                      p[:, 0] + p[:, 2] / 2, p[:, 1] + p[:, 3] / 2], 1)
-                k = torchvision.ops.batched_nms(boxes, c, cls, iou)[:max_det]
+                k = torch.from_numpy(batched_nms(boxes.numpy(), c.numpy(), cls.numpy(), iou)[:max_det])
                 out.append(torch.cat([boxes[k], c[k, None], cls[k, None].float()], 1).numpy())
     return out
 
 
 def box_iou(a, b):
-    return torchvision.ops.box_iou(torch.from_numpy(a).double(), torch.from_numpy(b).double()).numpy()
+    """IoU matrix [len(a), len(b)] of x0, y0, x1, y1 boxes."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    iw = np.clip(np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
+    ih = np.clip(np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
+    inter = iw * ih
+    area = lambda r: (r[:, 2] - r[:, 0]).clip(0) * (r[:, 3] - r[:, 1]).clip(0)  # noqa: E731
+    union = area(a)[:, None] + area(b)[None, :] - inter
+    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+
+
+def batched_nms(boxes, scores, classes, iou):
+    """Class-aware greedy NMS; indices of the kept boxes, highest score first."""
+    order = np.argsort(-scores, kind="stable")
+    keep = []
+    suppressed = np.zeros(len(boxes), bool)
+    ious = box_iou(boxes, boxes) if len(boxes) else np.zeros((0, 0))
+    for i in order:
+        if suppressed[i]:
+            continue
+        keep.append(i)
+        suppressed |= (ious[i] > iou) & (classes == classes[i])
+    return np.array(keep, dtype=np.int64)
 
 
 def match(dets, gts):
@@ -142,7 +162,8 @@ def pose_metrics(pose_path, ds):
     model, cfg = load_checked({k: v.float() for k, v in sd.items()})
     model.eval()
     sampler = CropSampler(ds, augment=False, cache=False)
-    kp_hits = {lv: [0, 0, 0, 0] for lv in LEVELS}  # visible ok, visible n, in-image ok, in-image n
+    # visible ok, visible n, in-image ok, in-image n, visible within 6 px L1, visible ok up to mirror swaps
+    kp_hits = {lv: [0, 0, 0, 0, 0, 0] for lv in LEVELS}
     errs = {lv: [] for lv in LEVELS}
     items = list(range(len(sampler)))
     with torch.no_grad():
@@ -160,16 +181,25 @@ def pose_metrics(pose_path, ds):
                 gt = meta["kps"]
                 bf = meta["bbox_full"] or [0, 0, 1, 1]
                 thr = 0.1 * max(bf[2], bf[3])
+                def hit(pj, j):
+                    return math.hypot(pred[k, pj, 0] - (gt[j, 0] - 0.5), pred[k, pj, 1] - (gt[j, 1] - 0.5)) <= thr
                 for j in range(len(gt)):
                     v = int(gt[j, 2])
                     if v == 0:
                         continue
-                    ok = math.hypot(pred[k, j, 0] - (gt[j, 0] - 0.5), pred[k, j, 1] - (gt[j, 1] - 0.5)) <= thr
+                    ok = hit(j, j)
                     kp_hits[lv][2] += ok
                     kp_hits[lv][3] += 1
                     if v == 2:
                         kp_hits[lv][0] += ok
                         kp_hits[lv][1] += 1
+                        kp_hits[lv][4] += (abs(pred[k, j, 0] - (gt[j, 0] - 0.5)) + abs(pred[k, j, 1] - (gt[j, 1] - 0.5))) <= 6.0
+                # Up to mirror swaps: per left/right pair, the better of the two assignments.
+                for a, c in FLIP_PAIRS:
+                    vis = [j for j in (a, c) if int(gt[j, 2]) == 2]
+                    direct = sum(hit(j, j) for j in vis)
+                    crossed = sum(hit(c if j == a else a, j) for j in vis)
+                    kp_hits[lv][5] += max(direct, crossed)
                 if pred_deg is not None:
                     errs[lv].append(float(angle_error_deg(pred_deg[k], math.degrees(b[3]))))
     return kp_hits, errs, cfg
@@ -233,14 +263,19 @@ def main():
     L += ["", "## Keypoints (6, HRNet small) by trolley visibility", "",
           "KDA = share of keypoints whose decoded peak is within 0.1 x the longer side of the trolley's full box "
           "of the truth (crops from the true visible box, 256x192, padding 1.25).", "",
-          "| visibility | trolleys | KDA visible kps (v=2) | n | KDA in-image kps (v>=1) | n |", "|---|---|---|---|---|---|"]
-    tot = [0, 0, 0, 0]
+          "The 6 px column is the paper's criterion (|dx| + |dy| <= 6 px in the 640x480 image, visible keypoints); "
+          "'up to mirror' counts a visible keypoint as right when it or its left/right twin's prediction hits it "
+          "(the better assignment per pair), what a swap-invariant net is trained for before the geometry's relabeling.", "",
+          "| visibility | trolleys | KDA visible kps (v=2) | 6 px (v=2) | up to mirror (v=2) | n | KDA in-image kps (v>=1) | n |",
+          "|---|---|---|---|---|---|---|---|"]
+    tot = [0, 0, 0, 0, 0, 0]
     for lv in LEVELS:
         h = kp_hits[lv]
         tot = [a + b for a, b in zip(tot, h)]
-        L.append(f"| {LEVEL_TEXT[lv]} | {len(errs[lv])} | {h[0] / max(h[1], 1):.3f} | {h[1]} | "
-                 f"{h[2] / max(h[3], 1):.3f} | {h[3]} |")
-    L.append(f"| all | {sum(len(e) for e in errs.values())} | {tot[0] / max(tot[1], 1):.3f} | {tot[1]} | "
+        L.append(f"| {LEVEL_TEXT[lv]} | {len(errs[lv])} | {h[0] / max(h[1], 1):.3f} | {h[4] / max(h[1], 1):.3f} | "
+                 f"{h[5] / max(h[1], 1):.3f} | {h[1]} | {h[2] / max(h[3], 1):.3f} | {h[3]} |")
+    L.append(f"| all | {sum(len(e) for e in errs.values())} | {tot[0] / max(tot[1], 1):.3f} | "
+             f"{tot[4] / max(tot[1], 1):.3f} | {tot[5] / max(tot[1], 1):.3f} | {tot[1]} | "
              f"{tot[2] / max(tot[3], 1):.3f} | {tot[3]} |")
     L += ["", "## Orientation (360 bins, argmax x 1 degree, viewing-ray yaw)", "",
           "| visibility | trolleys | ADE (deg) | Acc-5 | Acc-15 | Acc-30 |", "|---|---|---|---|---|---|"]
