@@ -92,6 +92,8 @@ fn track_writes_one_json_line_per_frame() {
         camera: dir.join("camera.toml"),
         trolley: None,
         odometry: None,
+        stamps: None,
+        fps: 10.0,
         out: Some(out.clone()),
         force: false,
         nets: nets(),

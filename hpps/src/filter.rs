@@ -13,6 +13,29 @@ use crate::pose::{angle_diff, circular_mean, Pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
+/// A row-major 3×3 covariance of (x, y, θ): m², m·rad, rad².
+pub type Cov3 = [[f64; 3]; 3];
+
+/// `cov` (of a pose in a frame B) expressed in a frame A rotated by `angle` from B: J·C·Jᵀ with
+/// J the rotation of (x, y) by `angle` (θ is unchanged up to a constant offset).
+pub fn rotate_covariance(cov: &Cov3, angle: f64) -> Cov3 {
+    let (s, c) = angle.sin_cos();
+    let j = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+    let mut jc = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for q in 0..3 {
+            jc[r][q] = (0..3).map(|m| j[r][m] * cov[m][q]).sum();
+        }
+    }
+    let mut out = [[0.0; 3]; 3];
+    for r in 0..3 {
+        for q in 0..3 {
+            out[r][q] = (0..3).map(|m| jc[r][m] * j[q][m]).sum();
+        }
+    }
+    out
+}
+
 /// Filter parameters 𝓕 = (Δ, Θz).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MmafParams {
@@ -34,8 +57,10 @@ pub struct Mmaf {
     params: MmafParams,
     window: VecDeque<Pose2>,
     times: VecDeque<f64>,
+    covs: VecDeque<Option<Cov3>>,
     max_age: Option<f64>,
     last_inliers: usize,
+    inlier_mask: Vec<bool>,
 }
 
 impl Mmaf {
@@ -45,8 +70,10 @@ impl Mmaf {
             params,
             window: VecDeque::with_capacity(params.window),
             times: VecDeque::with_capacity(params.window),
+            covs: VecDeque::with_capacity(params.window),
             max_age: None,
             last_inliers: 0,
+            inlier_mask: vec![],
         }
     }
 
@@ -65,9 +92,16 @@ impl Mmaf {
             while self.times.front().is_some_and(|&t0| t - t0 > age) {
                 self.times.pop_front();
                 self.window.pop_front();
+                self.covs.pop_front();
             }
         }
-        self.push_inner(t, obs)
+        self.push_inner(t, obs, None)
+    }
+
+    /// As [`Mmaf::push`], with the observation's covariance (same frame as `obs`), so that
+    /// [`Mmaf::covariance`] can propagate it.
+    pub fn push_with_covariance(&mut self, obs: Pose2, cov: Cov3) -> Pose2 {
+        self.push_inner(f64::NAN, obs, Some(cov))
     }
 
     pub fn params(&self) -> MmafParams {
@@ -76,17 +110,59 @@ impl Mmaf {
 
     /// Adds an observation and returns the filtered pose.
     pub fn push(&mut self, obs: Pose2) -> Pose2 {
-        self.push_inner(f64::NAN, obs)
+        self.push_inner(f64::NAN, obs, None)
     }
 
-    fn push_inner(&mut self, t: f64, obs: Pose2) -> Pose2 {
+    fn push_inner(&mut self, t: f64, obs: Pose2, cov: Option<Cov3>) -> Pose2 {
         if self.window.len() == self.params.window {
             self.window.pop_front();
             self.times.pop_front();
+            self.covs.pop_front();
         }
         self.window.push_back(obs.wrapped());
         self.times.push_back(t);
+        self.covs.push_back(cov);
         self.estimate().unwrap_or(obs)
+    }
+
+    /// Covariance of the last estimate: the mean of k inliers has Σ Cᵢ / k² when every inlier
+    /// came with its covariance (the fallback to the latest observation has that one's);
+    /// otherwise the inliers' sample covariance over k (needs k ≥ 2). `None` when neither applies.
+    pub fn covariance(&self) -> Option<Cov3> {
+        if self.window.is_empty() || self.inlier_mask.len() != self.window.len() {
+            return None;
+        }
+        let mut idx: Vec<usize> = (0..self.window.len()).filter(|&i| self.inlier_mask[i]).collect();
+        if idx.is_empty() {
+            idx = vec![self.window.len() - 1];
+        }
+        let k = idx.len() as f64;
+        if idx.iter().all(|&i| self.covs[i].is_some()) {
+            let mut c = [[0.0; 3]; 3];
+            for &i in &idx {
+                let ci = self.covs[i].expect("checked");
+                for (r, row) in c.iter_mut().enumerate() {
+                    for (q, v) in row.iter_mut().enumerate() {
+                        *v += ci[r][q] / (k * k);
+                    }
+                }
+            }
+            return Some(c);
+        }
+        if idx.len() < 2 {
+            return None;
+        }
+        let pts: Vec<Pose2> = idx.iter().map(|&i| self.window[i]).collect();
+        let mt = circular_mean(pts.iter().map(|o| (o.theta, 1.0)))?;
+        let mean = [pts.iter().map(|o| o.x).sum::<f64>() / k, pts.iter().map(|o| o.y).sum::<f64>() / k];
+        let d: Vec<[f64; 3]> = pts.iter().map(|o| [o.x - mean[0], o.y - mean[1], angle_diff(o.theta, mt)]).collect();
+        let mut c = [[0.0; 3]; 3];
+        for (r, row) in c.iter_mut().enumerate() {
+            for (q, v) in row.iter_mut().enumerate() {
+                *v = d.iter().map(|e| e[r] * e[q]).sum::<f64>() / (k - 1.0) / k;
+            }
+        }
+        Some(c)
     }
 
     /// Number of inliers in the last estimate.
@@ -111,6 +187,8 @@ impl Mmaf {
     pub fn clear(&mut self) {
         self.window.clear();
         self.times.clear();
+        self.covs.clear();
+        self.inlier_mask.clear();
     }
 
     /// The filtered pose for the current window (`None` when empty).
@@ -125,11 +203,13 @@ impl Mmaf {
         let st = (self.window.iter().map(|o| angle_diff(o.theta, mt).powi(2)).sum::<f64>() / n).sqrt();
         let z = |d: f64, s: f64| if s > 1e-12 { d.abs() / s } else { 0.0 };
         let th = self.params.z_threshold;
-        let inliers: Vec<&Pose2> = self
+        self.inlier_mask = self
             .window
             .iter()
-            .filter(|o| z(o.x - mx, sx) <= th && z(o.y - my, sy) <= th && z(angle_diff(o.theta, mt), st) <= th)
+            .map(|o| z(o.x - mx, sx) <= th && z(o.y - my, sy) <= th && z(angle_diff(o.theta, mt), st) <= th)
             .collect();
+        let inliers: Vec<&Pose2> =
+            self.window.iter().zip(&self.inlier_mask).filter(|(_, &m)| m).map(|(o, _)| o).collect();
         self.last_inliers = inliers.len();
         if inliers.is_empty() {
             return Some(latest);

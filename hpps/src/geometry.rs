@@ -157,6 +157,10 @@ pub struct TrolleyEstimate {
     pub cov_xy: [[f64; 2]; 2],
     /// 1σ of θ, radians (from the yaw input).
     pub sigma_theta: f64,
+    /// Cross-covariance of (x, y) with θ, m·rad: the yaw error moves the centre through the
+    /// rotated model offsets.
+    #[serde(default)]
+    pub cov_xy_theta: [f64; 2],
     /// Ids of the keypoints used.
     pub used: Vec<usize>,
     /// RMS distance of the per-keypoint centre estimates C_i from C, metres
@@ -170,6 +174,12 @@ impl TrolleyEstimate {
     }
     pub fn sigma_y(&self) -> f64 {
         self.cov_xy[1][1].max(0.0).sqrt()
+    }
+    /// The full 3×3 covariance of (x, y, θ), row-major.
+    pub fn covariance(&self) -> [[f64; 3]; 3] {
+        let (c, t) = (&self.cov_xy, &self.cov_xy_theta);
+        let st2 = self.sigma_theta * self.sigma_theta;
+        [[c[0][0], c[0][1], t[0]], [c[1][0], c[1][1], t[1]], [t[0], t[1], st2]]
     }
 }
 
@@ -386,6 +396,7 @@ pub fn locate(
         pose: Pose2::new(centre[0], centre[1], theta),
         cov_xy: cov,
         sigma_theta: yaw.sigma,
+        cov_xy_theta: [sy2 * dyaw[0], sy2 * dyaw[1]],
         used: pts.iter().map(|t| t.0).collect(),
         spread,
     };

@@ -24,11 +24,18 @@
 //!   centred on j·360/B degrees in the viewing-ray convention of
 //!   [`crate::orientation`]), decoded with the log-parabola refinement.
 //!
-//! Output: see [`LocateOutput`]; the pose is in the robot base frame (REP-103).
+//! - Optional `stamp` (seconds) is copied into the output's header.
+//! - The fields `hpps keypoints --json` adds (`box`, `center`, `scale`, `orientation_bin`,
+//!   `orientation_prob`, `orientation_deg`, `orientation_refined_deg`) are accepted and
+//!   ignored, so its output feeds `hpps locate` as it is (an array: one pose per entry).
+//!
+//! Output: see [`LocateOutput`]; the pose is in the robot frame (REP-105 `base_footprint`),
+//! also as a `geometry_msgs/PoseWithCovarianceStamped`.
 use crate::camera::CameraSetup;
 use crate::error::{read_text, Error, Result};
 use crate::geometry::{locate, GeometryParams, KeypointObs, Located, Rejection, YawFrame, YawInput};
 use crate::orientation::{decode, Refine};
+use crate::ros::{PoseWithCovarianceStamped, BASE_FOOTPRINT};
 use crate::trolley::TrolleyModel;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -61,6 +68,24 @@ pub struct KpFile {
     pub yaw_frame: Option<YawFrame>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_sigma_deg: Option<f64>,
+    /// When the keypoints were observed, seconds (copied to the output header).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stamp: Option<f64>,
+    /// What `hpps keypoints --json` writes beside the keypoints; not used here.
+    #[serde(default, rename = "box", skip_serializing)]
+    pub detection_box: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub center: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub scale: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub orientation_bin: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub orientation_prob: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub orientation_deg: Option<serde_json::Value>,
+    #[serde(default, skip_serializing)]
+    pub orientation_refined_deg: Option<serde_json::Value>,
 }
 
 /// A rejected keypoint in the output.
@@ -74,7 +99,7 @@ pub struct RejectedKp {
 /// What `hpps locate` prints.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LocateOutput {
-    /// Always `"robot_base"` (x forward, y left, z up; yaw CCW).
+    /// Always `"base_footprint"` (REP-105: x forward, y left, z up; yaw CCW).
     pub frame: String,
     pub x: f64,
     pub y: f64,
@@ -89,6 +114,10 @@ pub struct LocateOutput {
     pub rejected: Vec<RejectedKp>,
     /// RMS disagreement between single-keypoint centre estimates, metres.
     pub spread: f64,
+    /// Row-major 3×3 covariance of (x, y, θ).
+    pub covariance: [[f64; 3]; 3],
+    /// The same pose as a `geometry_msgs/PoseWithCovarianceStamped` in `base_footprint`.
+    pub pose: PoseWithCovarianceStamped,
 }
 
 impl KpFile {
@@ -134,6 +163,33 @@ impl KpFile {
         Self::from_json_str(&read_text(path)?, path)
     }
 
+    /// Loads a file holding one kp.json object or an array of them (`hpps keypoints --json`).
+    pub fn load_many(path: &Path) -> Result<Vec<Self>> {
+        let text = read_text(path)?;
+        if text.trim_start().starts_with('[') {
+            let items: Vec<serde_json::Value> = serde_json::from_str(&text)
+                .map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
+            if items.is_empty() {
+                return Err(Error::Parse {
+                    path: path.to_path_buf(),
+                    msg: "empty array: no keypoint sets".into(),
+                });
+            }
+            items
+                .iter()
+                .enumerate()
+                .map(|(i, v)| {
+                    Self::from_json_str(&v.to_string(), path).map_err(|e| match e {
+                        Error::Parse { path, msg } => Error::Parse { path, msg: format!("entry [{i}]: {msg}") },
+                        e => e,
+                    })
+                })
+                .collect()
+        } else {
+            Ok(vec![Self::from_json_str(&text, path)?])
+        }
+    }
+
     /// The yaw input this file describes.
     pub fn yaw_input(&self) -> Result<YawInput> {
         if let Some(bins) = &self.orientation {
@@ -164,8 +220,11 @@ pub fn locate_file(setup: &CameraSetup, model: &TrolleyModel, kp: &KpFile, p: &G
         let why: Vec<String> = rejected.iter().map(|r| format!("keypoint {}: {}", r.id, r.reason)).collect();
         return Err(Error::invalid("keypoints", format!("no usable keypoint ({})", why.join("; "))));
     };
+    let covariance = est.covariance();
     Ok(LocateOutput {
-        frame: "robot_base".into(),
+        frame: BASE_FOOTPRINT.into(),
+        covariance,
+        pose: PoseWithCovarianceStamped::planar(&est.pose, &covariance, kp.stamp.unwrap_or(0.0), BASE_FOOTPRINT),
         x: est.pose.x,
         y: est.pose.y,
         theta: est.pose.theta,

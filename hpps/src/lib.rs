@@ -15,10 +15,12 @@ pub mod error;
 pub mod filter;
 pub mod geometry;
 pub mod kpfile;
+pub mod odometry;
 pub mod orientation;
 pub mod planner;
 pub mod pose;
 pub mod rng;
+pub mod ros;
 pub mod tracker;
 pub mod trolley;
 

@@ -10,7 +10,7 @@
 //! frames in which it should have been seen but was not (frames where it is out of
 //! view do not count). The target is kept while it lives; when it is lost the nearest
 //! confirmed track to the robot becomes the target.
-use crate::filter::{Mmaf, MmafParams};
+use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams};
 use crate::pose::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -48,6 +48,9 @@ pub struct Track {
     pub hits: usize,
     /// Consecutive in-view frames without a match.
     pub misses: usize,
+    /// Covariance of `pose` (world frame), when the detections came with theirs
+    /// ([`Tracker::update_with_covariance`]) or the filter has two inliers to estimate it from.
+    pub covariance: Option<Cov3>,
     filter: Mmaf,
 }
 
@@ -72,6 +75,12 @@ impl Tracker {
         Tracker { params, tracks: vec![], next_id: 1, target: None }
     }
 
+    /// The settings.
+    pub fn params(&self) -> TrackerParams {
+        self.params
+    }
+
+    /// The live tracks.
     pub fn tracks(&self) -> &[Track] {
         &self.tracks
     }
@@ -91,6 +100,33 @@ impl Tracker {
         detections: &[Pose2],
         in_view: impl Fn(&Pose2) -> bool,
     ) {
+        self.update_inner(robot_world, detections, None, in_view)
+    }
+
+    /// As [`Tracker::update_with_visibility`], with each detection's (x, y, θ) covariance in the
+    /// robot frame; each track's filter then propagates them into [`Track::covariance`].
+    pub fn update_with_covariance(
+        &mut self,
+        robot_world: Pose2,
+        detections: &[(Pose2, Cov3)],
+        in_view: impl Fn(&Pose2) -> bool,
+    ) {
+        let poses: Vec<Pose2> = detections.iter().map(|d| d.0).collect();
+        let covs: Vec<Cov3> = detections.iter().map(|d| rotate_covariance(&d.1, robot_world.theta)).collect();
+        self.update_inner(robot_world, &poses, Some(&covs), in_view)
+    }
+
+    fn update_inner(
+        &mut self,
+        robot_world: Pose2,
+        detections: &[Pose2],
+        covs: Option<&[Cov3]>,
+        in_view: impl Fn(&Pose2) -> bool,
+    ) {
+        let push = |f: &mut Mmaf, di: usize, d: Pose2| match covs {
+            Some(c) => f.push_with_covariance(d, c[di]),
+            None => f.push(d),
+        };
         let dets: Vec<Pose2> = detections.iter().map(|d| robot_world.compose(d)).collect();
         let mut pairs: Vec<(f64, usize, usize)> = vec![];
         for (ti, t) in self.tracks.iter().enumerate() {
@@ -111,7 +147,8 @@ impl Tracker {
             track_used[ti] = true;
             det_used[di] = true;
             let t = &mut self.tracks[ti];
-            t.pose = t.filter.push(dets[di]);
+            t.pose = push(&mut t.filter, di, dets[di]);
+            t.covariance = t.filter.covariance();
             t.hits += 1;
             t.misses = 0;
         }
@@ -129,8 +166,16 @@ impl Tracker {
         for (di, d) in dets.iter().enumerate() {
             if !det_used[di] {
                 let mut filter = Mmaf::new(self.params.mmaf);
-                let pose = filter.push(*d);
-                self.tracks.push(Track { id: self.next_id, pose, hits: 1, misses: 0, filter });
+                let pose = push(&mut filter, di, *d);
+                let covariance = filter.covariance();
+                self.tracks.push(Track {
+                    id: self.next_id,
+                    pose,
+                    hits: 1,
+                    misses: 0,
+                    covariance,
+                    filter,
+                });
                 self.next_id += 1;
             }
         }

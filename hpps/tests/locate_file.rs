@@ -50,7 +50,7 @@ fn roundtrip_through_json_with_yaw_and_with_bins() {
     assert!((out.x - pose.x).abs() < 1e-6 && (out.y - pose.y).abs() < 1e-6, "{out:?}");
     assert!(angle_diff(out.theta, pose.theta).abs() < 1e-6);
     let json = serde_json::to_value(&out).unwrap();
-    assert_eq!(json["frame"], "robot_base");
+    assert_eq!(json["frame"], "base_footprint");
 }
 
 #[test]
@@ -91,4 +91,50 @@ fn shipped_configs_roundtrip() {
         assert!((out.x - 4.2).abs() < tol_xy && (out.y + 0.6).abs() < tol_xy, "{file}: {out:?}");
         assert!(angle_diff(out.theta, 2.2).abs() < tol_th, "{file}: {out:?}");
     }
+}
+
+/// `hpps keypoints --json` output (an array with box/center/scale/orientation_* fields) is
+/// accepted by `locate` as it is; the pose comes out as a PoseWithCovarianceStamped whose
+/// covariance holds the full (x, y, θ) block, cross terms included.
+#[test]
+fn keypoints_json_output_feeds_locate_with_full_covariance() {
+    let setup = CameraSetup::example();
+    let model = TrolleyModel::default();
+    let pose = Pose2::new(3.5, 0.8, 0.9);
+    let kps = projected(&setup, &model, &pose);
+    let alpha = yaw_from_robot(&setup, pose.theta, YawFrame::ViewingRay, [pose.x, pose.y]).to_degrees();
+    let bins = circular_gaussian_target(360, alpha, 3.0).unwrap();
+    let entry = serde_json::json!({
+        "box": [100.0, 120.0, 300.0, 400.0], "center": [200.0, 260.0], "scale": [1.2, 1.6],
+        "keypoints": kps, "orientation_bin": 12, "orientation_prob": 0.1, "orientation_deg": 12.0,
+        "orientation_refined_deg": 12.3, "orientation": bins,
+    });
+    let dir = std::env::temp_dir().join(format!("hpps-kpjson-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("kp_out.json");
+    std::fs::write(&path, serde_json::to_string(&vec![entry.clone(), entry]).unwrap()).unwrap();
+    let files = KpFile::load_many(&path).unwrap();
+    assert_eq!(files.len(), 2);
+    let out = locate_file(&setup, &model, &files[0], &GeometryParams::default()).unwrap();
+    assert!((out.x - pose.x).abs() < 1e-6 && (out.y - pose.y).abs() < 1e-6, "{out:?}");
+    let c = &out.pose.pose.covariance;
+    assert_eq!(c.len(), 36);
+    assert_eq!(out.pose.header.frame_id, "base_footprint");
+    assert!((c[0] - out.sigma_x * out.sigma_x).abs() < 1e-12 && (c[35] - out.sigma_theta.powi(2)).abs() < 1e-12);
+    // The cross terms are there and symmetric: x–y from the ray geometry, x/y–θ from the yaw.
+    assert!(c[1] != 0.0 && c[1] == c[6], "x-y term {}", c[1]);
+    assert!(c[5] != 0.0 && c[5] == c[30] && c[11] == c[31], "x-θ {} y-θ {}", c[5], c[11]);
+    // A positive semi-definite 3×3 block: every 2×2 minor and the determinant ≥ 0.
+    let m = out.covariance;
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    assert!(det >= -1e-18 && m[0][0] * m[1][1] >= m[0][1] * m[0][1], "{m:?}");
+    // An unknown field is still refused (a typo is not silently ignored).
+    std::fs::write(
+        &path,
+        serde_json::to_string(&serde_json::json!([{"keypoints": kps, "yaw_deg": 1, "boxx": 1}])).unwrap(),
+    )
+    .unwrap();
+    let e = KpFile::load_many(&path).unwrap_err().to_string();
+    assert!(e.contains("entry [0]") && e.contains("unknown field"), "{e}");
 }

@@ -1,14 +1,41 @@
-//! One frame of HPPS perception, shared by the demo, `hpps track` and library users: YOLOv5
-//! on the GPU, keypoints and orientation for the best idle boxes as one GPU batch, then the
-//! ground-plane geometry on the CPU. Poses are in the robot base frame.
+//! The HPPS perception pipeline as a library: build it from weights and a camera, then call
+//! [`Perception::process`] once per frame with the robot's odometry pose and the frame's
+//! timestamp; it returns every tracked idle trolley with its filtered pose, full (x, y, θ)
+//! covariance, stamp and track id. [`hpps::planner::ApproachPlanner`] turns the target's pose
+//! and the people around into a (v, ω) command.
+//!
+//! ```no_run
+//! use hpps::{CameraSetup, Pose2, TrolleyModel};
+//! use hpps_models::perception::{Perception, PerceptionConfig};
+//! use hpps_runtime::{Gpu, Image};
+//! use std::sync::Arc;
+//!
+//! let gpu = Arc::new(Gpu::new(None)?);
+//! let camera = CameraSetup::load(std::path::Path::new("configs/camera.toml"))?;
+//! let mut perception = Perception::new(&gpu, camera, TrolleyModel::default(), &PerceptionConfig::default())?;
+//! # let (rgba, width, height) = (vec![0u8; 640 * 480 * 4], 640, 480);
+//! let frame = Image::new(width, height, rgba)?;
+//! for t in perception.process(&frame, Pose2::new(0.0, 0.0, 0.0), 0.0)? {
+//!     println!("track {} at ({:.2}, {:.2}) in odom, σx {:.2} m", t.track, t.pose.x, t.pose.y, t.covariance[0][0].sqrt());
+//! }
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! Per frame: YOLOv5 on the GPU, keypoints and orientation for the best idle boxes as one GPU
+//! batch, the ground-plane geometry on the CPU (poses in the robot frame, REP-105
+//! `base_footprint`), then the multi-trolley tracker and its per-track MMAF in the odometry
+//! frame (`odom`). [`Perception::frame`] gives the single-frame results without tracking.
 use crate::keypoints::{Keypoint, PoseEstimator};
 use crate::nms::{Detection, NmsConfig};
 use crate::yolov5::Yolov5;
+use hpps::filter::{rotate_covariance, Cov3};
 use hpps::geometry::{locate, GeometryParams, KeypointObs, TrolleyEstimate};
 use hpps::orientation::{decode, OrientationEstimate, Refine};
-use hpps::{CameraSetup, TrolleyModel};
+use hpps::ros::{PoseWithCovarianceStamped, BASE_FOOTPRINT, ODOM};
+use hpps::tracker::{Tracker, TrackerParams};
+use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_runtime::{Gpu, Image, Weights};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -17,31 +44,117 @@ pub const MAX_IDLE: usize = 4;
 
 /// One idle trolley of a frame.
 pub struct IdleTrolley {
+    /// Its detection box, class and confidence (original pixels).
     pub detection: Detection,
+    /// The keypoints decoded in its box (original pixels).
     pub keypoints: Vec<Keypoint>,
+    /// The decoded orientation distribution, when the network has an orientation head.
     pub orientation: Option<OrientationEstimate>,
     /// Robot-frame pose, when at least one keypoint passed the geometry's guards.
     pub estimate: Option<TrolleyEstimate>,
 }
 
+/// Everything one frame gave, before tracking.
 pub struct FrameResult {
+    /// All detections, sorted by confidence.
     pub detections: Vec<Detection>,
+    /// The best idle trolleys (at most [`MAX_IDLE`]) with keypoints, orientation and pose.
     pub idle: Vec<IdleTrolley>,
+    /// Detector time, ms.
     pub detect_ms: f64,
+    /// Keypoint and orientation time, ms.
     pub pose_ms: f64,
+    /// Geometry time, ms.
     pub geometry_ms: f64,
 }
 
+/// One tracked trolley after a frame: what a robot acts on.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackedTrolley {
+    /// Track id, stable across frames while the trolley is tracked.
+    pub track: u32,
+    /// Whether the track has enough hits to be trusted (and chosen as target).
+    pub confirmed: bool,
+    /// Whether this is the trolley the robot is approaching (the nearest confirmed one,
+    /// kept while it lives).
+    pub target: bool,
+    /// The frame's timestamp, seconds.
+    pub stamp: f64,
+    /// Filtered pose in the odometry frame (`odom`).
+    pub pose: Pose2,
+    /// Row-major covariance of (x, y, θ) of `pose`, `odom` frame.
+    pub covariance: Cov3,
+    /// The same pose in the robot frame at this frame (`base_footprint`).
+    pub pose_base: Pose2,
+    /// Its covariance in the robot frame.
+    pub covariance_base: Cov3,
+    /// Matched detections so far.
+    pub hits: usize,
+}
+
+impl TrackedTrolley {
+    /// As a `geometry_msgs/PoseWithCovarianceStamped` in `odom`.
+    pub fn to_ros_odom(&self) -> PoseWithCovarianceStamped {
+        PoseWithCovarianceStamped::planar(&self.pose, &self.covariance, self.stamp, ODOM)
+    }
+    /// As a `geometry_msgs/PoseWithCovarianceStamped` in `base_footprint`.
+    pub fn to_ros_base(&self) -> PoseWithCovarianceStamped {
+        PoseWithCovarianceStamped::planar(&self.pose_base, &self.covariance_base, self.stamp, BASE_FOOTPRINT)
+    }
+}
+
+/// Which networks to load and how to run them. The default is the bundled weights in
+/// `models/weights/` (paths relative to the working directory) at a 320 px detector input.
+#[derive(Clone, Debug)]
+pub struct PerceptionConfig {
+    /// YOLOv5 detector weights.
+    pub detector: PathBuf,
+    /// Keypoint HRNet (or a MEBOW-style network that also gives the orientation).
+    pub keypoints: PathBuf,
+    /// Separate orientation network, if the keypoint network has no orientation head.
+    pub orientation: Option<PathBuf>,
+    /// Detector input size, pixels (square, multiple of 32).
+    pub size: usize,
+    /// Detector thresholds.
+    pub nms: NmsConfig,
+    /// Tracker and per-track filter settings.
+    pub tracker: TrackerParams,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        let orientation = PathBuf::from("models/weights/orientation.safetensors");
+        PerceptionConfig {
+            detector: "models/weights/detector.safetensors".into(),
+            keypoints: "models/weights/keypoints.safetensors".into(),
+            orientation: orientation.exists().then_some(orientation),
+            size: 320,
+            nms: NmsConfig::default(),
+            tracker: TrackerParams::default(),
+        }
+    }
+}
+
+/// The loaded pipeline: three networks compiled on one GPU, the camera, the trolley model,
+/// the geometry settings and the tracker.
 pub struct Perception {
     detector: Yolov5,
     poser: PoseEstimator,
+    /// The detector's class names.
     pub names: Vec<String>,
     idle_class: usize,
+    /// Detector input size, pixels.
     pub size: usize,
+    /// Detector thresholds.
     pub nms: NmsConfig,
+    /// Camera intrinsics and mount.
     pub setup: CameraSetup,
+    /// Trolley keypoint model.
     pub model: TrolleyModel,
+    /// Geometry thresholds and noise levels.
     pub geometry: GeometryParams,
+    tracker: Tracker,
+    last_stamp: Option<f64>,
 }
 
 /// Why perception could not be loaded or run.
@@ -105,6 +218,8 @@ impl Perception {
             setup,
             model,
             geometry: GeometryParams::default(),
+            tracker: Tracker::new(TrackerParams::default()),
+            last_stamp: None,
         };
         for n in 1..=MAX_IDLE {
             p.poser.prepare(n)?;
@@ -112,6 +227,101 @@ impl Perception {
         Ok(p)
     }
 
+    /// Builds the pipeline from `config`'s weights and a camera.
+    pub fn new(
+        gpu: &Arc<Gpu>,
+        setup: CameraSetup,
+        model: TrolleyModel,
+        config: &PerceptionConfig,
+    ) -> Result<Perception, PerceptionError> {
+        let mut p = Perception::load(
+            gpu,
+            &config.detector,
+            &config.keypoints,
+            config.orientation.as_deref(),
+            setup,
+            model,
+            config.size,
+            config.nms,
+        )?;
+        p.tracker = Tracker::new(config.tracker);
+        Ok(p)
+    }
+
+    /// One frame taken at `stamp` seconds with the robot at `odometry` (its `base_footprint`
+    /// pose in `odom`): detection, keypoints, orientation and geometry, then tracking. Returns
+    /// every live track. Stamps must not decrease.
+    pub fn process(
+        &mut self,
+        img: &Image,
+        odometry: Pose2,
+        stamp: f64,
+    ) -> Result<Vec<TrackedTrolley>, PerceptionError> {
+        Ok(self.process_frame(img, odometry, stamp)?.1)
+    }
+
+    /// As [`Perception::process`], also returning the frame's own results (detections,
+    /// keypoints, timings).
+    pub fn process_frame(
+        &mut self,
+        img: &Image,
+        odometry: Pose2,
+        stamp: f64,
+    ) -> Result<(FrameResult, Vec<TrackedTrolley>), PerceptionError> {
+        if !stamp.is_finite() {
+            return Err(PerceptionError::Setup(format!("timestamp {stamp} is not a finite number")));
+        }
+        if let Some(last) = self.last_stamp.filter(|&l| stamp < l) {
+            return Err(PerceptionError::Setup(format!("timestamp {stamp} s is before the previous frame's {last} s")));
+        }
+        if !(odometry.x.is_finite() && odometry.y.is_finite() && odometry.theta.is_finite()) {
+            return Err(PerceptionError::Setup(format!("odometry pose {odometry:?} is not finite")));
+        }
+        self.last_stamp = Some(stamp);
+        let fr = self.frame(img)?;
+        let dets: Vec<(Pose2, Cov3)> =
+            fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| (e.pose, e.covariance()))).collect();
+        self.tracker.update_with_covariance(odometry, &dets, |_| true);
+        let params = self.tracker_params();
+        let target = self.tracker.target().map(|t| t.id);
+        let tracks = self
+            .tracker
+            .tracks()
+            .iter()
+            .map(|t| {
+                let covariance = t.covariance.unwrap_or([
+                    [f64::INFINITY, 0.0, 0.0],
+                    [0.0, f64::INFINITY, 0.0],
+                    [0.0, 0.0, f64::INFINITY],
+                ]);
+                TrackedTrolley {
+                    track: t.id,
+                    confirmed: t.confirmed(&params),
+                    target: Some(t.id) == target,
+                    stamp,
+                    pose: t.pose,
+                    covariance,
+                    pose_base: odometry.between(&t.pose),
+                    covariance_base: rotate_covariance(&covariance, -odometry.theta),
+                    hits: t.hits,
+                }
+            })
+            .collect();
+        Ok((fr, tracks))
+    }
+
+    /// The tracker's settings.
+    pub fn tracker_params(&self) -> TrackerParams {
+        self.tracker.params()
+    }
+
+    /// Forgets the current target (e.g. once it is collected); the next frame picks the
+    /// nearest remaining confirmed trolley.
+    pub fn release_target(&mut self) {
+        self.tracker.release_target()
+    }
+
+    /// Detection, keypoints, orientation and geometry of one frame, without tracking.
     pub fn frame(&mut self, img: &Image) -> Result<FrameResult, PerceptionError> {
         let t0 = Instant::now();
         let detections = self.detector.detect(&[img], self.size, self.size, &self.nms)?.remove(0).detections;

@@ -36,9 +36,15 @@ the robot base frame), viewing_ray (relative to the ray from the camera to the
 trolley) or optical_axis, or \"orientation\": the network's B-bin distribution
 [p_0, ..., p_{B-1}], bin j centred on j*360/B degrees, viewing-ray convention.
 
+Optional \"stamp\" (seconds) goes to the output header. The output of
+`hpps keypoints --json` is accepted as it is (its box/center/scale fields are
+ignored); an array of entries gives an array of poses.
+
 Output: JSON with x, y (m), theta (rad, CCW, 0 = trolley front along robot +x),
-their 1-sigma uncertainties, the keypoints used and each rejected keypoint with
-its reason. Frame: robot base (REP-103: x forward, y left, z up).
+their 1-sigma uncertainties, the 3x3 (x, y, theta) covariance, the keypoints used
+and each rejected keypoint with its reason, and \"pose\": the same as a
+geometry_msgs/PoseWithCovarianceStamped (row-major 6x6 covariance over x, y, z,
+roll, pitch, yaw). Frame: base_footprint (REP-105: x forward, y left, z up).
 Examples: configs/camera.toml, configs/trolley.toml, configs/kp_example.json.";
 
 #[derive(clap::Args, Debug)]
@@ -67,7 +73,7 @@ pub fn run(args: Args) -> CliResult {
         Some(p) => TrolleyModel::load(p)?,
         None => TrolleyModel::default(),
     };
-    let kp = KpFile::load(&args.keypoints)?;
+    let kps = KpFile::load_many(&args.keypoints)?;
     if !(args.pixel_sigma >= 0.0 && args.pixel_sigma.is_finite()) {
         return Err(format!("--pixel-sigma must be >= 0, got {}", args.pixel_sigma).into());
     }
@@ -76,7 +82,16 @@ pub fn run(args: Args) -> CliResult {
         pixel_sigma: args.pixel_sigma,
         ..Default::default()
     };
-    let out = locate_file(&setup, &model, &kp, &params).map_err(|e| format!("{}: {e}", args.keypoints.display()))?;
-    println!("{}", serde_json::to_string_pretty(&out)?);
+    let mut outs = vec![];
+    for (i, kp) in kps.iter().enumerate() {
+        let which = if kps.len() > 1 { format!(" entry [{i}]") } else { String::new() };
+        outs.push(
+            locate_file(&setup, &model, kp, &params)
+                .map_err(|e| format!("{}{which}: {e}", args.keypoints.display()))?,
+        );
+    }
+    let text =
+        if outs.len() == 1 { serde_json::to_string_pretty(&outs[0])? } else { serde_json::to_string_pretty(&outs)? };
+    println!("{text}");
     Ok(())
 }

@@ -1,15 +1,25 @@
 //! `hpps track FRAMES_DIR --camera cam.toml`: the HPPS pipeline on your own image sequence.
 //! Frames are the images in the folder in file-name order. Each frame's idle trolleys are
-//! located, tracked across frames (world frame: odometry from `--odometry`, else a static
-//! camera) and filtered by each track's MMAF. Writes one JSON line per frame:
-//! `{"frame": "000012.png", "target": 1, "trolleys": [{"track": 1, "confirmed": true,
-//!   "x": .., "y": .., "theta": .., "frame_of_reference": "world"}]}`.
-//! The `--odometry` file has one JSON line per frame: `{"x": .., "y": .., "theta": ..}`, the
-//! robot base pose in a fixed world frame.
+//! located, tracked across frames in the odometry frame and filtered by each track's MMAF.
+//!
+//! Time: each frame's stamp comes from `stamps.jsonl` in the folder (or `--stamps`), one line
+//! per frame `{"frame": "000012.png", "stamp": 12.43}`; without one, frame k is taken at
+//! k / `--fps` seconds (said on stderr). Odometry (`--odometry odometry.jsonl`, see
+//! [`hpps::odometry`]): one line per sample `{"stamp": s, "x": m, "y": m, "theta": rad}`, the
+//! robot's `base_footprint` pose in `odom`, interpolated at each frame's stamp; a frame outside
+//! its time range is an error naming the frame. Without odometry the camera is static.
+//!
+//! Output: one JSON line per frame, each trolley's pose as a
+//! `geometry_msgs/PoseWithCovarianceStamped` in `odom` and in `base_footprint`:
+//! `{"frame": "000012.png", "stamp": 12.43, "detections": 2, "target": 1, "latency_ms": ..,
+//!   "trolleys": [{"track": 1, "confirmed": true, "target": true, "hits": 5,
+//!     "odom": {"header": {"stamp": {"sec": 12, "nanosec": 430000000}, "frame_id": "odom"},
+//!              "pose": {"pose": {"position": {..}, "orientation": {..}}, "covariance": [36 numbers]}},
+//!     "base_footprint": {..}}]}`.
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
-use hpps::tracker::{Tracker, TrackerParams};
+use hpps::odometry::{FrameStamps, OdometryLog};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_models::nms::NmsConfig;
 use std::io::Write;
@@ -25,12 +35,20 @@ pub struct Args {
     /// Trolley model (TOML); default: the built-in 6-keypoint model.
     #[arg(long)]
     pub trolley: Option<PathBuf>,
-    /// Robot poses, one JSON line per frame; without it the camera is taken as static.
+    /// Robot poses with stamps, JSON lines `{"stamp", "x", "y", "theta"}` (base_footprint in
+    /// odom), interpolated at each frame's stamp; without it the camera is taken as static.
     #[arg(long)]
     pub odometry: Option<PathBuf>,
+    /// Frame stamps, JSON lines `{"frame", "stamp"}`; default: FRAMES_DIR/stamps.jsonl if present.
+    #[arg(long)]
+    pub stamps: Option<PathBuf>,
+    /// Frame rate assumed when there are no stamps: frame k is at k / fps seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub fps: f64,
     /// Write the JSON lines here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the --out file if it exists.
     #[arg(long)]
     pub force: bool,
     #[command(flatten)]
@@ -57,23 +75,41 @@ fn frames_in(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-fn odometry(path: &Path, frames: usize) -> Result<Vec<Pose2>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut poses = vec![];
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| format!("{}:{}: not JSON: {e}", path.display(), i + 1))?;
-        let f = |k: &str| {
-            v.get(k)
-                .and_then(|x| x.as_f64())
-                .ok_or_else(|| format!("{}:{}: missing number `{k}`", path.display(), i + 1))
-        };
-        poses.push(Pose2::new(f("x")?, f("y")?, f("theta")?));
+fn name_of(p: &Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
+}
+
+/// Each frame's stamp: from the stamps file, else k / fps.
+fn stamps(a: &Args, frames: &[PathBuf]) -> Result<Vec<f64>, Box<dyn std::error::Error>> {
+    let file = a.stamps.clone().or_else(|| {
+        let p = a.frames.join("stamps.jsonl");
+        p.exists().then_some(p)
+    });
+    match file {
+        Some(p) => {
+            let s = FrameStamps::load(&p)?;
+            let v = frames.iter().map(|f| s.get(&name_of(f))).collect::<Result<Vec<f64>, _>>()?;
+            if let Some(k) = (1..v.len()).find(|&k| v[k] < v[k - 1]) {
+                return Err(format!(
+                    "{}: `{}` is stamped {} s, before `{}` at {} s (frames run in file-name order)",
+                    p.display(),
+                    name_of(&frames[k]),
+                    v[k],
+                    name_of(&frames[k - 1]),
+                    v[k - 1]
+                )
+                .into());
+            }
+            Ok(v)
+        }
+        None => {
+            if !(a.fps.is_finite() && a.fps > 0.0) {
+                return Err(format!("--fps must be a finite number > 0, got {}", a.fps).into());
+            }
+            eprintln!("note: no stamps.jsonl in {}: frame k is taken at k / {} s (--fps)", a.frames.display(), a.fps);
+            Ok((0..frames.len()).map(|k| k as f64 / a.fps).collect())
+        }
     }
-    if poses.len() != frames {
-        return Err(format!("{}: {} poses for {frames} frames", path.display(), poses.len()));
-    }
-    Ok(poses)
 }
 
 pub fn run(a: Args) -> CliResult {
@@ -83,8 +119,12 @@ pub fn run(a: Args) -> CliResult {
         Some(p) => TrolleyModel::load(p)?,
         None => TrolleyModel::default(),
     };
+    let stamps = stamps(&a, &frames)?;
     let odo = match &a.odometry {
-        Some(p) => odometry(p, frames.len())?,
+        Some(p) => {
+            let log = OdometryLog::load(p)?;
+            frames.iter().zip(&stamps).map(|(f, &t)| log.at(t, &name_of(f))).collect::<Result<Vec<Pose2>, _>>()?
+        }
         None => vec![Pose2::new(0.0, 0.0, 0.0); frames.len()],
     };
     let mut out: Box<dyn Write> = match &a.out {
@@ -98,25 +138,21 @@ pub fn run(a: Args) -> CliResult {
     };
     let gpu = a.device.open()?;
     let mut perception = a.nets.load(&gpu, setup, model, NmsConfig::default())?;
-    let params = TrackerParams::default();
-    let mut tracker = Tracker::new(params);
     for (k, path) in frames.iter().enumerate() {
         let img = annotate::to_runtime(&annotate::load_rgba(path)?)?;
-        let fr = perception.frame(&img)?;
-        let poses: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
-        tracker.update(odo[k], &poses);
-        let trolleys: Vec<serde_json::Value> = tracker
-            .tracks()
+        let (fr, tracks) = perception.process_frame(&img, odo[k], stamps[k])?;
+        let trolleys: Vec<serde_json::Value> = tracks
             .iter()
             .map(|t| {
-                serde_json::json!({"track": t.id, "confirmed": t.confirmed(&params), "hits": t.hits,
-                    "x": t.pose.x, "y": t.pose.y, "theta": t.pose.theta, "frame_of_reference": "world"})
+                serde_json::json!({"track": t.track, "confirmed": t.confirmed, "target": t.target, "hits": t.hits,
+                    "odom": t.to_ros_odom(), "base_footprint": t.to_ros_base()})
             })
             .collect();
         let line = serde_json::json!({
-            "frame": path.file_name().map(|n| n.to_string_lossy().to_string()),
+            "frame": name_of(path),
+            "stamp": stamps[k],
             "detections": fr.detections.len(),
-            "target": tracker.target().map(|t| t.id),
+            "target": tracks.iter().find(|t| t.target).map(|t| t.track),
             "trolleys": trolleys,
             "latency_ms": fr.detect_ms + fr.pose_ms + fr.geometry_ms,
         });

@@ -24,6 +24,7 @@
 //!   not get closer.
 //! - `iterations` counts rooted-tree extensions per cycle, not wall-clock time,
 //!   so a seed fully determines the plan.
+pub mod approach;
 pub mod goal;
 pub mod kinematics;
 pub mod map;
@@ -36,6 +37,7 @@ pub mod tracker;
 pub mod tree;
 
 pub use crate::rng::Rng;
+pub use approach::{ApproachPlanner, Command};
 pub use goal::{grasp_pose, trolley_obstacle};
 pub use kinematics::{control_window, propagate, RobotLimits};
 pub use map::{Cell, OccupancyMap};
