@@ -1,155 +1,126 @@
-//! Timestamped odometry and frame stamps, as JSON lines, matched by time.
+//! Time-stamped odometry and frame stamps, the files `hpps synth --approach` writes and
+//! `hpps track` reads:
 //!
-//! `odometry.jsonl`: one line per sample, the robot's `base_footprint` pose in `odom`
-//! (REP-105), stamps in seconds and strictly increasing:
+//! * `odometry.jsonl`: one line per odometry sample, `{"stamp": s, "x": m, "y": m, "theta": rad}`,
+//!   the robot base (base_footprint) pose in the `odom` frame, stamps increasing;
+//! * `stamps.jsonl`: one line per frame, `{"frame": "000012.png", "stamp": s}`.
 //!
-//! ```json
-//! {"stamp": 12.40, "x": 1.25, "y": -0.30, "theta": 0.05}
-//! ```
-//!
-//! `stamps.jsonl` (beside the frames): one line per frame, `{"frame": "000012.png", "stamp": 12.43}`.
-//! [`OdometryLog::at`] interpolates the pose at a frame's stamp (linear in x, y; along the
-//! shorter arc in θ); a stamp outside the log's time range is an error, not an extrapolation.
+//! A frame's robot pose is the odometry interpolated at the frame's stamp (linear in x, y,
+//! shortest arc in theta), as a ROS user would look it up in tf.
 use crate::error::{read_text, Error, Result};
 use crate::pose::{angle_diff, wrap_angle, Pose2};
-use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// A parsed odometry log, sorted by stamp.
+/// One odometry sample: the robot pose in the `odom` frame at `stamp` seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OdometrySample {
+    pub stamp: f64,
+    pub pose: Pose2,
+}
+
+/// One frame's stamp.
 #[derive(Clone, Debug, PartialEq)]
-pub struct OdometryLog {
-    path: PathBuf,
-    samples: Vec<(f64, Pose2)>,
+pub struct FrameStamp {
+    pub frame: String,
+    pub stamp: f64,
 }
 
-fn number(v: &serde_json::Value, key: &str, path: &Path, line: usize) -> Result<f64> {
-    let err = |msg: String| Error::Parse { path: path.to_path_buf(), msg: format!("line {line}: {msg}") };
-    match v.get(key) {
-        None => Err(err(format!("missing `{key}`"))),
-        Some(x) => match x.as_f64() {
-            Some(f) if f.is_finite() => Ok(f),
-            Some(f) => Err(err(format!("`{key}` must be finite, got {f}"))),
-            None => Err(err(format!("`{key}` must be a number, got {x}"))),
-        },
-    }
-}
-
-fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
-    text.lines().enumerate().map(|(i, l)| (i + 1, l.trim())).filter(|(_, l)| !l.is_empty())
-}
-
-fn object(line: &str, path: &Path, n: usize) -> Result<serde_json::Value> {
-    let v: serde_json::Value = serde_json::from_str(line).map_err(|e| Error::Parse {
-        path: path.to_path_buf(),
-        msg: format!("line {n}: not JSON: {e}"),
-    })?;
-    if !v.is_object() {
-        return Err(Error::Parse {
+fn lines(path: &Path) -> Result<Vec<(usize, serde_json::Value)>> {
+    let text = read_text(path)?;
+    let mut out = vec![];
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_str(line).map_err(|e| Error::Parse {
             path: path.to_path_buf(),
-            msg: format!("line {n}: expected a JSON object"),
-        });
+            msg: format!("line {}: not JSON: {e}", i + 1),
+        })?;
+        out.push((i + 1, v));
     }
-    Ok(v)
+    Ok(out)
 }
 
-impl OdometryLog {
-    /// Parses JSON-lines text; `path` is used in messages.
-    pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let mut samples: Vec<(f64, Pose2)> = vec![];
-        for (n, line) in lines(text) {
-            let v = object(line, path, n)?;
-            let stamp = number(&v, "stamp", path, n)?;
-            let pose = Pose2::new(number(&v, "x", path, n)?, number(&v, "y", path, n)?, number(&v, "theta", path, n)?);
-            if let Some(&(prev, _)) = samples.last() {
-                if stamp <= prev {
-                    return Err(Error::Parse {
-                        path: path.to_path_buf(),
-                        msg: format!("line {n}: stamp {stamp} is not after the previous sample's {prev}"),
-                    });
-                }
-            }
-            samples.push((stamp, pose));
-        }
-        if samples.is_empty() {
-            return Err(Error::Parse { path: path.to_path_buf(), msg: "no odometry samples".into() });
-        }
-        Ok(OdometryLog { path: path.to_path_buf(), samples })
-    }
-
-    /// Loads `odometry.jsonl`.
-    pub fn load(path: &Path) -> Result<Self> {
-        Self::parse(&read_text(path)?, path)
-    }
-
-    /// The time range covered, seconds.
-    pub fn range(&self) -> (f64, f64) {
-        (self.samples[0].0, self.samples[self.samples.len() - 1].0)
-    }
-
-    /// The pose at `stamp`, interpolated between the samples around it; `what` (e.g. the
-    /// frame's file name) is named when the stamp is outside the log.
-    pub fn at(&self, stamp: f64, what: &str) -> Result<Pose2> {
-        let (t0, t1) = self.range();
-        if !(stamp >= t0 && stamp <= t1) {
-            return Err(Error::invalid(
-                what,
-                format!("stamp {stamp} s is outside the odometry in {} ({t0} .. {t1} s)", self.path.display()),
-            ));
-        }
-        let k = self.samples.partition_point(|s| s.0 <= stamp);
-        if k == self.samples.len() {
-            return Ok(self.samples[k - 1].1);
-        }
-        let ((ta, a), (tb, b)) = (self.samples[k - 1], self.samples[k]);
-        let f = (stamp - ta) / (tb - ta);
-        Ok(Pose2::new(
-            a.x + f * (b.x - a.x),
-            a.y + f * (b.y - a.y),
-            wrap_angle(a.theta + f * angle_diff(b.theta, a.theta)),
-        ))
+fn number(path: &Path, line: usize, v: &serde_json::Value, key: &str) -> Result<f64> {
+    match v.get(key).and_then(|x| x.as_f64()) {
+        Some(x) if x.is_finite() => Ok(x),
+        _ => Err(Error::Parse {
+            path: path.to_path_buf(),
+            msg: format!("line {line}: missing finite number `{key}`"),
+        }),
     }
 }
 
-/// Frame stamps from `stamps.jsonl`: file name → seconds.
-#[derive(Clone, Debug, PartialEq)]
-pub struct FrameStamps {
-    path: PathBuf,
-    stamps: HashMap<String, f64>,
-}
-
-impl FrameStamps {
-    /// Parses JSON-lines text; `path` is used in messages.
-    pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let mut stamps = HashMap::new();
-        for (n, line) in lines(text) {
-            let v = object(line, path, n)?;
-            let frame = v.get("frame").and_then(|f| f.as_str()).ok_or_else(|| Error::Parse {
-                path: path.to_path_buf(),
-                msg: format!("line {n}: missing string `frame`"),
-            })?;
-            let stamp = number(&v, "stamp", path, n)?;
-            if stamps.insert(frame.to_string(), stamp).is_some() {
+/// Reads `odometry.jsonl`; stamps must increase strictly.
+pub fn read_odometry(path: &Path) -> Result<Vec<OdometrySample>> {
+    let mut out: Vec<OdometrySample> = vec![];
+    for (n, v) in lines(path)? {
+        let s = OdometrySample {
+            stamp: number(path, n, &v, "stamp")?,
+            pose: Pose2::new(number(path, n, &v, "x")?, number(path, n, &v, "y")?, number(path, n, &v, "theta")?),
+        };
+        if let Some(p) = out.last() {
+            if s.stamp <= p.stamp {
                 return Err(Error::Parse {
                     path: path.to_path_buf(),
-                    msg: format!("line {n}: `{frame}` appears twice"),
+                    msg: format!("line {n}: stamp {} does not increase (previous {})", s.stamp, p.stamp),
                 });
             }
         }
-        Ok(FrameStamps { path: path.to_path_buf(), stamps })
+        out.push(s);
     }
+    if out.is_empty() {
+        return Err(Error::Parse { path: path.to_path_buf(), msg: "no odometry samples".into() });
+    }
+    Ok(out)
+}
 
-    /// Loads `stamps.jsonl`.
-    pub fn load(path: &Path) -> Result<Self> {
-        Self::parse(&read_text(path)?, path)
+/// Reads `stamps.jsonl`.
+pub fn read_stamps(path: &Path) -> Result<Vec<FrameStamp>> {
+    let mut out = vec![];
+    for (n, v) in lines(path)? {
+        let frame = v.get("frame").and_then(|f| f.as_str()).ok_or_else(|| Error::Parse {
+            path: path.to_path_buf(),
+            msg: format!("line {n}: missing string `frame`"),
+        })?;
+        out.push(FrameStamp {
+            frame: frame.to_string(),
+            stamp: number(path, n, &v, "stamp")?,
+        });
     }
+    Ok(out)
+}
 
-    /// The stamp of `frame` (a file name), or an error naming it.
-    pub fn get(&self, frame: &str) -> Result<f64> {
-        self.stamps
-            .get(frame)
-            .copied()
-            .ok_or_else(|| Error::invalid(frame, format!("no stamp for this frame in {}", self.path.display())))
+/// The odometry pose at `stamp`: linear interpolation between the two samples around it
+/// (theta along the shorter arc). `None` outside the samples' time span, so a frame is never
+/// given a pose extrapolated from a gap in the log.
+pub fn pose_at(samples: &[OdometrySample], stamp: f64) -> Option<Pose2> {
+    let first = samples.first()?;
+    let last = samples.last()?;
+    if !(first.stamp..=last.stamp).contains(&stamp) {
+        return None;
     }
+    let i = samples.partition_point(|s| s.stamp <= stamp);
+    if i == samples.len() {
+        return Some(last.pose);
+    }
+    let (a, b) = (&samples[i - 1], &samples[i]);
+    let t = (stamp - a.stamp) / (b.stamp - a.stamp);
+    Some(Pose2::new(
+        a.pose.x + t * (b.pose.x - a.pose.x),
+        a.pose.y + t * (b.pose.y - a.pose.y),
+        wrap_angle(a.pose.theta + t * angle_diff(b.pose.theta, a.pose.theta)),
+    ))
+}
+
+/// JSON line of one odometry sample.
+pub fn odometry_line(s: &OdometrySample) -> String {
+    serde_json::json!({"stamp": s.stamp, "x": s.pose.x, "y": s.pose.y, "theta": s.pose.theta}).to_string()
+}
+
+/// JSON line of one frame stamp.
+pub fn stamp_line(s: &FrameStamp) -> String {
+    serde_json::json!({"frame": s.frame, "stamp": s.stamp}).to_string()
 }
 
 #[cfg(test)]
@@ -157,22 +128,38 @@ mod tests {
     use super::*;
 
     #[test]
-    fn interpolates_by_time_and_refuses_outside() {
-        let text = "{\"stamp\": 1.0, \"x\": 0, \"y\": 0, \"theta\": 3.0}\n\n{\"stamp\": 2.0, \"x\": 1, \"y\": 2, \"theta\": -3.0}\n";
-        let log = OdometryLog::parse(text, Path::new("odo.jsonl")).unwrap();
-        let p = log.at(1.25, "f.png").unwrap();
-        assert!((p.x - 0.25).abs() < 1e-12 && (p.y - 0.5).abs() < 1e-12);
-        // Across ±π the short way: 3.0 → −3.0 passes through π.
-        let mid = log.at(1.5, "f.png").unwrap();
-        assert!((mid.theta.abs() - std::f64::consts::PI).abs() < 1e-9, "{}", mid.theta);
-        let e = log.at(2.5, "000042.png").unwrap_err().to_string();
-        assert!(e.contains("000042.png") && e.contains("outside the odometry"), "{e}");
-        let bad = OdometryLog::parse("{\"stamp\": 1, \"x\": 0, \"y\": 0, \"theta\": \"a\"}", Path::new("o"));
-        assert!(bad.unwrap_err().to_string().contains("`theta` must be a number"));
-        let back = OdometryLog::parse(&text.replace("2.0", "0.5"), Path::new("o")).unwrap_err().to_string();
-        assert!(back.contains("line 3") && back.contains("not after"), "{back}");
-        let s = FrameStamps::parse("{\"frame\": \"a.png\", \"stamp\": 1.5}", Path::new("s")).unwrap();
-        assert_eq!(s.get("a.png").unwrap(), 1.5);
-        assert!(s.get("b.png").unwrap_err().to_string().contains("b.png"));
+    fn interpolates_between_samples_and_refuses_outside() {
+        let s = [
+            OdometrySample { stamp: 1.0, pose: Pose2::new(0.0, 0.0, 3.0) },
+            OdometrySample { stamp: 2.0, pose: Pose2::new(2.0, -1.0, -3.0) },
+        ];
+        let p = pose_at(&s, 1.5).unwrap();
+        assert!((p.x - 1.0).abs() < 1e-12 && (p.y + 0.5).abs() < 1e-12);
+        // 3 rad to −3 rad is 0.28 rad through ±π, not 6 rad through 0.
+        assert!(angle_diff(p.theta, std::f64::consts::PI).abs() < 1e-12, "{}", p.theta);
+        assert_eq!(pose_at(&s, 2.0).unwrap(), s[1].pose);
+        assert_eq!(pose_at(&s, 1.0).unwrap(), s[0].pose);
+        assert!(pose_at(&s, 0.99).is_none() && pose_at(&s, 2.01).is_none());
+    }
+
+    #[test]
+    fn reads_what_it_writes_and_names_bad_lines() {
+        let dir = std::env::temp_dir().join(format!("hpps-odometry-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let s = OdometrySample { stamp: 0.25, pose: Pose2::new(1.0, 2.0, 0.5) };
+        let p = dir.join("odometry.jsonl");
+        std::fs::write(&p, format!("{}\n{}\n", odometry_line(&s), odometry_line(&OdometrySample { stamp: 0.5, ..s })))
+            .unwrap();
+        assert_eq!(read_odometry(&p).unwrap()[0], s);
+        std::fs::write(&p, format!("{}\n{}\n", odometry_line(&s), odometry_line(&s))).unwrap();
+        let e = read_odometry(&p).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("does not increase"), "{e}");
+        std::fs::write(&p, "{\"stamp\": 1, \"x\": 0}\n").unwrap();
+        assert!(read_odometry(&p).unwrap_err().to_string().contains("`y`"));
+        let q = dir.join("stamps.jsonl");
+        let f = FrameStamp { frame: "000003.png".into(), stamp: 0.3 };
+        std::fs::write(&q, stamp_line(&f) + "\n").unwrap();
+        assert_eq!(read_stamps(&q).unwrap(), vec![f]);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

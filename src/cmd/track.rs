@@ -2,12 +2,14 @@
 //! Frames are the images in the folder in file-name order. Each frame's idle trolleys are
 //! located, tracked across frames in the odometry frame and filtered by each track's MMAF.
 //!
-//! Time: each frame's stamp comes from `stamps.jsonl` in the folder (or `--stamps`), one line
-//! per frame `{"frame": "000012.png", "stamp": 12.43}`; without one, frame k is taken at
-//! k / `--fps` seconds (said on stderr). Odometry (`--odometry odometry.jsonl`, see
-//! [`hpps::odometry`]): one line per sample `{"stamp": s, "x": m, "y": m, "theta": rad}`, the
-//! robot's `base_footprint` pose in `odom`, interpolated at each frame's stamp; a frame outside
-//! its time range is an error naming the frame. Without odometry the camera is static.
+//! Time: each frame's stamp comes from `stamps.jsonl` (`--stamps`, else the one in FRAMES_DIR,
+//! else the one beside `--odometry`, as `hpps synth --approach` writes them), one line per
+//! frame `{"frame": "000012.png", "stamp": 12.43}`; without one, frame k is taken at k / `--fps`
+//! seconds (said on stderr). Odometry (`--odometry odometry.jsonl`, see [`hpps::odometry`]):
+//! one line per sample `{"stamp": s, "x": m, "y": m, "theta": rad}`, the robot's
+//! `base_footprint` pose in `odom`, interpolated at each frame's stamp; a frame outside its
+//! time range is an error naming the frame. An odometry file without stamps has one pose per
+//! frame, in frame order. Without odometry the camera is static.
 //!
 //! Output: one JSON line per frame, each trolley's pose as a
 //! `geometry_msgs/PoseWithCovarianceStamped` in `odom` and in `base_footprint`:
@@ -19,7 +21,7 @@
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
-use hpps::odometry::{FrameStamps, OdometryLog};
+use hpps::odometry::{pose_at, read_odometry, read_stamps};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_models::nms::NmsConfig;
 use std::io::Write;
@@ -39,7 +41,8 @@ pub struct Args {
     /// odom), interpolated at each frame's stamp; without it the camera is taken as static.
     #[arg(long)]
     pub odometry: Option<PathBuf>,
-    /// Frame stamps, JSON lines `{"frame", "stamp"}`; default: FRAMES_DIR/stamps.jsonl if present.
+    /// Frame stamps, JSON lines `{"frame", "stamp"}`; default: stamps.jsonl in FRAMES_DIR, else
+    /// beside --odometry.
     #[arg(long)]
     pub stamps: Option<PathBuf>,
     /// Frame rate assumed when there are no stamps: frame k is at k / fps seconds.
@@ -81,14 +84,24 @@ fn name_of(p: &Path) -> String {
 
 /// Each frame's stamp: from the stamps file, else k / fps.
 fn stamps(a: &Args, frames: &[PathBuf]) -> Result<Vec<f64>, Box<dyn std::error::Error>> {
-    let file = a.stamps.clone().or_else(|| {
-        let p = a.frames.join("stamps.jsonl");
-        p.exists().then_some(p)
-    });
+    let beside_odometry = a.odometry.as_ref().map(|o| o.with_file_name("stamps.jsonl"));
+    let file = a
+        .stamps
+        .clone()
+        .or_else(|| [Some(a.frames.join("stamps.jsonl")), beside_odometry].into_iter().flatten().find(|p| p.exists()));
     match file {
         Some(p) => {
-            let s = FrameStamps::load(&p)?;
-            let v = frames.iter().map(|f| s.get(&name_of(f))).collect::<Result<Vec<f64>, _>>()?;
+            let by_name: std::collections::HashMap<String, f64> =
+                read_stamps(&p)?.into_iter().map(|s| (s.frame, s.stamp)).collect();
+            let v = frames
+                .iter()
+                .map(|f| {
+                    by_name
+                        .get(&name_of(f))
+                        .copied()
+                        .ok_or_else(|| format!("{}: no stamp for frame {}", p.display(), name_of(f)))
+                })
+                .collect::<Result<Vec<f64>, _>>()?;
             if let Some(k) = (1..v.len()).find(|&k| v[k] < v[k - 1]) {
                 return Err(format!(
                     "{}: `{}` is stamped {} s, before `{}` at {} s (frames run in file-name order)",
@@ -112,6 +125,49 @@ fn stamps(a: &Args, frames: &[PathBuf]) -> Result<Vec<f64>, Box<dyn std::error::
     }
 }
 
+/// Robot pose per frame: time-stamped odometry interpolated at each frame's stamp, or (a file
+/// without stamps) one pose per frame in frame order.
+fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2>, Box<dyn std::error::Error>> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+    let stamped = serde_json::from_str::<serde_json::Value>(first).ok().is_some_and(|v| v.get("stamp").is_some());
+    if stamped {
+        let samples = read_odometry(path)?;
+        let (t0, t1) = (samples[0].stamp, samples[samples.len() - 1].stamp);
+        return Ok(frames
+            .iter()
+            .zip(stamps)
+            .map(|(f, &t)| {
+                pose_at(&samples, t).ok_or_else(|| {
+                    format!(
+                        "frame {} at stamp {t} s is outside the odometry in {} ({t0} .. {t1} s)",
+                        name_of(f),
+                        path.display()
+                    )
+                })
+            })
+            .collect::<Result<Vec<Pose2>, _>>()?);
+    }
+    eprintln!("note: {} has no stamps: one pose per frame, in frame order", path.display());
+    let mut poses = vec![];
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| format!("{}:{}: not JSON: {e}", path.display(), i + 1))?;
+        let f = |k: &str| match v.get(k) {
+            Some(x) => x
+                .as_f64()
+                .filter(|f| f.is_finite())
+                .ok_or_else(|| format!("{}:{}: `{k}` must be a finite number, got {x}", path.display(), i + 1)),
+            None => Err(format!("{}:{}: missing number `{k}`", path.display(), i + 1)),
+        };
+        poses.push(Pose2::new(f("x")?, f("y")?, f("theta")?));
+    }
+    if poses.len() != frames.len() {
+        return Err(format!("{}: {} poses for {} frames", path.display(), poses.len(), frames.len()).into());
+    }
+    Ok(poses)
+}
+
 pub fn run(a: Args) -> CliResult {
     let frames = frames_in(&a.frames)?;
     let setup = CameraSetup::load(&a.camera)?;
@@ -121,10 +177,7 @@ pub fn run(a: Args) -> CliResult {
     };
     let stamps = stamps(&a, &frames)?;
     let odo = match &a.odometry {
-        Some(p) => {
-            let log = OdometryLog::load(p)?;
-            frames.iter().zip(&stamps).map(|(f, &t)| log.at(t, &name_of(f))).collect::<Result<Vec<Pose2>, _>>()?
-        }
+        Some(p) => odometry(p, &frames, &stamps)?,
         None => vec![Pose2::new(0.0, 0.0, 0.0); frames.len()],
     };
     let mut out: Box<dyn Write> = match &a.out {
