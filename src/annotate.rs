@@ -39,6 +39,7 @@ pub fn save_png(img: &RgbaImage, path: &Path, force: bool) -> Result<(), CliErro
         .map_err(|e| CliError(format!("{}: cannot write PNG: {e}", path.display())))
 }
 
+/// Sets one pixel, ignoring coordinates outside the image.
 pub fn put(img: &mut RgbaImage, x: i64, y: i64, c: Rgba<u8>) {
     if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
         img.put_pixel(x as u32, y as u32, c);
@@ -74,6 +75,7 @@ pub fn line(img: &mut RgbaImage, x0: f32, y0: f32, x1: f32, y1: f32, t: i64, c: 
     }
 }
 
+/// Fills a disc of radius `r` pixels centred on (cx, cy).
 pub fn disc(img: &mut RgbaImage, cx: f32, cy: f32, r: f32, c: Rgba<u8>) {
     let ri = r.ceil() as i64;
     for dy in -ri..=ri {

@@ -1,3 +1,4 @@
+#![warn(missing_docs)]
 //! The `hpps` command-line tool's library half: the subcommands, plus re-exports of
 //! the workspace crates so tests, benchmarks and users can reach everything from one crate.
 pub mod annotate;

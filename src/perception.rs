@@ -10,8 +10,10 @@ use std::sync::Arc;
 /// The networks' command-line options, shared by `demo` and `track`.
 #[derive(clap::Args, Clone, Debug)]
 pub struct NetworkArgs {
+    /// YOLOv5 detector weights (safetensors).
     #[arg(long, default_value = "models/weights/detector.safetensors")]
     pub detector: PathBuf,
+    /// Keypoint network weights: HRNet, or MEBOW-style for keypoints and orientation together.
     #[arg(long, default_value = "models/weights/keypoints.safetensors")]
     pub keypoints: PathBuf,
     /// Separate orientation network; by default models/weights/orientation.safetensors when it
@@ -43,6 +45,7 @@ impl NetworkArgs {
         })
     }
 
+    /// Loads the pipeline with these networks.
     pub fn load(
         &self,
         gpu: &Arc<Gpu>,

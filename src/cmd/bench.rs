@@ -13,6 +13,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
+/// `hpps bench` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame (yolov5s + 3 crops through HRNet-W32 and
@@ -38,6 +39,7 @@ pub struct Args {
     /// Use this weights file instead of seeded random weights (yolov5*, hrnet-w32, mebow).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -202,6 +204,7 @@ fn load(gpu: &Arc<Gpu>, a: &Args, model: &str) -> Result<Vec<Loaded>, Box<dyn st
 
 const MODELS: &[&str] = &["yolov5n", "yolov5s", "hrnet-w32", "mebow", "hpps-frame"];
 
+/// Runs `hpps bench`.
 pub fn run(a: Args) -> CliResult {
     if a.batch == 0 || a.runs == 0 {
         return Err("--batch and --runs must be at least 1".into());

@@ -30,6 +30,7 @@ use image::{Rgba, RgbaImage};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// `hpps demo` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Frames in the approach sequence.
@@ -41,6 +42,7 @@ pub struct Args {
     /// Output folder (a previous demo output there is replaced; anything else is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
     /// Detection confidence threshold.
@@ -49,6 +51,7 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -67,6 +70,7 @@ impl Default for Args {
     }
 }
 
+/// `hpps` without a subcommand: the demo with its defaults.
 pub fn run_default() -> CliResult {
     run(Args::default())
 }
@@ -112,6 +116,7 @@ fn err_deg(a: &Pose2, b: &Pose2) -> f64 {
     hpps::pose::angle_diff(a.theta, b.theta).abs().to_degrees()
 }
 
+/// Runs `hpps demo`.
 pub fn run(a: Args) -> CliResult {
     if a.frames < 2 {
         return Err("--frames must be at least 2".into());

@@ -9,6 +9,7 @@ use hpps_models::Network;
 use hpps_runtime::Weights;
 use std::path::{Path, PathBuf};
 
+/// `hpps detect` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Images (any format the `image` crate reads: PNG, JPEG, BMP, GIF).
@@ -44,6 +45,7 @@ pub struct Args {
     /// Overwrite existing output files.
     #[arg(long)]
     pub force: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -124,6 +126,7 @@ fn draw(img: &mut image::RgbaImage, r: &ImageDetections, names: &[String]) {
     }
 }
 
+/// Runs `hpps detect`.
 pub fn run(a: Args) -> CliResult {
     let (width, height) = parse_size(&a.size)?;
     if a.batch == 0 {

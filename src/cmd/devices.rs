@@ -2,6 +2,7 @@
 use super::CliResult;
 use hpps_runtime::{list_adapters, AdapterSummary, Error};
 
+/// `hpps devices` options.
 #[derive(clap::Args, Default)]
 pub struct Args {
     /// Print JSON instead of a table.
@@ -9,6 +10,7 @@ pub struct Args {
     pub json: bool,
 }
 
+/// Runs `hpps devices`.
 pub fn run(args: Args) -> CliResult {
     let adapters = list_adapters();
     if adapters.is_empty() {

@@ -9,6 +9,7 @@ use hpps_sim::eval::{format_report, prepare_out_dir, run_all, write_plots, EvalC
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// `hpps eval-localization` options.
 #[derive(clap::Args, Debug)]
 pub struct Args {
     /// Folder for the PNG plots (created; an existing non-empty one needs --force).
@@ -31,6 +32,7 @@ pub struct Args {
     pub pixel_sigma: f64,
 }
 
+/// Runs `hpps eval-localization`.
 pub fn run(args: Args) -> CliResult {
     if args.frames == 0 || args.frames > 1_000_000 {
         return Err(format!("--frames must be in 1..=1000000, got {}", args.frames).into());

@@ -24,6 +24,7 @@ use hpps_sim::synth::SynthConfig;
 use std::path::PathBuf;
 use std::time::Instant;
 
+/// `hpps eval-pipeline` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Frames per localisation condition (10 Hz, the trolley at 0.4 m/s on the loop).
@@ -41,6 +42,7 @@ pub struct Args {
     /// Folder for the plots and `pipeline.json` (created; a non-empty one needs --force).
     #[arg(long, default_value = "out/eval-pipeline")]
     pub out: PathBuf,
+    /// Replace existing outputs.
     #[arg(long)]
     pub force: bool,
     /// Print the results as one JSON object instead of the tables.
@@ -49,8 +51,10 @@ pub struct Args {
     /// Sensor noise of the renders (0 to 0.2).
     #[arg(long, default_value_t = 0.015)]
     pub noise: f32,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -118,6 +122,7 @@ fn run_frame(
     Ok((NetFrame { detections, target }, poses))
 }
 
+/// Runs `hpps eval-pipeline`.
 pub fn run(a: Args) -> CliResult {
     if a.frames == 0 || a.frames > 100_000 {
         return Err(format!("--frames must be in 1..=100000, got {}", a.frames).into());

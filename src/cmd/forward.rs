@@ -5,23 +5,29 @@ use super::{CliResult, DeviceArgs};
 use hpps_runtime::{weights, Weights};
 use std::path::PathBuf;
 
+/// `hpps forward` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// yolov5, hrnet or mebow.
     pub model: String,
+    /// The network's weights (safetensors).
     #[arg(long)]
     pub weights: PathBuf,
+    /// safetensors file holding `images`, f32 [N, 3, H, W], as the model expects it.
     #[arg(long)]
     pub input: PathBuf,
+    /// Where to write the outputs by name (safetensors).
     #[arg(long)]
     pub output: PathBuf,
     /// Overwrite OUT if it exists.
     #[arg(long)]
     pub force: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
 
+/// Runs `hpps forward`.
 pub fn run(a: Args) -> CliResult {
     if a.output.exists() && !a.force {
         return Err(format!("{} already exists; pass --force to overwrite", a.output.display()).into());

@@ -10,6 +10,7 @@ use hpps_runtime::Weights;
 use image::Rgba;
 use std::path::PathBuf;
 
+/// `hpps keypoints` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// The picture (PNG, JPEG, BMP, GIF).
@@ -35,6 +36,7 @@ pub struct Args {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -73,6 +75,7 @@ fn check_box(b: [f32; 4], i: usize, w: u32, h: u32, aspect: f32) -> Result<(), S
     Ok(())
 }
 
+/// Runs `hpps keypoints`.
 pub fn run(a: Args) -> CliResult {
     if let Some(out) = &a.annotate {
         if out.exists() && !a.force {

@@ -47,6 +47,7 @@ geometry_msgs/PoseWithCovarianceStamped (row-major 6x6 covariance over x, y, z,
 roll, pitch, yaw). Frame: base_footprint (REP-105: x forward, y left, z up).
 Examples: configs/camera.toml, configs/trolley.toml, configs/kp_example.json.";
 
+/// `hpps locate` options.
 #[derive(clap::Args, Debug)]
 #[command(after_long_help = KP_HELP)]
 pub struct Args {
@@ -67,6 +68,7 @@ pub struct Args {
     pub pixel_sigma: f64,
 }
 
+/// Runs `hpps locate`.
 pub fn run(args: Args) -> CliResult {
     let setup = CameraSetup::load(&args.camera)?;
     let model = match &args.trolley {

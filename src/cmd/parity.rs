@@ -10,6 +10,7 @@ use hpps_runtime::{HostTensor, Weights};
 use serde::Serialize;
 use std::path::PathBuf;
 
+/// `hpps parity` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// yolov5, hrnet or mebow; by default the `kind` REF records (make_reference.py writes it),
@@ -27,6 +28,7 @@ pub struct Args {
     /// Print one JSON document instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -34,33 +36,48 @@ pub struct Args {
 /// One compared layer.
 #[derive(Clone, Debug, Serialize)]
 pub struct LayerReport {
+    /// Tensor name, as in the reference.
     pub name: String,
+    /// Its shape.
     pub shape: Vec<usize>,
     /// Largest |got − want| (NaN-free layers only).
     pub max_abs: f64,
     /// Multi-dimensional index of `max_abs`, or of the first non-finite value.
     pub worst_index: Vec<usize>,
-    /// The model's and the reference's value at `worst_index`.
+    /// The model's value at `worst_index`.
     pub got: f64,
+    /// The reference's value there.
     pub want: f64,
+    /// ‖got − want‖ / ‖want‖.
     pub rel_l2: f64,
-    /// Non-finite values: in the model's output, in the reference.
+    /// Non-finite values in the model's output.
     pub non_finite_got: usize,
+    /// Non-finite values in the reference.
     pub non_finite_want: usize,
+    /// Finite on both sides and within the tolerance.
     pub ok: bool,
 }
 
 /// The whole report (`--json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
+    /// Network kind (yolov5, hrnet, mebow).
     pub model: String,
+    /// The weights file.
     pub weights: String,
+    /// The reference file.
     pub reference: String,
+    /// The adapter it ran on.
     pub adapter: String,
+    /// Relative L2 tolerance.
     pub tol: f64,
+    /// Compared layers, in execution order.
     pub layers: Vec<LayerReport>,
+    /// The first failing layer.
     pub first_over_tolerance: Option<String>,
+    /// Reference tensors the model does not report.
     pub not_compared: Vec<String>,
+    /// Every layer passed.
     pub ok: bool,
 }
 
@@ -142,6 +159,7 @@ fn finite(v: f64) -> serde_json::Value {
     serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, serde_json::Value::Number)
 }
 
+/// Runs `hpps parity`.
 pub fn run(a: Args) -> CliResult {
     if !(a.tol.is_finite() && a.tol > 0.0) {
         return Err(format!("--tol must be a finite number > 0, got {}", a.tol).into());

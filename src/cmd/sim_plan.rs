@@ -7,6 +7,7 @@ use hpps::planner::PlannerKind;
 use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
 use std::path::PathBuf;
 
+/// `hpps sim-plan` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario TOML file(s) (see scenarios/README.md); repeat the flag for several.
@@ -35,6 +36,7 @@ pub struct Args {
     pub verbose: bool,
 }
 
+/// Runs `hpps sim-plan`.
 pub fn run(args: Args) -> CliResult {
     let kinds: Vec<PlannerKind> = match args.planner.as_str() {
         "both" => vec![PlannerKind::MultiRiskRrt, PlannerKind::RiskRrt],

@@ -9,6 +9,7 @@ use hpps_sim::synth::progress::Progress;
 use hpps_sim::synth::SynthConfig;
 use std::path::PathBuf;
 
+/// `hpps synth` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Number of random images to render (dataset mode).
@@ -47,6 +48,7 @@ pub struct Args {
     pub quiet: bool,
 }
 
+/// Runs `hpps synth`.
 pub fn run(args: Args) -> CliResult {
     let mut cfg = SynthConfig::default();
     if let Some(p) = &args.camera {

@@ -27,6 +27,7 @@ use hpps_models::nms::NmsConfig;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `hpps track` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Folder of frames (png, jpg, bmp), processed in file-name order.
@@ -54,8 +55,10 @@ pub struct Args {
     /// Replace the --out file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -168,6 +171,7 @@ fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2
     Ok(poses)
 }
 
+/// Runs `hpps track`.
 pub fn run(a: Args) -> CliResult {
     let frames = frames_in(&a.frames)?;
     let setup = CameraSetup::load(&a.camera)?;
