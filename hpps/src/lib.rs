@@ -21,6 +21,7 @@ pub mod planner;
 pub mod pose;
 pub mod relabel;
 pub mod rng;
+pub mod ros;
 pub mod tracker;
 pub mod trolley;
 

@@ -2,6 +2,7 @@
 use super::CliResult;
 use hpps_runtime::{list_adapters, AdapterSummary, Error};
 
+/// `hpps devices` options.
 #[derive(clap::Args, Default)]
 pub struct Args {
     /// Print JSON instead of a table.
@@ -12,6 +13,7 @@ pub struct Args {
     pub conv: Option<super::ConvArg>,
 }
 
+/// Runs `hpps devices`.
 pub fn run(args: Args) -> CliResult {
     super::quiet_headless_vulkan();
     let wanted = super::DeviceArgs { conv: args.conv, ..Default::default() }.options().conv.family;
