@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             image::DynamicImage::ImageRgb8(seq.render(&cfg, 0).image).to_rgba8()
         }
     };
-    let gpu = Arc::new(Gpu::new(None)?);
+    let gpu = Arc::new(Gpu::new(Default::default())?);
     eprintln!("{}", gpu.describe());
     let weights = Weights::open("models/weights/detector.safetensors")?;
     let mut detector = Yolov5::new(&gpu, &weights)?;

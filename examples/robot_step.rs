@@ -15,7 +15,7 @@ use std::sync::Arc;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cfg = hpps_sim::synth::scene::SynthConfig::default();
     let seq = hpps_sim::synth::approach::ApproachSequence::new(&cfg, 60, 11)?;
-    let gpu = Arc::new(Gpu::new(None)?);
+    let gpu = Arc::new(Gpu::new(Default::default())?);
     let mut perception = Perception::new(&gpu, cfg.setup, TrolleyModel::default(), &PerceptionConfig::default())?;
     // No map: an open floor of 30 m x 30 m around the odometry origin.
     let mut planner = ApproachPlanner::open_floor(15.0, TrolleyModel::default(), 1)?;

@@ -39,7 +39,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .filter(|p| p.extension().is_some_and(|e| e == "png" || e == "jpg"))
         .collect();
     frames.sort();
-    let gpu = Arc::new(Gpu::new(None)?);
+    let gpu = Arc::new(Gpu::new(Default::default())?);
     let mut perception = Perception::new(&gpu, setup, TrolleyModel::default(), &PerceptionConfig::default())?;
     for (k, path) in frames.iter().enumerate() {
         let rgba = image::open(path)?.to_rgba8();

@@ -51,33 +51,48 @@ pub struct DeviceArgs {
     pub cache_dir: Option<std::path::PathBuf>,
 }
 
+/// `--precision`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PrecisionArg {
+    /// f32 weights and arithmetic.
     F32,
+    /// f16 weights, f32 arithmetic.
     F16Storage,
+    /// f16 weights and, where supported, f16 arithmetic.
     F16,
 }
 
+/// `--conv`: the convolution kernel family.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ConvArg {
+    /// Portable: no subgroups, no shared memory.
     Direct,
+    /// 8-lane subgroup broadcasts (CPU adapters).
     Subgroup,
+    /// Shared-memory tiled implicit GEMM (GPUs).
     Tiled,
 }
 
+/// `--winograd`.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum WinogradArg {
+    /// Where measured faster.
     Auto,
+    /// Wherever legal.
     #[value(alias = "1")]
     On,
+    /// Never.
     #[value(alias = "0")]
     Off,
 }
 
+/// An on/off switch (`1`/`0` and `true`/`false` also accepted).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Toggle {
+    /// On.
     #[value(alias = "1", alias = "true")]
     On,
+    /// Off.
     #[value(alias = "0", alias = "false")]
     Off,
 }
