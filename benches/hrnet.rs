@@ -4,7 +4,7 @@
 //! `cargo bench --bench hrnet` (`HPPS_BENCH_REPS` runs per case, default 5); under
 //! `cargo test` (no `--bench` argument) it runs a tiny HRNet once as a smoke test.
 //! `HPPS_BENCH_PROFILE=1` also lists the ten slowest ops (GPU timestamps, where supported).
-use hpps_cli::models::hrnet::synth::{BlockKind, Spec, StageSpec};
+use hpps_cli::models::hrnet::random_weights::{BlockKind, Spec, StageSpec};
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::runtime::{weights, Executable, Gpu, Shape, Weights};
 use std::sync::Arc;

@@ -4,7 +4,7 @@
 //! (graph FLOPs, multiply-add = 2, over the median). `HPPS_BENCH_ITERS` sets the timed runs
 //! (default 10), `HPPS_BENCH_MODELS` a comma list (default `n,s`); `HPPS_BENCH_PROFILE=1` adds
 //! the ten slowest ops from timestamp queries.
-use hpps_cli::models::yolov5::{synth, Yolov5};
+use hpps_cli::models::yolov5::{random_weights, Yolov5};
 use hpps_cli::models::Network;
 use hpps_cli::runtime::{Gpu, Shape, Weights};
 use std::sync::Arc;
@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for v in models.split(',').map(str::trim).filter(|v| !v.is_empty()) {
             let (_, gd, gw) = *synth_variant(v)?;
             let path = dir.join(format!("yolov5{v}.safetensors"));
-            synth::write(&path, gd, gw, 80, 2026)?;
+            random_weights::write(&path, gd, gw, 80, 2026)?;
             let weights = Weights::open(&path)?;
             let mut net = Yolov5::new(&gpu, &weights)?;
             let s = Shape::new(1, 3, side, side);

@@ -3,8 +3,8 @@
 //! crops, the whole box -> keypoints pipeline, and load-time errors for bad weights.
 mod common;
 
-use common::{f64s, golden, gpu, max_abs, rel_l2, Rng};
-use hpps_cli::models::hrnet::synth::{BlockKind, Spec, StageSpec};
+use common::{f64s, golden, gpu, max_abs, rel_l2, tol, Rng};
+use hpps_cli::models::hrnet::random_weights::{BlockKind, Spec, StageSpec};
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
 use hpps_cli::models::keypoints::{crop_for_box, PoseEstimator};
 use hpps_cli::runtime::preprocess::{Crop, IMAGENET_MEAN, IMAGENET_STD};
@@ -42,7 +42,7 @@ fn hrnet_golden_heatmaps_and_intermediates() {
         assert_eq!(got.shape, want.shape, "{name}");
         let e = rel_l2(&got.data, &f64s(&want));
         eprintln!("{name:10} rel L2 {e:.2e}");
-        assert!(e <= 1e-4, "{name}: rel L2 {e:e} > 1e-4");
+        assert!(e <= tol::NETWORK, "{name}: rel L2 {e:e} > {:e}", tol::NETWORK);
     }
     // Without intermediates only the heatmaps come back.
     let out = net.forward(&r.get("images").unwrap(), false).unwrap();
@@ -342,9 +342,15 @@ fn inconsistent_or_missing_tensors_are_named() {
     let e = PoseModel::load(&w, false).unwrap_err().to_string();
     assert!(e.contains("yolov5n_nc2") && e.contains("conv1.weight") && e.contains("not an HRNet"), "{e}");
 
+    // BatchNorm's training counters are the one exemption from the unused-tensor rule.
+    let mut sd = base.clone();
+    sd.push(("stage2.0.branches.0.0.bn1.num_batches_tracked".into(), HostTensor::new(vec![1], vec![3.0])));
+    let p = write_tmp("counters.safetensors", &sd);
+    assert!(PoseModel::load(&Weights::open(&p).unwrap(), false).is_ok());
+
     // A tensor that is no part of the structure.
     let mut sd = base.clone();
     sd.push(("stage3.0.extra.weight".into(), HostTensor::zeros(vec![2])));
     let e = load_err("extra.safetensors", &sd);
-    assert!(e.contains("stage3.0.extra.weight"), "{e}");
+    assert!(e.contains("stage3.0.extra.weight") && e.contains("not part of the HRNet structure"), "{e}");
 }

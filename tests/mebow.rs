@@ -3,8 +3,8 @@
 //! keypoints and orientation, or a keypoint HRNet plus a separate orientation network.
 mod common;
 
-use common::{f64s, golden, gpu, max_abs, rel_l2};
-use hpps_cli::models::hrnet::synth::Spec;
+use common::{f64s, golden, gpu, max_abs, rel_l2, tol};
+use hpps_cli::models::hrnet::random_weights::Spec;
 use hpps_cli::models::hrnet::PoseModel;
 use hpps_cli::models::keypoints::PoseEstimator;
 use hpps_cli::runtime::{weights, HostTensor, Image, Weights};
@@ -31,13 +31,13 @@ fn mebow_golden_heatmaps_orientation_and_intermediates() {
         assert_eq!(got.shape, want.shape, "{name}");
         let e = rel_l2(&got.data, &f64s(&want));
         eprintln!("{name:12} rel L2 {e:.2e}");
-        assert!(e <= 1e-4, "{name}: rel L2 {e:e} > 1e-4");
+        assert!(e <= tol::NETWORK, "{name}: rel L2 {e:e} > {:e}", tol::NETWORK);
     }
     let got = &out[1].1;
     let want = r.get("orientation").unwrap();
     let m = max_abs(&got.data, &f64s(&want));
     eprintln!("orientation max abs {m:.2e}");
-    assert!(m <= 1e-5, "orientation max abs {m:e} > 1e-5");
+    assert!(m <= tol::PROBS_MAX_ABS, "orientation max abs {m:e} > {:e}", tol::PROBS_MAX_ABS);
     for i in 0..2 {
         let (g, wv) = (&got.data[i * 360..(i + 1) * 360], &want.data[i * 360..(i + 1) * 360]);
         assert_eq!(argmax(g), argmax(wv), "crop {i}");

@@ -1,7 +1,7 @@
 //! YOLOv5 built from weights alone (no GPU needed): the official n/s layouts are recognised
 //! with PyTorch's parameter counts and README FLOPs, custom multiples load, and damaged or
 //! foreign files fail with the tensor named.
-use hpps_cli::models::yolov5::{graph, load, synth};
+use hpps_cli::models::yolov5::{graph, load, random_weights};
 use hpps_cli::runtime::{weights, ConvVariant, HostTensor, Shape, Weights};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -38,7 +38,7 @@ fn official_n_and_s_layouts_are_recognised() {
     // (name, depth, width, PyTorch parameters, README GFLOPs at 640 from 2 x conv MACs)
     for (v, gd, gw, params, gflops) in [("n", 0.33, 0.25, 1_872_157, 4.468), ("s", 0.33, 0.50, 7_235_389, 16.434)] {
         let p = dir.0.join(format!("{v}.safetensors"));
-        synth::write(&p, gd, gw, 80, 7).unwrap();
+        random_weights::write(&p, gd, gw, 80, 7).unwrap();
         let w = Weights::open(&p).unwrap();
         let m = load::load(&w).unwrap();
         assert_eq!(m.variant(), Some(v));
@@ -47,20 +47,20 @@ fn official_n_and_s_layouts_are_recognised() {
         assert_eq!(m.repeats, [1, 2, 3, 1, 1, 1, 1, 1]);
         assert_eq!(m.names[79], "class79");
         assert!(w.unused().is_empty(), "{:?}", w.unused());
-        assert_eq!(m.anchors_px[2][2], (373.0, 326.0));
+        assert_eq!(m.detect.anchors_px[2][2], (373.0, 326.0));
         let g = graph::build(&m, ConvVariant::Direct, Shape::new(1, 3, 640, 640), false).unwrap();
         // Conv FLOPs dominate; pools, upsample and decode add under 1 %.
         let got = g.flops() / 1e9;
         assert!(got >= gflops && got < gflops * 1.01, "yolov5{v}: {got} GFLOPs, README {gflops}");
-        // The synthetic checkpoint overwrites nothing.
-        assert!(synth::write(&p, gd, gw, 80, 7).is_err());
+        // Writing random weights overwrites nothing.
+        assert!(random_weights::write(&p, gd, gw, 80, 7).is_err());
     }
 }
 
 #[test]
 fn custom_multiples_class_counts_and_sizes_load() {
     let dir = TempDir::new("custom");
-    let sd = synth::state_dict(0.67, 0.3, 3, 1);
+    let sd = random_weights::state_dict(0.67, 0.3, 3, 1);
     let mut meta = HashMap::new();
     meta.insert("names".to_string(), r#"{"0": "a", "1": "b", "2": "c"}"#.to_string());
     let w = save(&dir, "custom.safetensors", &sd, Some(meta));
@@ -85,7 +85,7 @@ fn foreign_and_damaged_files_name_the_problem() {
     assert!(e.contains("not an anchor-based YOLOv5") && e.contains("`model.0.conv.weight` is missing"), "{e}");
     assert!(e.contains("hrnet_small_k6.weights.safetensors"), "{e}");
 
-    let base = synth::state_dict(0.33, 0.25, 2, 3);
+    let base = random_weights::state_dict(0.33, 0.25, 2, 3);
     #[allow(clippy::type_complexity)] // a table of cases reads best inline
     let edit = |f: &dyn Fn(&mut Vec<(String, HostTensor)>)| {
         let mut sd = base.clone();
@@ -167,7 +167,7 @@ fn foreign_and_damaged_files_name_the_problem() {
 fn input_shapes_are_checked_before_building() {
     let dir = TempDir::new("shapes");
     let p = dir.0.join("n.safetensors");
-    synth::write(&p, 0.33, 0.25, 1, 5).unwrap();
+    random_weights::write(&p, 0.33, 0.25, 1, 5).unwrap();
     let m = load::load(&Weights::open(&p).unwrap()).unwrap();
     let build =
         |n, c, h, w| graph::build(&m, ConvVariant::Direct, Shape::new(n, c, h, w), false).err().map(|e| e.to_string());
@@ -176,4 +176,24 @@ fn input_shapes_are_checked_before_building() {
     assert!(build(1, 3, 256, 0).unwrap().contains("multiples of 32"));
     assert!(build(0, 3, 64, 64).unwrap().contains("N >= 1"));
     assert!(build(2, 3, 32, 32).is_none(), "32x32 is the smallest valid input");
+}
+
+#[test]
+fn a_tensor_the_structure_does_not_use_is_an_error_as_in_every_model() {
+    let dir = TempDir::new("unused");
+    let base = random_weights::state_dict(0.33, 0.25, 2, 3);
+    // BatchNorm's training counters are the one exemption.
+    let mut sd = base.clone();
+    sd.push(("model.2.cv1.bn.num_batches_tracked".into(), HostTensor::new(vec![1], vec![7.0])));
+    let w = save(&dir, "counters.safetensors", &sd, None);
+    assert!(load::load(&w).is_ok());
+    // A fourth bottleneck cv3 that a different C3 variant would have, and a fourth Detect level.
+    for extra in ["model.2.m.0.cv3.conv.weight", "model.24.m.3.weight"] {
+        let mut sd = base.clone();
+        sd.push((extra.to_string(), HostTensor::zeros(vec![4, 4, 1, 1])));
+        let name = format!("{}.safetensors", extra.replace('.', "_"));
+        let w = save(&dir, &name, &sd, None);
+        let e = load_err(&w);
+        assert!(e.contains(&name) && e.contains(extra) && e.contains("not part of the YOLOv5 structure"), "{e}");
+    }
 }

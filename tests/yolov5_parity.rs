@@ -2,7 +2,7 @@
 //! golden holds, and the detections after NMS (tests/goldens/README.md §1).
 mod common;
 
-use common::{f64s, golden, gpu, max_abs, rel_l2};
+use common::{f64s, golden, gpu, max_abs, rel_l2, tol};
 use hpps_cli::models;
 use hpps_cli::models::nms::{nms, NmsConfig};
 use hpps_cli::runtime::Weights;
@@ -30,7 +30,7 @@ fn yolov5n_matches_pytorch_float64() {
         let want = f64s(&want);
         let (rel, abs) = (rel_l2(&got.data, &want), max_abs(&got.data, &want));
         eprintln!("{name:10} rel L2 {rel:.2e}  max abs {abs:.2e}");
-        assert!(rel <= 1e-4, "{name}: relative L2 error {rel:.3e} > 1e-4 (max abs {abs:.3e})");
+        assert!(rel <= tol::NETWORK, "{name}: relative L2 error {rel:.3e} > {:.0e} (max abs {abs:.3e})", tol::NETWORK);
     }
 
     // NMS with the defaults gives PyTorch's 28 boxes: same order, class, boxes within 1e-3 px.
@@ -53,9 +53,10 @@ fn yolov5n_matches_pytorch_float64() {
             // f32 forward's error grows with box size (wh = 4 s^2 anchor, anchors up to 373 px).
             let err = (g.1[k] - row[1 + k]).abs();
             worst = worst.max(err);
-            assert!(err <= 1e-3 + 1e-5 * row[1 + k].abs(), "det {i}: box {:?} vs {:?}", g.1, &row[1..5]);
+            let bound = tol::BOX_ATOL_PX + tol::BOX_RTOL * row[1 + k].abs() as f64;
+            assert!(err as f64 <= bound, "det {i}: box {:?} vs {:?}", g.1, &row[1..5]);
         }
-        assert!((g.2 - row[5]).abs() <= 1e-5, "det {i}: conf {} vs {}", g.2, row[5]);
+        assert!((g.2 - row[5]).abs() as f64 <= tol::PROBS_MAX_ABS, "det {i}: conf {} vs {}", g.2, row[5]);
     }
     eprintln!("det: 28 boxes equal, worst corner error {worst:.2e} px");
 }

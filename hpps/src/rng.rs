@@ -1,5 +1,6 @@
-//! A tiny seeded PRNG (SplitMix64) with uniform and Gaussian draws, so synthetic
-//! sequences are reproducible without an extra dependency. Not cryptographic.
+//! The workspace's one seeded PRNG (SplitMix64) with uniform and Gaussian draws, so
+//! synthetic sequences, scenes, random weights and test data are reproducible without an
+//! extra dependency. Not cryptographic.
 
 /// SplitMix64 generator (Steele, Lea, Flood 2014): 64-bit state, passes BigCrush
 /// when used as here, and any seed (including 0) is fine.
@@ -26,6 +27,11 @@ impl Rng {
     /// Uniform in [0, 1) with 53 random bits.
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform in [0, 1) with 24 random bits, every value exact in f32.
+    pub fn f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
     }
 
     /// Uniform in [lo, hi).

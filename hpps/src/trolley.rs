@@ -142,19 +142,6 @@ impl TrolleyModel {
         Some(DVec3::new(x, y, k.zeta))
     }
 
-    /// The 8 corners of the body box placed by a pose (bottom 4 then top 4, CCW from front-left).
-    pub fn body_corners(&self, pose: &crate::pose::Pose2) -> [DVec3; 8] {
-        let (hx, hy, h) = (self.body.length / 2.0, self.body.width / 2.0, self.body.height);
-        let xy = [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]];
-        let mut out = [DVec3::ZERO; 8];
-        for (i, c) in xy.iter().enumerate() {
-            let [x, y] = pose.transform_point(*c);
-            out[i] = DVec3::new(x, y, 0.0);
-            out[i + 4] = DVec3::new(x, y, h);
-        }
-        out
-    }
-
     /// Parses TOML text; `path` is only used in messages.
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self> {
         let m: TrolleyModel =

@@ -1,36 +1,42 @@
-//! Convolution + inference BatchNorm read by their tensor names, shared by every model
-//! loader: the weight's input channels and kernel size are checked against what the
-//! surrounding structure implies (output channels are read from the file), so a file with
-//! inconsistent channels fails at load naming the file and the tensor.
-use hpps_runtime::{Act, BatchNorm, Conv2d, Result, Weights};
+//! Convolution + inference BatchNorm, read from the views of their two modules, shared by
+//! every model loader: the weight's input channels and kernel size are checked against what
+//! the surrounding structure implies (output channels are read from the file), so a file
+//! with inconsistent channels fails at load naming the file and the tensor.
+use hpps_runtime::weights::Prefix;
+use hpps_runtime::{Act, BatchNorm, Conv2d, Result};
 
-/// `{weight}` [cout, cin, k, k] folded with the BatchNorm whose tensors start with `bn`
-/// (`{bn}.weight`, `.bias`, `.running_mean`, `.running_var`).
-#[allow(clippy::too_many_arguments)]
-pub fn conv_bn(
-    w: &Weights,
-    weight: &str,
-    bn: &str,
-    cin: usize,
-    k: usize,
-    stride: usize,
-    pad: usize,
-    act: Act,
-    eps: f64,
-) -> Result<Conv2d> {
-    let shape = w.shape(weight)?;
-    if shape.len() != 4 || shape[1] != cin || shape[2] != k || shape[3] != k || shape[0] == 0 {
-        let cout = shape.first().copied().unwrap_or(0);
-        return Err(w.shape_error(weight, &[cout, cin, k, k], &shape));
+/// The geometry of a Conv2d (bias-free) followed by a BatchNorm, as the structure around
+/// it implies; [`ConvBn::load`] reads and folds one.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvBn {
+    pub cin: usize,
+    pub k: usize,
+    pub stride: usize,
+    pub pad: usize,
+    pub act: Act,
+    /// BatchNorm eps (not stored in a state_dict).
+    pub eps: f64,
+}
+
+impl ConvBn {
+    /// `conv.weight` [cout, cin, k, k] folded with `bn.weight`, `.bias`, `.running_mean`
+    /// and `.running_var` [cout].
+    pub fn load(&self, conv: &Prefix, bn: &Prefix) -> Result<Conv2d> {
+        let (cin, k) = (self.cin, self.k);
+        let shape = conv.shape("weight")?;
+        if shape.len() != 4 || shape[1] != cin || shape[2] != k || shape[3] != k || shape[0] == 0 {
+            let cout = shape.first().copied().unwrap_or(0);
+            return Err(conv.shape_error("weight", &[cout, cin, k, k], &shape));
+        }
+        let cout = shape[0];
+        let vec = |field: &str| -> Result<Vec<f32>> { Ok(bn.get_shaped(field, &[cout])?.data) };
+        let norm = BatchNorm {
+            gamma: vec("weight")?,
+            beta: vec("bias")?,
+            mean: vec("running_mean")?,
+            var: vec("running_var")?,
+            eps: self.eps,
+        };
+        Conv2d::new(conv.get("weight")?, None, self.stride, self.pad, self.act)?.fold_bn(&norm)
     }
-    let cout = shape[0];
-    let vec = |field: &str| -> Result<Vec<f32>> { Ok(w.get_shaped(&format!("{bn}.{field}"), &[cout])?.data) };
-    let norm = BatchNorm {
-        gamma: vec("weight")?,
-        beta: vec("bias")?,
-        mean: vec("running_mean")?,
-        var: vec("running_var")?,
-        eps,
-    };
-    Conv2d::new(w.get(weight)?, None, stride, pad, act)?.fold_bn(&norm)
 }

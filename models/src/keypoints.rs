@@ -104,10 +104,6 @@ impl PoseEstimator {
         Ok(self)
     }
 
-    pub fn crop_size(&self) -> (u32, u32) {
-        (self.crop_w, self.crop_h)
-    }
-
     pub fn joints(&self) -> usize {
         self.keypoint_model.joints()
     }

@@ -32,12 +32,10 @@ pub const KINDS: &[&str] = &["yolov5", "hrnet", "mebow"];
 
 /// Load a network of `kind` from a safetensors file.
 pub fn load(kind: &str, gpu: &Arc<Gpu>, weights: &Weights) -> Result<Box<dyn Network>> {
-    let _ = (gpu, weights);
     match kind {
         "yolov5" => Ok(Box::new(yolov5::Yolov5::new(gpu, weights)?)),
         "hrnet" => Ok(Box::new(hrnet::PoseNetwork::load(gpu, weights, false)?)),
         "mebow" => Ok(Box::new(hrnet::PoseNetwork::load(gpu, weights, true)?)),
-        // Each model module adds its arm here.
         _ => Err(Error::invalid(format!("unknown model kind `{kind}`; expected one of {}", KINDS.join(", ")))),
     }
 }

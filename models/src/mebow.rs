@@ -3,7 +3,51 @@
 //! average pool, `hoe_fc` to B bins and a softmax. B and every width come from the weights
 //! (72 bins in MEBOW, 360 in the HPPS paper).
 use crate::hrnet::blocks::{layer_cout, load_layer, record_layer, Block};
-use hpps_runtime::{Act, Graph, Result, TensorId, Weights};
+use crate::hrnet::Backbone;
+use hpps_runtime::{Act, Error, Graph, Result, RootId, Shape, TensorId, Weights};
+
+/// The head's input: branch 0 of every backbone stage, concatenated along channels in one
+/// allocation. Each stage copies its branch 0 into its slot as soon as it is recorded (see
+/// [`Backbone::record`]), so no stage output lives until the head runs.
+pub struct TapConcat {
+    root: RootId,
+    slots: Vec<TensorId>,
+    channels: usize,
+}
+
+impl TapConcat {
+    /// The allocation for an input of shape `s` (the backbone's outputs are at 1/4 size).
+    pub fn alloc(g: &mut Graph, backbone: &Backbone, s: Shape) -> Result<TapConcat> {
+        let ch = backbone.branch0_channels();
+        let m = backbone.input_multiple();
+        if !s.h.is_multiple_of(m) || !s.w.is_multiple_of(m) {
+            return Err(Error::invalid(format!(
+                "input of {}x{} (HxW): this HRNet needs height and width that are multiples of {m}",
+                s.h, s.w
+            )));
+        }
+        let channels = ch.iter().sum();
+        let root = g.alloc(s.n, channels, s.h / 4, s.w / 4);
+        let mut slots = vec![];
+        let mut off = 0;
+        for c in ch {
+            slots.push(g.view(root, off, c)?);
+            off += c;
+        }
+        Ok(TapConcat { root, slots, channels })
+    }
+
+    /// Copy branch 0 `x` of stage `stage` (0 for `stage2`) into its slot.
+    pub fn copy(&self, g: &mut Graph, stage: usize, x: TensorId) -> Result<()> {
+        g.upsample(&format!("stage{}.0.concat", stage + 2), x, 1, Some(self.slots[stage]))?;
+        Ok(())
+    }
+
+    /// The whole concatenation.
+    pub fn tensor(&self, g: &mut Graph) -> Result<TensorId> {
+        g.view(self.root, 0, self.channels)
+    }
+}
 
 /// The orientation head (`hoe_*` tensors).
 #[derive(Clone, Debug)]
@@ -23,10 +67,11 @@ impl OrientationHead {
         let mut layers = vec![];
         let mut c = cin;
         let mut l = 2;
-        while w.contains(&format!("hoe_layer{l}.0.conv1.weight")) || layers.is_empty() {
-            let name = format!("hoe_layer{l}");
+        while w.pp(format!("hoe_layer{l}")).contains("0.conv1.weight") || layers.is_empty() {
+            let layer = w.pp(format!("hoe_layer{l}"));
             // MEBOW's _make_layer(BasicBlock, planes, 2, stride=2): stride is not stored.
-            let blocks = load_layer(w, &name, c, 2)?;
+            let blocks = load_layer(&layer, c, 2)?;
+            let name = layer.prefix().to_string();
             c = layer_cout(&blocks);
             layers.push((name, blocks));
             l += 1;

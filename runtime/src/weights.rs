@@ -1,6 +1,8 @@
 //! Safetensors weights, memory-mapped. Tensors are converted to f32 on request
 //! (f32, f16, bf16 and f64 are accepted) and every request is recorded, so a loader
-//! can report tensors that the file holds but the model never used.
+//! can reject tensors that the file holds but the model never used ([`Weights::check_unused`]).
+//! [`Weights::pp`] gives a loader a view under one name prefix, so a module's loader names
+//! its tensors as the PyTorch module does (`conv.weight`, `bn.running_mean`).
 use crate::error::{Error, Result};
 use safetensors::{Dtype, SafeTensors};
 use std::cell::RefCell;
@@ -152,6 +154,105 @@ impl Weights {
     pub fn unused(&self) -> Vec<String> {
         let used = self.used.borrow();
         self.names.iter().filter(|n| !used.contains(*n)).cloned().collect()
+    }
+
+    /// Does any tensor name start with `prefix`?
+    pub fn has_prefix(&self, prefix: &str) -> bool {
+        let i = self.names.partition_point(|n| n.as_str() < prefix);
+        self.names.get(i).is_some_and(|n| n.starts_with(prefix))
+    }
+
+    /// The view of the tensors under `prefix` (`w.pp("model.2")` reads `model.2.cv1.conv.weight`
+    /// as `cv1.conv.weight`).
+    pub fn pp(&self, prefix: impl std::fmt::Display) -> Prefix<'_> {
+        Prefix { weights: self, prefix: prefix.to_string() }
+    }
+
+    /// The rule every model loader applies after reading its structure: a tensor the model
+    /// did not read is an error, as PyTorch's strict `load_state_dict`, because it means the
+    /// file holds a structure other than the one read from it (a deeper variant, a renamed
+    /// layer, a conversion that went wrong) and the outputs would be silently wrong.
+    /// BatchNorm's `num_batches_tracked` counters (training state) and the names `ignore`
+    /// accepts (parts the caller chose not to run) are exempt.
+    pub fn check_unused(&self, model: &str, ignore: impl Fn(&str) -> bool) -> Result<()> {
+        let unused: Vec<String> =
+            self.unused().into_iter().filter(|n| !n.ends_with("num_batches_tracked") && !ignore(n)).collect();
+        if unused.is_empty() {
+            return Ok(());
+        }
+        let shown: Vec<&str> = unused.iter().take(5).map(String::as_str).collect();
+        Err(Error::File {
+            path: self.path.clone(),
+            reason: format!(
+                "{} tensor(s) are not part of the {model} structure read from the file: {}{}",
+                unused.len(),
+                shown.join(", "),
+                if unused.len() > shown.len() { ", ..." } else { "" }
+            ),
+        })
+    }
+}
+
+/// The tensors of a [`Weights`] under one name prefix, as candle's `VarBuilder::pp`: a
+/// module's loader takes the view of its own prefix and names tensors relative to it, and
+/// every error still names the full tensor and the file.
+#[derive(Clone)]
+pub struct Prefix<'a> {
+    weights: &'a Weights,
+    prefix: String,
+}
+
+impl<'a> Prefix<'a> {
+    /// The view one level down: `w.pp("model").pp(2)` is `model.2`.
+    pub fn pp(&self, sub: impl std::fmt::Display) -> Prefix<'a> {
+        Prefix { weights: self.weights, prefix: self.name(&sub.to_string()) }
+    }
+
+    /// The prefix itself (`model.2.cv1`), for labels and messages.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    pub fn weights(&self) -> &'a Weights {
+        self.weights
+    }
+
+    /// The full tensor name of `leaf`.
+    pub fn name(&self, leaf: &str) -> String {
+        if self.prefix.is_empty() {
+            leaf.to_string()
+        } else {
+            format!("{}.{leaf}", self.prefix)
+        }
+    }
+
+    pub fn contains(&self, leaf: &str) -> bool {
+        self.weights.contains(&self.name(leaf))
+    }
+
+    /// Does the file hold any tensor under this prefix?
+    pub fn exists(&self) -> bool {
+        self.weights.has_prefix(&format!("{}.", self.prefix))
+    }
+
+    pub fn shape(&self, leaf: &str) -> Result<Vec<usize>> {
+        self.weights.shape(&self.name(leaf))
+    }
+
+    pub fn get(&self, leaf: &str) -> Result<HostTensor> {
+        self.weights.get(&self.name(leaf))
+    }
+
+    pub fn get_shaped(&self, leaf: &str, expected: &[usize]) -> Result<HostTensor> {
+        self.weights.get_shaped(&self.name(leaf), expected)
+    }
+
+    pub fn missing(&self, leaf: &str) -> Error {
+        self.weights.missing(&self.name(leaf))
+    }
+
+    pub fn shape_error(&self, leaf: &str, expected: &[usize], actual: &[usize]) -> Error {
+        self.weights.shape_error(&self.name(leaf), expected, actual)
     }
 }
 

@@ -4,8 +4,8 @@
 //! on their values), or a real file with `--weights`. `--json` prints the report that users
 //! post for their device.
 use super::{CliResult, DeviceArgs};
-use hpps_models::hrnet::{synth::Spec, GraphOptions, PoseModel};
-use hpps_models::yolov5::{synth as yolo_synth, Yolov5};
+use hpps_models::hrnet::{random_weights::Spec, GraphOptions, PoseModel};
+use hpps_models::yolov5::{random_weights, Yolov5};
 use hpps_runtime::{weights, Executable, Gpu, Shape, Weights};
 use serde_json::json;
 use std::path::PathBuf;
@@ -80,7 +80,7 @@ fn yolo(
         Some(p) => (p.clone(), false),
         None => {
             let (gd, gw) = if variant == "yolov5s" { (0.33, 0.50) } else { (0.33, 0.25) };
-            (temp_weights(variant, &yolo_synth::state_dict(gd, gw, 80, 2026))?, true)
+            (temp_weights(variant, &random_weights::state_dict(gd, gw, 80, 2026))?, true)
         }
     };
     let w = Weights::open(&path)?;

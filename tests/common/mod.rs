@@ -1,4 +1,5 @@
-//! Shared test helpers: the GPU (one per test binary), a seeded PRNG and error metrics.
+//! Shared test helpers: the GPU (one per test binary), seeded test data, error metrics and
+//! the tolerance ladder [`tol`].
 #![allow(dead_code)]
 use hpps_cli::runtime::{Gpu, HostTensor};
 use std::path::PathBuf;
@@ -24,23 +25,19 @@ pub fn gpu() -> Option<Arc<Gpu>> {
     .clone()
 }
 
-/// SplitMix64: small, seeded, good enough for test data.
-pub struct Rng(u64);
+/// Seeded test data, drawn from the workspace's one generator (`hpps::rng::Rng`).
+pub struct Rng(hpps_cli::hpps::rng::Rng);
 
 impl Rng {
     pub fn new(seed: u64) -> Rng {
-        Rng(seed)
+        Rng(hpps_cli::hpps::rng::Rng::new(seed))
     }
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
-    /// Uniform in [-1, 1).
+    /// Uniform in [-1, 1), 24 random bits.
     pub fn sym(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        self.0.f32() * 2.0 - 1.0
     }
     pub fn below(&mut self, n: u64) -> u64 {
         self.next_u64() % n
@@ -48,6 +45,27 @@ impl Rng {
     pub fn vec(&mut self, n: usize, scale: f32) -> Vec<f32> {
         (0..n).map(|_| self.sym() * scale).collect()
     }
+}
+
+/// The tolerances the tests assert, one ladder from a single kernel to a whole network:
+/// relative L2 against float64 references unless the name says otherwise. The network rungs
+/// are the ones README states.
+pub mod tol {
+    /// One f32 kernel, or a small graph, against its f64 CPU reference.
+    pub const KERNEL: f64 = 1e-5;
+    /// A whole f32 network (outputs and every golden tap) against its PyTorch golden.
+    pub const NETWORK: f64 = 1e-4;
+    /// Probabilities (softmax outputs, orientation bins): max abs.
+    pub const PROBS_MAX_ABS: f64 = 1e-5;
+    /// Box corners in pixels after NMS: `atol + rtol |x|`, numpy's allclose as the golden
+    /// checker uses it (the f32 error grows with the box size).
+    pub const BOX_ATOL_PX: f64 = 1e-3;
+    pub const BOX_RTOL: f64 = 1e-5;
+    /// f16 weight storage with f32 arithmetic: one layer, and a whole network.
+    pub const F16_STORAGE_LAYER: f64 = 1e-3;
+    pub const F16_STORAGE_NETWORK: f64 = 5e-3;
+    /// f16 arithmetic: one layer and a whole network alike.
+    pub const F16: f64 = 2e-2;
 }
 
 /// ||a - b|| / ||b||

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Side by side (issue 8): the same YOLOv5 weights through PyTorch (CPU), ncnn (Vulkan and CPU) and ours.
+"""Side by side: the same YOLOv5 weights through PyTorch (CPU), ncnn (Vulkan and CPU) and ours.
 
 Weights are seeded random tensors in the official layout built with tools/reference (speed does not
 depend on their values). Every backend is timed the same way: warm-up runs, then the median of

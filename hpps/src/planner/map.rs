@@ -1,5 +1,6 @@
 //! Occupancy grid in the ROS `map_server` format (PGM or PNG + YAML) and its
 //! Euclidean clearance field, which gives O(1) static risk for any disc.
+use super::dist;
 use super::map_yaml::MapYaml;
 use crate::error::{Error, Result};
 use std::path::Path;
@@ -128,7 +129,7 @@ impl OccupancyMap {
     /// Whether a disc of `radius` can move straight from `a` to `b` without
     /// touching an obstacle (checked every half cell).
     pub fn segment_clear(&self, a: [f64; 2], b: [f64; 2], radius: f64) -> bool {
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let len = dist(a, b);
         let n = (len / (0.5 * self.resolution)).ceil().max(1.0) as usize;
         (0..=n).all(|k| {
             let s = k as f64 / n as f64;

@@ -43,3 +43,8 @@ pub use params::{MultiParams, PlannerKind, PlannerParams};
 pub use risk::{BoxObstacle, PedestrianTrack, RiskField, RiskParams, SceneRisk};
 pub use rrt::{Plan, PlanStatus, Planner, RobotState, TrajPoint};
 pub use tracker::{track, TrackerGains};
+
+/// Euclidean distance between two points of the plane.
+pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}

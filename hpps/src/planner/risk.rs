@@ -1,6 +1,7 @@
 //! Collision risk of the robot disc at a place and time, from the static map
 //! (plus box obstacles such as the trolley itself) and from pedestrians
 //! predicted at constant velocity: P = P_s + (1 − P_s)·(1 − ∏(1 − P_i(t))).
+use super::dist;
 use super::map::OccupancyMap;
 use crate::pose::Pose2;
 use serde::{Deserialize, Serialize};
@@ -156,7 +157,7 @@ impl RiskField for SceneRisk<'_> {
     }
 
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
-        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let len = dist(a, b);
         let step = 0.5 * self.map.resolution;
         let n = (len / step).ceil().max(1.0) as usize;
         let need = self.robot_radius + 0.1 * self.params.inflation;

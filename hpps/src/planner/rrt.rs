@@ -3,6 +3,7 @@
 //! Gaussian-mixture sampling. One call to [`Planner::plan`] is one cycle:
 //! re-root (or re-initialise), refresh every node's risk, grow a fixed number
 //! of iterations, and return the best trajectory toward the goal.
+use super::dist;
 use super::kinematics::{control_window, propagate, RobotLimits};
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::RiskField;
@@ -89,10 +90,6 @@ pub struct Planner {
 
 fn xy(p: &Pose2) -> [f64; 2] {
     [p.x, p.y]
-}
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
 /// Angle (rad) between the unit vector `dir` and the vector `d` of length `len`.

@@ -2,6 +2,7 @@
 //! geometrically (straight, collision-checked segments; no boundary-value
 //! problem is ever solved). They only feed the heuristic path that guides the
 //! rooted tree's sampling; the rooted tree alone is grown with admissible controls.
+use super::dist;
 use super::risk::RiskField;
 use crate::rng::Rng;
 
@@ -31,10 +32,6 @@ pub struct Forest {
 }
 
 const NONE: u32 = u32::MAX;
-
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
-}
 
 impl Forest {
     /// Drops everything and plants a goal tree at `goal`.
@@ -241,19 +238,6 @@ impl Heuristic {
             means_togo.push(0.0);
         }
         Heuristic { pts, togo, means, means_togo }
-    }
-
-    /// Remaining length from `p`: distance to the polyline plus the length from there to the goal.
-    pub fn to_go(&self, p: [f64; 2]) -> f64 {
-        let mut best = f64::INFINITY;
-        for k in 0..self.pts.len().saturating_sub(1) {
-            let q = project(p, self.pts[k], self.pts[k + 1]);
-            best = best.min(dist(p, q) + dist(q, self.pts[k + 1]) + self.togo[k + 1]);
-        }
-        if self.pts.len() == 1 {
-            best = dist(p, self.pts[0]);
-        }
-        best
     }
 
     /// Remaining length measured along segment `k` (the robot's), or along

@@ -1,15 +1,17 @@
 //! Reading convolutions, BatchNorms and ResNet blocks by their official tensor names, with
 //! every shape checked against what the surrounding structure implies, so a file with
 //! inconsistent channels fails at load with the file and the tensor named.
-use hpps_runtime::{Act, Conv2d, Error, Graph, Residual, Result, TensorId, Weights};
+use crate::convbn::ConvBn;
+use hpps_runtime::weights::Prefix;
+use hpps_runtime::{Act, Conv2d, Error, Graph, Residual, Result, TensorId};
 
 /// BN eps of HRNet and MEBOW (the PyTorch default; not stored in the state_dict).
 pub const BN_EPS: f64 = 1e-5;
 
-/// `{conv}.weight` [cout, cin, k, k] (cout read from the file, cin and k checked), folded
-/// with the BatchNorm at `bn`.
-pub fn conv_bn(w: &Weights, conv: &str, bn: &str, cin: usize, k: usize, stride: usize, act: Act) -> Result<Conv2d> {
-    crate::convbn::conv_bn(w, &format!("{conv}.weight"), bn, cin, k, stride, k / 2, act, BN_EPS)
+/// The conv at `conv` ([cout, cin, k, k], cout read from the file, cin and k checked, padding
+/// k/2) folded with the BatchNorm at `bn`.
+pub fn conv_bn(conv: &Prefix, bn: &Prefix, cin: usize, k: usize, stride: usize, act: Act) -> Result<Conv2d> {
+    ConvBn { cin, k, stride, pad: k / 2, act, eps: BN_EPS }.load(conv, bn)
 }
 
 /// A ResNet block as HRNet and MEBOW use them; the residual joins before the final ReLU.
@@ -20,37 +22,34 @@ pub enum Block {
 }
 
 impl Block {
-    /// The block at `p` (`layer1.0`, `stage2.0.branches.1.3`, ...): BOTTLENECK when
-    /// `{p}.conv3.weight` exists, BASIC otherwise.
-    pub fn load(w: &Weights, p: &str, cin: usize, stride: usize) -> Result<Block> {
-        let bottleneck = w.contains(&format!("{p}.conv3.weight"));
-        let conv1 = if bottleneck {
-            conv_bn(w, &format!("{p}.conv1"), &format!("{p}.bn1"), cin, 1, 1, Act::Relu)?
-        } else {
-            conv_bn(w, &format!("{p}.conv1"), &format!("{p}.bn1"), cin, 3, stride, Act::Relu)?
+    /// The block at `w` (`layer1.0`, `stage2.0.branches.1.3`, ...): BOTTLENECK when
+    /// `conv3.weight` exists, BASIC otherwise.
+    pub fn load(w: &Prefix, cin: usize, stride: usize) -> Result<Block> {
+        let bottleneck = w.contains("conv3.weight");
+        let cbn = |i: usize, cin: usize, k: usize, stride: usize| {
+            conv_bn(&w.pp(format!("conv{i}")), &w.pp(format!("bn{i}")), cin, k, stride, Act::Relu)
         };
+        let conv1 = if bottleneck { cbn(1, cin, 1, 1)? } else { cbn(1, cin, 3, stride)? };
         let planes = conv1.cout();
         let (conv2, last) = if bottleneck {
-            let conv2 = conv_bn(w, &format!("{p}.conv2"), &format!("{p}.bn2"), planes, 3, stride, Act::Relu)?;
-            let conv3 = conv_bn(w, &format!("{p}.conv3"), &format!("{p}.bn3"), planes, 1, 1, Act::Relu)?;
-            (conv2, Some(conv3))
+            (cbn(2, planes, 3, stride)?, Some(cbn(3, planes, 1, 1)?))
         } else {
-            (conv_bn(w, &format!("{p}.conv2"), &format!("{p}.bn2"), planes, 3, 1, Act::Relu)?, None)
+            (cbn(2, planes, 3, 1)?, None)
         };
         let cout = last.as_ref().unwrap_or(&conv2).cout();
-        let down = if w.contains(&format!("{p}.downsample.0.weight")) {
-            let d =
-                conv_bn(w, &format!("{p}.downsample.0"), &format!("{p}.downsample.1"), cin, 1, stride, Act::Identity)?;
+        let down = if w.contains("downsample.0.weight") {
+            let d = conv_bn(&w.pp("downsample.0"), &w.pp("downsample.1"), cin, 1, stride, Act::Identity)?;
             if d.cout() != cout {
-                let name = format!("{p}.downsample.0.weight");
-                return Err(w.shape_error(&name, &[cout, cin, 1, 1], &d.weight.shape));
+                return Err(w.shape_error("downsample.0.weight", &[cout, cin, 1, 1], &d.weight.shape));
             }
             Some(d)
         } else if cin != cout || stride != 1 {
             return Err(Error::invalid(format!(
-                "{}: tensor `{p}.downsample.0.weight` is missing: block `{p}` maps {cin} to {cout} channels \
+                "{}: tensor `{}` is missing: block `{}` maps {cin} to {cout} channels \
                  (stride {stride}) and needs a downsample",
-                w.path().display()
+                w.weights().path().display(),
+                w.name("downsample.0.weight"),
+                w.prefix()
             )));
         } else {
             None
@@ -85,17 +84,17 @@ impl Block {
     }
 }
 
-/// Blocks `{p}.0`, `{p}.1`, ... (block 0 gets `stride`); at least one must exist.
-pub fn load_layer(w: &Weights, p: &str, cin: usize, stride: usize) -> Result<Vec<Block>> {
+/// Blocks `0`, `1`, ... under `w` (block 0 gets `stride`); at least one must exist.
+pub fn load_layer(w: &Prefix, cin: usize, stride: usize) -> Result<Vec<Block>> {
     let mut blocks = vec![];
     let mut c = cin;
-    while w.contains(&format!("{p}.{}.conv1.weight", blocks.len())) {
-        let b = Block::load(w, &format!("{p}.{}", blocks.len()), c, if blocks.is_empty() { stride } else { 1 })?;
+    while w.pp(blocks.len()).contains("conv1.weight") {
+        let b = Block::load(&w.pp(blocks.len()), c, if blocks.is_empty() { stride } else { 1 })?;
         c = b.cout();
         blocks.push(b);
     }
     if blocks.is_empty() {
-        return Err(w.missing(&format!("{p}.0.conv1.weight")));
+        return Err(w.missing("0.conv1.weight"));
     }
     Ok(blocks)
 }
@@ -109,11 +108,4 @@ pub fn record_layer(g: &mut Graph, label: &str, blocks: &[Block], mut x: TensorI
         x = b.record(g, &format!("{label}.{i}"), x, None)?;
     }
     Ok(x)
-}
-
-/// Does any tensor name start with `prefix`?
-pub fn has_prefix(w: &Weights, prefix: &str) -> bool {
-    let names = w.names();
-    let i = names.partition_point(|n| n.as_str() < prefix);
-    names.get(i).is_some_and(|n| n.starts_with(prefix))
 }

@@ -7,13 +7,13 @@
 //! (heatmaps, orientation, GPU keypoint decode, golden intermediates).
 pub mod backbone;
 pub mod blocks;
-pub mod synth;
+pub mod random_weights;
 
 pub use backbone::Backbone;
 
-use crate::mebow::OrientationHead;
+use crate::mebow::{OrientationHead, TapConcat};
 use crate::{Network, Runner};
-use hpps_runtime::{ConvVariant, Error, Gpu, Graph, HostTensor, Result, Shape, Weights};
+use hpps_runtime::{ConvVariant, Error, Gpu, Graph, HostTensor, Result, Shape, TensorId, Weights};
 use std::sync::Arc;
 
 /// What a graph built by [`PoseModel::build`] outputs, in this order: `heatmaps`,
@@ -37,27 +37,12 @@ pub struct PoseModel {
 impl PoseModel {
     /// Read the model. With `orientation`, the `hoe_*` head is required; without, a head
     /// in the file is ignored (a MEBOW file used for keypoints only). Any other tensor the
-    /// model does not use is an error, as PyTorch's strict loading.
+    /// model does not use is an error ([`Weights::check_unused`]).
     pub fn load(w: &Weights, orientation: bool) -> Result<PoseModel> {
         let backbone = Backbone::load(w)?;
         let head =
             if orientation { Some(OrientationHead::load(w, backbone.branch0_channels().iter().sum())?) } else { None };
-        let unused: Vec<String> = w
-            .unused()
-            .into_iter()
-            .filter(|n| !n.ends_with("num_batches_tracked") && (orientation || !n.starts_with("hoe_")))
-            .collect();
-        if !unused.is_empty() {
-            let shown: Vec<&str> = unused.iter().take(5).map(String::as_str).collect();
-            return Err(Error::invalid(format!(
-                "{}: {} tensor(s) are not part of the HRNet{} structure read from the file: {}{}",
-                w.path().display(),
-                unused.len(),
-                if orientation { "/MEBOW" } else { "" },
-                shown.join(", "),
-                if unused.len() > 5 { ", ..." } else { "" }
-            )));
-        }
+        w.check_unused(if orientation { "HRNet/MEBOW" } else { "HRNet" }, |n| !orientation && n.starts_with("hoe_"))?;
         Ok(PoseModel { backbone, head })
     }
 
@@ -94,35 +79,23 @@ impl PoseModel {
             (None, true) => return Err(Error::invalid("this model has no orientation head (hoe_* tensors)")),
             _ => None,
         };
-        let slots = match head {
+        let out = match head {
             Some(_) => {
-                let ch = self.backbone.branch0_channels();
-                let m = self.backbone.input_multiple();
-                if !s.h.is_multiple_of(m) || !s.w.is_multiple_of(m) {
-                    return Err(Error::invalid(format!(
-                        "input of {}x{} (HxW): this HRNet needs height and width that are multiples of {m}",
-                        s.h, s.w
-                    )));
-                }
-                let root = g.alloc(s.n, ch.iter().sum(), s.h / 4, s.w / 4);
-                let mut views = vec![];
-                let mut off = 0;
-                for c in ch {
-                    views.push(g.view(root, off, c)?);
-                    off += c;
-                }
-                Some((root, views))
+                let concat = TapConcat::alloc(&mut g, &self.backbone, s)?;
+                let mut copy = |g: &mut Graph, stage: usize, t: TensorId| concat.copy(g, stage, t);
+                let out = self.backbone.record(&mut g, x, Some(&mut copy))?;
+                (out, Some(concat))
             }
-            None => None,
+            None => (self.backbone.record(&mut g, x, None)?, None),
         };
-        let out = self.backbone.record(&mut g, x, slots.as_ref().map(|(_, v)| v.as_slice()))?;
+        let (out, concat) = out;
         let mut outputs = vec![];
         if opt.heatmaps {
             outputs.push(("heatmaps".to_string(), out.heatmaps));
         }
         let mut taps = vec![];
-        if let (Some(h), Some((root, _))) = (head, &slots) {
-            let cat = g.view(*root, 0, h.cin)?;
+        if let (Some(h), Some(concat)) = (head, &concat) {
+            let cat = concat.tensor(&mut g)?;
             let (probs, head_taps) = h.record(&mut g, cat)?;
             outputs.push(("orientation".to_string(), probs));
             let last = format!("stage{}.0", self.backbone.stages.len() + 1);

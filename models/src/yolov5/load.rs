@@ -1,18 +1,58 @@
 //! Building a YOLOv5 from its state_dict alone: channel counts from the conv shapes, depth
 //! from the number of bottlenecks, classes and anchors from `model.24.*`, class names from the
 //! safetensors metadata. Every shape is checked against the layer it feeds, so a damaged or
-//! foreign file fails here with the tensor named, not later inside a kernel.
-use super::arch::{self, Layer, BN_EPS, DETECT, HEADS, LAYERS, STRIDES, VARIANTS};
-use hpps_runtime::{Act, Conv2d, Error, Result, Weights};
+//! foreign file fails here with the tensor named, and a tensor the structure does not use
+//! is an error too ([`Weights::check_unused`]).
+use super::arch::{self, Layer, DETECT, HEADS, LAYERS, VARIANTS};
+use super::modules::{Conv, Detect, Sppf, C3};
+use hpps_runtime::{Error, Graph, Result, TensorId, Weights};
 
-/// A layer with its BatchNorms folded.
+/// One entry of the `nn.Sequential` `model`, its BatchNorms folded.
 #[derive(Clone, Debug)]
 pub enum Block {
-    Conv(Conv2d),
-    C3 { cv1: Conv2d, cv2: Conv2d, cv3: Conv2d, m: Vec<(Conv2d, Conv2d)>, shortcut: bool },
-    Sppf { cv1: Conv2d, cv2: Conv2d },
-    Upsample,
-    Concat { other: usize },
+    Conv(Conv),
+    C3(C3),
+    Sppf(Sppf),
+    /// Nearest x2 upsample of the previous layer.
+    Upsample {
+        name: String,
+    },
+    /// Concat of the previous layer (first) and layer `other`.
+    Concat {
+        other: usize,
+    },
+}
+
+impl Block {
+    /// Record on `x`, writing into `out` when given. A Concat's producers have already
+    /// written into its allocation, so it records nothing and is handled by the caller.
+    pub fn forward(&self, g: &mut Graph, x: TensorId, out: Option<TensorId>) -> Result<TensorId> {
+        match self {
+            Block::Conv(m) => m.forward(g, x, out),
+            Block::C3(m) => m.forward(g, x, out),
+            Block::Sppf(m) => m.forward(g, x, out),
+            Block::Upsample { name } => g.upsample(name, x, 2, out),
+            Block::Concat { .. } => Err(Error::invalid("a Concat records nothing; read its allocation instead")),
+        }
+    }
+
+    /// The output's (h, w) for an input of (h, w): only strided convs and the upsample change it.
+    pub fn out_size(&self, h: usize, w: usize) -> (usize, usize) {
+        match self {
+            Block::Conv(c) => c.out_size(h, w),
+            Block::Upsample { .. } => (h * 2, w * 2),
+            _ => (h, w),
+        }
+    }
+
+    fn parameters(&self) -> usize {
+        match self {
+            Block::Conv(m) => m.parameters(),
+            Block::C3(m) => m.parameters(),
+            Block::Sppf(m) => m.parameters(),
+            Block::Upsample { .. } | Block::Concat { .. } => 0,
+        }
+    }
 }
 
 /// Everything the graph needs, read from one weights file.
@@ -21,10 +61,7 @@ pub struct Model {
     pub blocks: Vec<Block>,
     /// Output channels of layers 0..=23.
     pub channels: Vec<usize>,
-    /// Detect's three 1×1 convs (with bias, no activation).
-    pub heads: Vec<Conv2d>,
-    /// Anchors per level in input pixels (`model.24.anchors` × stride).
-    pub anchors_px: Vec<Vec<(f32, f32)>>,
+    pub detect: Detect,
     pub nc: usize,
     pub names: Vec<String>,
     /// Bottlenecks per C3 layer, in layer order (2, 4, 6, 8, 13, 17, 20, 23).
@@ -40,7 +77,7 @@ impl Model {
         self.nc + 5
     }
     pub fn na(&self) -> usize {
-        self.anchors_px[0].len()
+        self.detect.na()
     }
     /// "n", "s", ... when the multiples are an official variant's.
     pub fn variant(&self) -> Option<&'static str> {
@@ -49,22 +86,7 @@ impl Model {
     }
     /// Parameters as PyTorch counts them (conv and BN weights and biases; no running stats).
     pub fn parameters(&self) -> usize {
-        let conv = |c: &Conv2d, bn: bool| c.weight.numel() + if bn { 2 * c.cout() } else { c.cout() };
-        let mut p = 0;
-        for b in &self.blocks {
-            p += match b {
-                Block::Conv(c) => conv(c, true),
-                Block::C3 { cv1, cv2, cv3, m, .. } => {
-                    conv(cv1, true)
-                        + conv(cv2, true)
-                        + conv(cv3, true)
-                        + m.iter().map(|(a, b)| conv(a, true) + conv(b, true)).sum::<usize>()
-                }
-                Block::Sppf { cv1, cv2 } => conv(cv1, true) + conv(cv2, true),
-                Block::Upsample | Block::Concat { .. } => 0,
-            };
-        }
-        p + self.heads.iter().map(|h| conv(h, false)).sum::<usize>()
+        self.blocks.iter().map(Block::parameters).sum::<usize>() + self.detect.parameters()
     }
 }
 
@@ -83,49 +105,6 @@ fn not_yolo(w: &Weights, missing: &str) -> Error {
             "not an anchor-based YOLOv5 (ultralytics v6.0-v7.0) state_dict: tensor `{missing}` is missing{hint}"
         ),
     }
-}
-
-/// Conv2d + BatchNorm (eps 1e-3) + SiLU at `prefix` (`model.2.cv1`), checked against the input
-/// channels `cin` and kernel size `k`.
-fn conv_bn(w: &Weights, prefix: &str, cin: usize, k: usize, stride: usize, pad: usize) -> Result<Conv2d> {
-    crate::convbn::conv_bn(
-        w,
-        &format!("{prefix}.conv.weight"),
-        &format!("{prefix}.bn"),
-        cin,
-        k,
-        stride,
-        pad,
-        Act::Silu,
-        BN_EPS,
-    )
-}
-
-fn c3(w: &Weights, i: usize, cin: usize, shortcut: bool) -> Result<Block> {
-    let p = format!("model.{i}");
-    let cv1 = conv_bn(w, &format!("{p}.cv1"), cin, 1, 1, 0)?;
-    let c_ = cv1.cout();
-    let cv2 = conv_bn(w, &format!("{p}.cv2"), cin, 1, 1, 0)?;
-    if cv2.cout() != c_ {
-        let name = format!("{p}.cv2.conv.weight");
-        return Err(w.shape_error(&name, &[c_, cin, 1, 1], &[cv2.cout(), cin, 1, 1]));
-    }
-    let mut m = vec![];
-    while w.contains(&format!("{p}.m.{}.cv1.conv.weight", m.len())) {
-        let b = format!("{p}.m.{}", m.len());
-        let a = conv_bn(w, &format!("{b}.cv1"), c_, 1, 1, 0)?;
-        let bb = conv_bn(w, &format!("{b}.cv2"), a.cout(), 3, 1, 1)?;
-        if bb.cout() != c_ {
-            let name = format!("{b}.cv2.conv.weight");
-            return Err(w.shape_error(&name, &[c_, a.cout(), 3, 3], &[bb.cout(), a.cout(), 3, 3]));
-        }
-        m.push((a, bb));
-    }
-    if m.is_empty() {
-        return Err(w.missing(&format!("{p}.m.0.cv1.conv.weight")));
-    }
-    let cv3 = conv_bn(w, &format!("{p}.cv3"), 2 * c_, 1, 1, 0)?;
-    Ok(Block::C3 { cv1, cv2, cv3, m, shortcut })
 }
 
 /// Class names from the metadata `names`: a JSON list, or an object keyed by index.
@@ -166,90 +145,45 @@ fn match_multiple(cands: &[f64], found: &[usize], scale: impl Fn(f64, usize) -> 
     cands.iter().copied().find(|&g| (0..LAYERS.len()).filter_map(|i| scale(g, i)).eq(found.iter().copied()))
 }
 
-/// Read a YOLOv5 from `w`.
+/// Read a YOLOv5 from `w`: the layer table [`LAYERS`] walked with each module's `load`.
 pub fn load(w: &Weights) -> Result<Model> {
     for required in ["model.0.conv.weight", "model.24.anchors", "model.24.m.0.weight"] {
         if !w.contains(required) {
             return Err(not_yolo(w, required));
         }
     }
+    let model = w.pp("model");
     let mut blocks = Vec::with_capacity(LAYERS.len());
     let mut channels: Vec<usize> = Vec::with_capacity(LAYERS.len());
     let mut repeats = vec![];
     for (i, layer) in LAYERS.iter().enumerate() {
         let cin = if i == 0 { 3 } else { channels[i - 1] };
-        let (block, cout) = match *layer {
-            Layer::Conv { k, s, .. } => {
-                let c = conv_bn(w, &format!("model.{i}"), cin, k, s, arch::conv_pad(i, k))?;
-                let cout = c.cout();
-                (Block::Conv(c), cout)
-            }
+        let p = model.pp(i);
+        let block = match *layer {
+            Layer::Conv { k, s, .. } => Block::Conv(Conv::load(p, cin, k, s, arch::conv_pad(i, k))?),
             Layer::C3 { shortcut, .. } => {
-                let b = c3(w, i, cin, shortcut)?;
-                let Block::C3 { cv3, m, .. } = &b else { unreachable!("c3 builds a C3") };
-                repeats.push(m.len());
-                let cout = cv3.cout();
-                (b, cout)
+                let c3 = C3::load(p, cin, shortcut)?;
+                repeats.push(c3.m.len());
+                Block::C3(c3)
             }
-            Layer::Sppf { .. } => {
-                let cv1 = conv_bn(w, &format!("model.{i}.cv1"), cin, 1, 1, 0)?;
-                let cv2 = conv_bn(w, &format!("model.{i}.cv2"), 4 * cv1.cout(), 1, 1, 0)?;
-                let cout = cv2.cout();
-                (Block::Sppf { cv1, cv2 }, cout)
-            }
-            Layer::Upsample => (Block::Upsample, cin),
-            Layer::Concat { other } => (Block::Concat { other }, cin + channels[other]),
+            Layer::Sppf { .. } => Block::Sppf(Sppf::load(p, cin)?),
+            Layer::Upsample => Block::Upsample { name: p.prefix().to_string() },
+            Layer::Concat { other } => Block::Concat { other },
+        };
+        let cout = match (&block, *layer) {
+            (Block::Conv(m), _) => m.cout(),
+            (Block::C3(m), _) => m.cout(),
+            (Block::Sppf(m), _) => m.cout(),
+            (_, Layer::Concat { other }) => cin + channels[other],
+            _ => cin,
         };
         blocks.push(block);
         channels.push(cout);
     }
-
-    // Detect: anchors [nl, na, 2] in stride units, heads [na (5 + nc), C, 1, 1] with bias.
-    let anchors = w.get("model.24.anchors")?;
-    let s = &anchors.shape;
-    if s.len() != 3 || s[0] != 3 || s[2] != 2 || s[1] == 0 || s[1] > 4 {
-        let na = s.get(1).copied().unwrap_or(3).clamp(1, 4);
-        return Err(Error::File {
-            path: w.path().to_path_buf(),
-            reason: format!(
-                "tensor `model.24.anchors` has shape {s:?}; expected [3, na, 2] (levels P3-P5, 1 to 4 anchors each), e.g. [3, {na}, 2]"
-            ),
-        });
-    }
-    let na = s[1];
-    let anchors_px: Vec<Vec<(f32, f32)>> = (0..3)
-        .map(|l| {
-            (0..na)
-                .map(|a| {
-                    let o = (l * na + a) * 2;
-                    (anchors.data[o] * STRIDES[l] as f32, anchors.data[o + 1] * STRIDES[l] as f32)
-                })
-                .collect()
-        })
-        .collect();
-    let mut heads = vec![];
-    let mut no = 0;
-    for (l, &src) in HEADS.iter().enumerate() {
-        let name = format!("model.{DETECT}.m.{l}.weight");
-        let shape = w.shape(&name)?;
-        let cin = channels[src];
-        if l == 0 {
-            no = shape.first().copied().unwrap_or(0) / na;
-        }
-        if shape.len() != 4 || shape[0] != na * no || no < 6 || shape[1] != cin || shape[2] != 1 || shape[3] != 1 {
-            return Err(Error::File {
-                path: w.path().to_path_buf(),
-                reason: format!(
-                    "tensor `{name}` has shape {shape:?}; Detect needs [{na} anchors x (5 + classes), {cin}, 1, 1]{}",
-                    if l > 0 { format!(" with {} outputs like level 0", na * no) } else { String::new() }
-                ),
-            });
-        }
-        let bias = w.get_shaped(&format!("model.{DETECT}.m.{l}.bias"), &[na * no])?.data;
-        heads.push(Conv2d::new(w.get(&name)?, Some(bias), 1, 0, Act::Identity)?);
-    }
-    let nc = no - 5;
+    let detect = Detect::load(model.pp(DETECT), HEADS.map(|src| channels[src]))?;
+    let nc = detect.no() - 5;
     let names = class_names(w, nc)?;
+    w.check_unused("YOLOv5", |_| false)?;
 
     let depth_cands: Vec<f64> = VARIANTS.iter().map(|v| v.1).collect();
     let width_cands: Vec<f64> = VARIANTS.iter().map(|v| v.2).collect();
@@ -270,8 +204,7 @@ pub fn load(w: &Weights) -> Result<Model> {
     Ok(Model {
         blocks,
         channels,
-        heads,
-        anchors_px,
+        detect,
         nc,
         names,
         repeats,

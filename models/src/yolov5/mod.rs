@@ -1,14 +1,17 @@
 //! Anchor-based YOLOv5 (ultralytics v6.0–v7.0) on the runtime, built from the official
 //! state_dict names alone: any depth/width multiple, any class count, any anchors.
 //!
-//! * [`arch`]: the yaml layer table; [`load`]: weights to folded layers; [`graph`]: the
-//!   forward pass; [`synth`]: random weights in the official layout (benchmarks, tests).
+//! * [`arch`]: the yaml layer table; [`modules`]: `Conv`, `Bottleneck`, `C3`, `SPPF` and
+//!   `Detect`, each loaded from its prefix and recorded by `forward`; [`load`]: the table
+//!   walked into a [`Model`]; [`graph`]: the forward pass; [`random_weights`]: seeded random
+//!   state_dicts in the official layout (benchmarks, tests).
 //! * [`Yolov5`] implements [`Network`] (`pred` [N, A, 5 + nc], then the golden taps) and
 //!   runs the whole detector on images: GPU letterbox, forward, host NMS, boxes mapped back.
 pub mod arch;
 pub mod graph;
 pub mod load;
-pub mod synth;
+pub mod modules;
+pub mod random_weights;
 
 pub use load::Model;
 
@@ -34,17 +37,6 @@ pub struct Yolov5 {
 impl Yolov5 {
     pub fn new(gpu: &Arc<Gpu>, weights: &Weights) -> Result<Yolov5> {
         let model = Arc::new(load::load(weights)?);
-        // Extra tensors are reported, not fatal: official checkpoints carry training leftovers.
-        let unused: Vec<String> =
-            weights.unused().into_iter().filter(|n| !n.ends_with("num_batches_tracked")).collect();
-        if !unused.is_empty() {
-            eprintln!(
-                "note: {}: {} tensor(s) not used by YOLOv5: {}",
-                weights.path().display(),
-                unused.len(),
-                unused.iter().take(5).cloned().collect::<Vec<_>>().join(", ")
-            );
-        }
         let variant = gpu.conv_variant();
         let m = model.clone();
         let runner = Runner::new(gpu, "images", Box::new(move |s, inter| graph::build(&m, variant, s, inter)));

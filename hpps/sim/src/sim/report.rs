@@ -148,7 +148,7 @@ pub fn render_runs(
             for frame in ep.ped_paths.iter().step_by(3) {
                 let p = frame[k];
                 // Break the line where a wrapping pedestrian jumps across the map.
-                if last.is_some_and(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > 1.0) {
+                if last.is_some_and(|q| hpps::planner::dist(q, p) > 1.0) {
                     pts.push((f64::NAN, f64::NAN));
                 }
                 pts.push((p[0], p[1]));

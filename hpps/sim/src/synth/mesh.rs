@@ -181,11 +181,6 @@ impl Mesh {
     }
 }
 
-/// Rotation about world z (yaw).
-pub fn yaw_mat(yaw: f32) -> Mat3 {
-    Mat3::from_rotation_z(yaw)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

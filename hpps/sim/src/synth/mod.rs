@@ -1,4 +1,4 @@
-//! Synthetic airport scenes with exact labels (issue 7): a small CPU software
+//! Synthetic airport scenes with exact labels: a small CPU software
 //! rasteriser draws a procedural hall (tiled floor, walls, ceiling lights), luggage
 //! trolleys built to the project's [`TrolleyModel`](hpps::trolley::TrolleyModel),
 //! luggage on occupied trolleys, and people, pillars and barriers as occluders, seen

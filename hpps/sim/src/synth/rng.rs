@@ -1,15 +1,14 @@
-//! A tiny seeded PRNG (SplitMix64) so that every scene is reproducible from its seed
-//! without pulling in a crate. Quality is ample for scene sampling.
+//! Scene sampling in f32 on top of the workspace's one generator (`hpps::rng::Rng`,
+//! SplitMix64), so every scene is reproducible from its seed: same seed, same sequence, on
+//! every platform.
 
-/// SplitMix64 generator. Same seed, same sequence, on every platform.
+/// The f32 draws the renderer and the scene sampler use.
 #[derive(Clone, Debug)]
-pub struct Rng {
-    state: u64,
-}
+pub struct Rng(hpps::rng::Rng);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Rng { state: seed }
+        Rng(hpps::rng::Rng::new(seed))
     }
 
     /// A child generator whose stream depends on this seed and `salt` only, so that
@@ -21,16 +20,12 @@ impl Rng {
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in [0, 1).
     pub fn f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+        self.0.f32()
     }
 
     /// Uniform in [lo, hi).
@@ -50,7 +45,7 @@ impl Rng {
         self.f32() < p
     }
 
-    /// Standard normal via Box-Muller.
+    /// Standard normal via Box-Muller, two uniforms per draw.
     pub fn normal(&mut self) -> f32 {
         let u1 = self.f32().max(1e-7);
         let u2 = self.f32();

@@ -1,6 +1,7 @@
 //! Seeded random weights in the official HRNet / MEBOW layout (names and shapes as the
 //! PyTorch state_dict, `num_batches_tracked` omitted), for benchmarks and structure tests
 //! without downloading a checkpoint. Values are scaled so activations stay O(1).
+use hpps::rng::Rng;
 use hpps_runtime::HostTensor;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -63,7 +64,7 @@ impl Spec {
 
     /// The state_dict, in PyTorch's key order.
     pub fn state_dict(&self, seed: u64) -> Vec<(String, HostTensor)> {
-        let mut g = Gen { rng: seed, out: vec![] };
+        let mut g = Gen { rng: Rng::new(seed), out: vec![] };
         g.conv("conv1", self.stem, 3, 3);
         g.bn("bn1", self.stem);
         g.conv("conv2", self.stem, self.stem, 3);
@@ -135,18 +136,13 @@ impl Spec {
 }
 
 struct Gen {
-    rng: u64,
+    rng: Rng,
     out: Vec<(String, HostTensor)>,
 }
 
 impl Gen {
-    /// SplitMix64 uniform in [0, 1).
     fn uniform(&mut self) -> f32 {
-        self.rng = self.rng.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.rng;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+        self.rng.f32()
     }
 
     /// Uniform with standard deviation `std`.

@@ -3,26 +3,14 @@
 //! shipping checkpoints. Values are Kaiming-uniform convs and mild BatchNorm statistics, so
 //! activations stay finite; they detect nothing.
 use super::arch::{self, Layer, ANCHORS_PX, DETECT, HEADS, LAYERS, STRIDES};
+use hpps::rng::Rng;
 use hpps_runtime::{HostTensor, Result};
 use std::collections::HashMap;
 use std::path::Path;
 
-/// SplitMix64: tiny and seeded.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 40) as f32 / (1u64 << 24) as f32
-    }
-    /// Uniform in [lo, hi).
-    fn range(&mut self, lo: f32, hi: f32, n: usize) -> Vec<f32> {
-        (0..n).map(|_| lo + (hi - lo) * self.next()).collect()
-    }
+/// Uniform in [lo, hi).
+fn range(rng: &mut Rng, lo: f32, hi: f32, n: usize) -> Vec<f32> {
+    (0..n).map(|_| lo + (hi - lo) * rng.f32()).collect()
 }
 
 struct Dict<'a> {
@@ -34,12 +22,12 @@ impl Dict<'_> {
     fn conv(&mut self, prefix: &str, cin: usize, cout: usize, k: usize) -> usize {
         let fan = (cin * k * k) as f32;
         let a = (3.0 / fan).sqrt();
-        let w = self.rng.range(-a, a, cout * cin * k * k);
+        let w = range(self.rng, -a, a, cout * cin * k * k);
         self.out.push((format!("{prefix}.conv.weight"), HostTensor::new(vec![cout, cin, k, k], w)));
         for (field, lo, hi) in
             [("weight", 0.8, 1.2), ("bias", -0.1, 0.1), ("running_mean", -0.1, 0.1), ("running_var", 0.5, 1.5)]
         {
-            let v = self.rng.range(lo, hi, cout);
+            let v = range(self.rng, lo, hi, cout);
             self.out.push((format!("{prefix}.bn.{field}"), HostTensor::new(vec![cout], v)));
         }
         cout
@@ -49,7 +37,7 @@ impl Dict<'_> {
 /// The state_dict (without `num_batches_tracked`) of a YOLOv5 with multiples `depth`/`width`
 /// and `nc` classes, official anchors.
 pub fn state_dict(depth: f64, width: f64, nc: usize, seed: u64) -> Vec<(String, HostTensor)> {
-    let mut rng = Rng(seed);
+    let mut rng = Rng::new(seed);
     let mut d = Dict { rng: &mut rng, out: vec![] };
     let mut ch: Vec<usize> = vec![];
     for (i, layer) in LAYERS.iter().enumerate() {
@@ -83,8 +71,8 @@ pub fn state_dict(depth: f64, width: f64, nc: usize, seed: u64) -> Vec<(String, 
     for (l, &src) in HEADS.iter().enumerate() {
         let cin = ch[src];
         let a = 1.0 / (cin as f32).sqrt();
-        let w = d.rng.range(-a, a, 3 * no * cin);
-        let mut b = d.rng.range(-a, a, 3 * no);
+        let w = range(d.rng, -a, a, 3 * no * cin);
+        let mut b = range(d.rng, -a, a, 3 * no);
         // The ultralytics bias priors: few objects per cell, classes near uniform.
         let s = STRIDES[l] as f32;
         for anchor in 0..3 {
