@@ -10,7 +10,7 @@
 //! use hpps_runtime::{Gpu, Image};
 //! use std::sync::Arc;
 //!
-//! let gpu = Arc::new(Gpu::new(None)?);
+//! let gpu = Arc::new(Gpu::new(Default::default())?);
 //! let camera = CameraSetup::load(std::path::Path::new("configs/camera.toml"))?;
 //! let mut perception = Perception::new(&gpu, camera, TrolleyModel::default(), &PerceptionConfig::default())?;
 //! # let (rgba, width, height) = (vec![0u8; 640 * 480 * 4], 640, 480);
