@@ -27,10 +27,10 @@ use std::time::Instant;
 #[derive(clap::Args)]
 pub struct Args {
     /// Frames per localisation condition (10 Hz, the trolley at 0.4 m/s on the loop).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 30)]
     pub frames: usize,
     /// Frames of the progressive approach (0: skip it).
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 30)]
     pub approach_frames: usize,
     /// Seed of the rendered scenes (use seeds never used for training).
     #[arg(long, default_value_t = 101)]
@@ -103,16 +103,16 @@ fn run_frame(
                     .and_then(|o| locate(&p.setup, &p.model, &keypoints, &o.yaw_input(), &plain).estimate)
                     .map(|e| e.pose);
                 // The keypoints as the geometry relabelled them (what the accuracy is scored on).
-                let (keypoints, relabelled) = match &t.orientation {
+                let (keypoints, relabel) = match &t.orientation {
                     Some(o) if p.geometry.relabel => {
                         let (k, _, r) = resolve(&p.setup, &p.model, &keypoints, &o.yaw_input(), &p.geometry);
-                        (k, r.changed())
+                        (k, Some(r))
                     }
-                    _ => (keypoints, false),
+                    _ => (keypoints, None),
                 };
                 // The orientation network's own yaw (a relabeling flip is counted separately).
                 let yaw = t.orientation.map(|o| o.yaw);
-                NetTrolley { keypoints, orientation, yaw, pose, pose_plain, relabelled }
+                NetTrolley { keypoints, orientation, yaw, pose, pose_plain, relabel }
             })
     });
     Ok((NetFrame { detections, target }, poses))

@@ -48,8 +48,8 @@ pub struct NetTrolley {
     /// Robot-frame pose of the pipeline (after relabeling) and of plain geometry without it.
     pub pose: Option<Pose2>,
     pub pose_plain: Option<Pose2>,
-    /// Whether relabeling changed the keypoint assignment or the yaw.
-    pub relabelled: bool,
+    /// What relabeling did (`None` when it was off).
+    pub relabel: Option<hpps::relabel::Relabeling>,
 }
 
 /// The networks' output on one frame.
@@ -296,6 +296,10 @@ pub struct PerceptionTally {
     /// Frames where relabeling changed the answer, and the position error with and without
     /// it on those frames (metres).
     pub relabelled: usize,
+    /// Of those: frames with a mirror pair swapped, with the yaw flipped, with a keypoint dropped.
+    pub swapped: usize,
+    pub flipped: usize,
+    pub dropped: usize,
     pub relabel_err: Vec<f64>,
     pub plain_err: Vec<f64>,
 }
@@ -330,8 +334,11 @@ impl PerceptionTally {
         if let Some(y) = n.yaw {
             self.orientation[b].errors_deg.push(angle_diff(y, t.yaw_relative).abs().to_degrees());
         }
-        if n.relabelled {
+        if let Some(r) = n.relabel.as_ref().filter(|r| r.changed()) {
             self.relabelled += 1;
+            self.swapped += !r.swapped.is_empty() as usize;
+            self.flipped += r.flipped as usize;
+            self.dropped += !r.dropped.is_empty() as usize;
             let e = |p: &Option<Pose2>| p.map(|p| (p.x - t.pose_base.x).hypot(p.y - t.pose_base.y));
             if let (Some(a), Some(b)) = (e(&n.pose), e(&n.pose_plain)) {
                 self.relabel_err.push(a);
@@ -412,10 +419,14 @@ impl PerceptionTally {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "Symmetric relabeling changed the answer in {} of {} matched frames; position error on those frames \
-             {:.3} m with it, {:.3} m without",
+            "Symmetric relabeling changed the answer in {} of {} matched frames (a mirror pair swapped in {}, the yaw \
+             flipped in {}, an outlier keypoint dropped in {}); position error on those frames {:.3} m with it, \
+             {:.3} m without",
             self.relabelled,
             self.matched.iter().sum::<usize>(),
+            self.swapped,
+            self.flipped,
+            self.dropped,
             mean(&self.relabel_err),
             mean(&self.plain_err)
         );
@@ -445,7 +456,8 @@ impl PerceptionTally {
             })
             .collect();
         serde_json::json!({"detector": det, "keypoints": kp, "orientation": or,
-            "relabeling": {"changed_frames": self.relabelled, "err_with_m": nan_null(mean(&self.relabel_err)),
+            "relabeling": {"changed_frames": self.relabelled, "swapped_frames": self.swapped,
+                "flipped_frames": self.flipped, "dropped_frames": self.dropped, "err_with_m": nan_null(mean(&self.relabel_err)),
                 "err_without_m": nan_null(mean(&self.plain_err))}})
     }
 }
