@@ -1,22 +1,33 @@
 //! `hpps track FRAMES_DIR --camera cam.toml`: the HPPS pipeline on your own image sequence.
 //! Frames are the images in the folder in file-name order. Each frame's idle trolleys are
-//! located, tracked across frames (world frame: odometry from `--odometry`, else a static
-//! camera) and filtered by each track's MMAF. Writes one JSON line per frame:
-//! `{"frame": "000012.png", "target": 1, "trolleys": [{"track": 1, "confirmed": true,
-//!   "x": .., "y": .., "theta": .., "frame_of_reference": "world"}]}`.
-//! The `--odometry` file is `odometry.jsonl` as `hpps synth --approach` writes it
-//! (`hpps::odometry`): time-stamped robot base poses in the `odom` frame, interpolated at each
-//! frame's stamp from `--stamps` (default: `stamps.jsonl` beside the odometry file). A file
-//! without stamps has one line per frame, `{"x": .., "y": .., "theta": ..}`.
+//! located, tracked across frames in the odometry frame and filtered by each track's MMAF.
+//!
+//! Time: each frame's stamp comes from `stamps.jsonl` (`--stamps`, else the one in FRAMES_DIR,
+//! else the one beside `--odometry`, as `hpps synth --approach` writes them), one line per
+//! frame `{"frame": "000012.png", "stamp": 12.43}`; without one, frame k is taken at k / `--fps`
+//! seconds (said on stderr). Odometry (`--odometry odometry.jsonl`, see [`hpps::odometry`]):
+//! one line per sample `{"stamp": s, "x": m, "y": m, "theta": rad}`, the robot's
+//! `base_footprint` pose in `odom`, interpolated at each frame's stamp; a frame outside its
+//! time range is an error naming the frame. An odometry file without stamps has one pose per
+//! frame, in frame order. Without odometry the camera is static.
+//!
+//! Output: one JSON line per frame, each trolley's pose as a
+//! `geometry_msgs/PoseWithCovarianceStamped` in `odom` and in `base_footprint`:
+//! `{"frame": "000012.png", "stamp": 12.43, "detections": 2, "target": 1, "latency_ms": ..,
+//!   "trolleys": [{"track": 1, "confirmed": true, "target": true, "hits": 5,
+//!     "odom": {"header": {"stamp": {"sec": 12, "nanosec": 430000000}, "frame_id": "odom"},
+//!              "pose": {"pose": {"position": {..}, "orientation": {..}}, "covariance": [36 numbers]}},
+//!     "base_footprint": {..}}]}`.
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
-use hpps::tracker::{Tracker, TrackerParams};
+use hpps::odometry::{pose_at, read_odometry, read_stamps};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_models::nms::NmsConfig;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// `hpps track` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Folder of frames (png, jpg, bmp), processed in file-name order.
@@ -27,20 +38,27 @@ pub struct Args {
     /// Trolley model (TOML); default: the built-in 6-keypoint model.
     #[arg(long)]
     pub trolley: Option<PathBuf>,
-    /// Robot odometry (`odometry.jsonl`: time-stamped poses, or one pose per frame); without it
-    /// the camera is taken as static.
+    /// Robot poses with stamps, JSON lines `{"stamp", "x", "y", "theta"}` (base_footprint in
+    /// odom), interpolated at each frame's stamp; without it the camera is taken as static.
     #[arg(long)]
     pub odometry: Option<PathBuf>,
-    /// Frame stamps (`stamps.jsonl`); default: the one beside --odometry.
+    /// Frame stamps, JSON lines `{"frame", "stamp"}`; default: stamps.jsonl in FRAMES_DIR, else
+    /// beside --odometry.
     #[arg(long)]
     pub stamps: Option<PathBuf>,
+    /// Frame rate assumed when there are no stamps: frame k is at k / fps seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub fps: f64,
     /// Write the JSON lines here instead of standard output.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace the --out file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -63,48 +81,97 @@ fn frames_in(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-/// Robot pose per frame: time-stamped odometry interpolated at the frames' stamps, or one pose
-/// per frame when the file has no stamps.
-fn odometry(path: &Path, stamps: Option<&Path>, frames: &[PathBuf]) -> Result<Vec<Pose2>, String> {
+fn name_of(p: &Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default()
+}
+
+/// Each frame's stamp: from the stamps file, else k / fps.
+fn stamps(a: &Args, frames: &[PathBuf]) -> Result<Vec<f64>, Box<dyn std::error::Error>> {
+    let beside_odometry = a.odometry.as_ref().map(|o| o.with_file_name("stamps.jsonl"));
+    let file = a
+        .stamps
+        .clone()
+        .or_else(|| [Some(a.frames.join("stamps.jsonl")), beside_odometry].into_iter().flatten().find(|p| p.exists()));
+    match file {
+        Some(p) => {
+            let by_name: std::collections::HashMap<String, f64> =
+                read_stamps(&p)?.into_iter().map(|s| (s.frame, s.stamp)).collect();
+            let v = frames
+                .iter()
+                .map(|f| {
+                    by_name
+                        .get(&name_of(f))
+                        .copied()
+                        .ok_or_else(|| format!("{}: no stamp for frame {}", p.display(), name_of(f)))
+                })
+                .collect::<Result<Vec<f64>, _>>()?;
+            if let Some(k) = (1..v.len()).find(|&k| v[k] < v[k - 1]) {
+                return Err(format!(
+                    "{}: `{}` is stamped {} s, before `{}` at {} s (frames run in file-name order)",
+                    p.display(),
+                    name_of(&frames[k]),
+                    v[k],
+                    name_of(&frames[k - 1]),
+                    v[k - 1]
+                )
+                .into());
+            }
+            Ok(v)
+        }
+        None => {
+            if !(a.fps.is_finite() && a.fps > 0.0) {
+                return Err(format!("--fps must be a finite number > 0, got {}", a.fps).into());
+            }
+            eprintln!("note: no stamps.jsonl in {}: frame k is taken at k / {} s (--fps)", a.frames.display(), a.fps);
+            Ok((0..frames.len()).map(|k| k as f64 / a.fps).collect())
+        }
+    }
+}
+
+/// Robot pose per frame: time-stamped odometry interpolated at each frame's stamp, or (a file
+/// without stamps) one pose per frame in frame order.
+fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2>, Box<dyn std::error::Error>> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
-    if serde_json::from_str::<serde_json::Value>(first).ok().and_then(|v| v.get("stamp").cloned()).is_some() {
-        let samples = hpps::odometry::read_odometry(path).map_err(|e| e.to_string())?;
-        let sp = stamps.map(Path::to_path_buf).unwrap_or_else(|| path.with_file_name("stamps.jsonl"));
-        let st = hpps::odometry::read_stamps(&sp)
-            .map_err(|e| format!("{e} (frame stamps for the odometry; see --stamps)"))?;
-        let by_name: std::collections::HashMap<&str, f64> = st.iter().map(|s| (s.frame.as_str(), s.stamp)).collect();
-        return frames
+    let stamped = serde_json::from_str::<serde_json::Value>(first).ok().is_some_and(|v| v.get("stamp").is_some());
+    if stamped {
+        let samples = read_odometry(path)?;
+        let (t0, t1) = (samples[0].stamp, samples[samples.len() - 1].stamp);
+        return Ok(frames
             .iter()
-            .map(|f| {
-                let name = f.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-                let t = *by_name
-                    .get(name.as_str())
-                    .ok_or_else(|| format!("{}: no stamp for frame {name}", sp.display()))?;
-                hpps::odometry::pose_at(&samples, t).ok_or_else(|| {
-                    format!("{}: frame {name} at stamp {t} is outside the odometry's time span", path.display())
+            .zip(stamps)
+            .map(|(f, &t)| {
+                pose_at(&samples, t).ok_or_else(|| {
+                    format!(
+                        "frame {} at stamp {t} s is outside the odometry in {} ({t0} .. {t1} s)",
+                        name_of(f),
+                        path.display()
+                    )
                 })
             })
-            .collect();
+            .collect::<Result<Vec<Pose2>, _>>()?);
     }
-    let frames = frames.len();
+    eprintln!("note: {} has no stamps: one pose per frame, in frame order", path.display());
     let mut poses = vec![];
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let v: serde_json::Value =
             serde_json::from_str(line).map_err(|e| format!("{}:{}: not JSON: {e}", path.display(), i + 1))?;
-        let f = |k: &str| {
-            v.get(k)
-                .and_then(|x| x.as_f64())
-                .ok_or_else(|| format!("{}:{}: missing number `{k}`", path.display(), i + 1))
+        let f = |k: &str| match v.get(k) {
+            Some(x) => x
+                .as_f64()
+                .filter(|f| f.is_finite())
+                .ok_or_else(|| format!("{}:{}: `{k}` must be a finite number, got {x}", path.display(), i + 1)),
+            None => Err(format!("{}:{}: missing number `{k}`", path.display(), i + 1)),
         };
         poses.push(Pose2::new(f("x")?, f("y")?, f("theta")?));
     }
-    if poses.len() != frames {
-        return Err(format!("{}: {} poses for {frames} frames", path.display(), poses.len()));
+    if poses.len() != frames.len() {
+        return Err(format!("{}: {} poses for {} frames", path.display(), poses.len(), frames.len()).into());
     }
     Ok(poses)
 }
 
+/// Runs `hpps track`.
 pub fn run(a: Args) -> CliResult {
     let frames = frames_in(&a.frames)?;
     let setup = CameraSetup::load(&a.camera)?;
@@ -112,8 +179,9 @@ pub fn run(a: Args) -> CliResult {
         Some(p) => TrolleyModel::load(p)?,
         None => TrolleyModel::default(),
     };
+    let stamps = stamps(&a, &frames)?;
     let odo = match &a.odometry {
-        Some(p) => odometry(p, a.stamps.as_deref(), &frames)?,
+        Some(p) => odometry(p, &frames, &stamps)?,
         None => vec![Pose2::new(0.0, 0.0, 0.0); frames.len()],
     };
     let mut out: Box<dyn Write> = match &a.out {
@@ -127,25 +195,21 @@ pub fn run(a: Args) -> CliResult {
     };
     let gpu = a.device.open()?;
     let mut perception = a.nets.load(&gpu, setup, model, NmsConfig::default())?;
-    let params = TrackerParams::default();
-    let mut tracker = Tracker::new(params);
     for (k, path) in frames.iter().enumerate() {
         let img = annotate::to_runtime(&annotate::load_rgba(path)?)?;
-        let fr = perception.frame(&img)?;
-        let poses: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
-        tracker.update(odo[k], &poses);
-        let trolleys: Vec<serde_json::Value> = tracker
-            .tracks()
+        let (fr, tracks) = perception.process_frame(&img, odo[k], stamps[k])?;
+        let trolleys: Vec<serde_json::Value> = tracks
             .iter()
             .map(|t| {
-                serde_json::json!({"track": t.id, "confirmed": t.confirmed(&params), "hits": t.hits,
-                    "x": t.pose.x, "y": t.pose.y, "theta": t.pose.theta, "frame_of_reference": "world"})
+                serde_json::json!({"track": t.track, "confirmed": t.confirmed, "target": t.target, "hits": t.hits,
+                    "odom": t.to_ros_odom(), "base_footprint": t.to_ros_base()})
             })
             .collect();
         let line = serde_json::json!({
-            "frame": path.file_name().map(|n| n.to_string_lossy().to_string()),
+            "frame": name_of(path),
+            "stamp": stamps[k],
             "detections": fr.detections.len(),
-            "target": tracker.target().map(|t| t.id),
+            "target": tracks.iter().find(|t| t.target).map(|t| t.track),
             "trolleys": trolleys,
             "latency_ms": fr.detect_ms + fr.pose_ms + fr.geometry_ms,
         });
