@@ -45,3 +45,30 @@ fn same_seed_gives_the_same_plan() {
         assert_ne!(ta, tc, "{kind:?}: the seed has no effect");
     }
 }
+
+/// A robot already inside a crossing person's reach may back off or wait but
+/// never plans a step that brings it closer to them (the static-margin waiver
+/// once covered people too).
+#[test]
+fn never_plans_closer_to_a_person_already_too_close() {
+    let map = open_map(20.0, 10.0);
+    let ped = PedestrianTrack { x: 5.6, y: 5.2, vx: 0.0, vy: -0.5, radius: 0.25 };
+    let risk = scene(&map, vec![ped]);
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        for seed in 0..3 {
+            let mut p = Planner::new(kind, PlannerParams::default(), RobotLimits::default(), seed).unwrap();
+            p.set_goal(Pose2::new(12.0, 5.0, 0.0));
+            let start = RobotState { pose: Pose2::new(5.0, 5.0, 0.0), v: 0.2, w: 0.0, t: 0.0 };
+            let plan = p.plan(&start, &risk);
+            let gap = |q: &Pose2, t: f64| (q.x - ped.x - ped.vx * t).hypot(q.y - ped.y - ped.vy * t);
+            let g0 = gap(&start.pose, 0.0);
+            for tp in plan.trajectory.iter().skip(1) {
+                let reach = RobotLimits::default().radius() + ped.radius + RiskParams::default().ped_margin;
+                assert!(
+                    gap(&tp.pose, tp.t) >= g0.min(reach) - 1e-9,
+                    "{kind:?} seed {seed}: {tp:?} (start gap {g0:.2})"
+                );
+            }
+        }
+    }
+}

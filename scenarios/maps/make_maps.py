@@ -5,6 +5,8 @@ hall.pgm       20 m x 12 m hall, a partition wall with a 6 m opening at the
                top, and square pillars.
 concourse.png  24 m x 10 m concourse with two rows of pillars (PNG, to exercise
                the PNG path of the loader).
+doorway.pgm    20 m x 8 m hall cut in two by a wall at x = 10 m with one 1.6 m
+               door (y in [3.2, 4.8]).
 Black = occupied, white = free (negate: 0). Resolution 0.05 m/px.
 Run from this directory: python3 make_maps.py
 """
@@ -74,6 +76,18 @@ def concourse():
     yaml("concourse.yaml", "concourse.png")
 
 
+def doorway():
+    w, h, img = grid(20.0, 8.0)
+    border(img, w, h)
+    rect(img, h, 10.0, 0.0, 10.3, 3.2)
+    rect(img, h, 10.0, 4.8, 10.3, 8.0)
+    with open("doorway.pgm", "wb") as f:
+        f.write(f"P5\n# HPPS scenario map: doorway\n{w} {h}\n255\n".encode())
+        f.write(bytes(v for row in img for v in row))
+    yaml("doorway.yaml", "doorway.pgm")
+
+
 if __name__ == "__main__":
     hall()
     concourse()
+    doorway()

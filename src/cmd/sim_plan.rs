@@ -1,10 +1,14 @@
 //! `hpps sim-plan`: closed-loop benchmark of Multi-Risk-RRT against the plain
 //! Risk-RRT baseline on scenario files, same seeds for both, with a table of
-//! success, collisions, execution time, path length and planning time per
-//! cycle, and a PNG of one run's trajectories per scenario.
+//! success, collisions (moving, and hit while standing), stalls (timeouts),
+//! other failures (unreachable, missed), execution time, path length and
+//! planning time per cycle, and a PNG of one run's trajectories per scenario.
+//! Pedestrians reach the planner through a noisy tracker unless `--perfect-tracking`.
 use super::CliResult;
 use hpps::planner::PlannerKind;
 use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
+use hpps_sim::synth::progress::Progress;
+use std::io::IsTerminal;
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -33,6 +37,13 @@ pub struct Args {
     /// Print one line per episode.
     #[arg(long)]
     pub verbose: bool,
+    /// Give the planner every pedestrian's true position and velocity instead
+    /// of the noisy, delayed, occluded tracker.
+    #[arg(long)]
+    pub perfect_tracking: bool,
+    /// No progress bar (there is none when stderr is not a terminal).
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 pub fn run(args: Args) -> CliResult {
@@ -61,6 +72,12 @@ pub fn run(args: Args) -> CliResult {
     if let Some(n) = args.iterations {
         cfg.planner.iterations = n;
     }
+    if args.perfect_tracking {
+        cfg.tracking = None;
+    }
+    let total = scenarios.len() * kinds.len() * args.runs as usize;
+    let mut progress = Progress::new("sim-plan", !args.quiet && !args.verbose && std::io::stderr().is_terminal());
+    let mut done = 0;
     cfg.planner.validate()?;
     let half = (0.5 * cfg.trolley.body.length, 0.5 * cfg.trolley.body.width);
     let mut rows: Vec<(String, PlannerKind, Summary)> = vec![];
@@ -86,6 +103,8 @@ pub fn run(args: Args) -> CliResult {
                     );
                 }
                 eps.push(ep);
+                done += 1;
+                progress.update(done, total);
             }
             firsts.push((kind.name(), eps[0].clone()));
             let s = summarize(&eps);
@@ -113,12 +132,15 @@ pub fn run(args: Args) -> CliResult {
         .map(|(n, k, s)| {
             serde_json::json!({
                 "scenario": n, "planner": k.name(), "runs": s.runs, "successes": s.successes,
-                "collisions": s.collisions, "timeouts": s.timeouts, "other_failures": s.other_failures,
+                "collisions": s.collisions, "hit_standing": s.hit_standing, "timeouts": s.timeouts, "other_failures": s.other_failures,
                 "mean_exec_time_s": s.mean_exec_time, "mean_path_length_m": s.mean_path_length,
                 "cycle_median_ms": s.cycle_median_ms, "cycle_p95_ms": s.cycle_p95_ms, "cycle_max_ms": s.cycle_max_ms,
             })
         })
         .collect();
+    let json = serde_json::json!({
+        "tracking": cfg.tracking, "seeds": [args.seed, args.seed + args.runs - 1], "rows": json,
+    });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
         .map_err(|e| format!("{}: {e}", summary_path.display()))?;
     println!("wrote {} and one PNG per scenario in {}", summary_path.display(), args.out.display());

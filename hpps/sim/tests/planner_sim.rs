@@ -24,6 +24,7 @@ fn corridor(with_ped: bool) -> Scenario {
             waypoints: vec![],
             speed: 0.7,
             radius: 0.25,
+            start_time: 0.0,
         }]
     } else {
         vec![]
@@ -88,7 +89,14 @@ fn scenario_dir() -> PathBuf {
 
 #[test]
 fn shipped_scenarios_load_and_bad_files_name_the_problem() {
-    for (name, peds) in [("static-hall", 0), ("crossing-crowd", 12), ("crowd-trolley", 6)] {
+    for (name, peds) in [
+        ("static-hall", 0),
+        ("crossing-crowd", 12),
+        ("crowd-trolley", 6),
+        ("doorway-counterflow", 22),
+        ("loitering", 7),
+        ("pillar-stepout", 3),
+    ] {
         let s = Scenario::load(&scenario_dir().join(format!("{name}.toml"))).unwrap();
         assert_eq!(s.name, name);
         assert_eq!(s.pedestrians.len(), peds);
@@ -114,6 +122,18 @@ fn shipped_scenarios_load_and_bad_files_name_the_problem() {
     .unwrap();
     let e = Scenario::load(&bad).unwrap_err().to_string();
     assert!(e.contains("nowhere.yaml"), "{e}");
+    // A trolley standing in the partition wall is refused, naming the field.
+    let hall = scenario_dir().join("maps/hall.yaml");
+    std::fs::write(
+        &bad,
+        format!(
+            "name = \"x\"\nmap = {:?}\n[robot]\nstart = [2.0, 2.5, 0.0]\n[trolley]\npose = [9.1, 3.0, 0.0]\n",
+            hall.display().to_string()
+        ),
+    )
+    .unwrap();
+    let e = Scenario::load(&bad).unwrap_err().to_string();
+    assert!(e.contains("trolley.pose") && e.contains("overlaps an obstacle"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -149,4 +169,24 @@ fn multi_risk_rrt_finds_a_heuristic_path_through_the_opening() {
     let y = crossing[0][1] + f * (crossing[1][1] - crossing[0][1]);
     assert!(y > 6.0, "heuristic crosses the partition at y = {y}");
     assert!(h.pts.iter().all(|q| s.map.clearance(q[0], q[1]) > lim.radius()));
+}
+
+/// Episodes that used to end standing 0.2–0.3 m short of the grasp pose until
+/// the time limit (the tree full, every node costlier than the root, no
+/// reversing), with perfect pedestrian knowledge as when they were found.
+#[test]
+fn no_stall_on_the_seeds_that_used_to_stall() {
+    let cfg = SimConfig { tracking: None, ..Default::default() };
+    for (file, kind, seed) in [
+        ("static-hall", PlannerKind::MultiRiskRrt, 5000),
+        ("crowd-trolley", PlannerKind::MultiRiskRrt, 5010),
+        ("crowd-trolley", PlannerKind::MultiRiskRrt, 90001),
+        ("crossing-crowd", PlannerKind::RiskRrt, 5010),
+        ("crossing-crowd", PlannerKind::RiskRrt, 90001),
+        ("crossing-crowd", PlannerKind::RiskRrt, 90006),
+    ] {
+        let s = Scenario::load(&scenario_dir().join(format!("{file}.toml"))).unwrap();
+        let ep = run_episode(&s, kind, seed, &cfg).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "{file} {kind:?} seed {seed}: {:?} {:?}", ep.outcome, ep.final_error);
+    }
 }

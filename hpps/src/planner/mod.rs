@@ -21,25 +21,31 @@
 //!   robot can brake and then stand for `hold` seconds below the threshold;
 //!   when standing still is itself unsafe the planner takes the path that stays
 //!   safe longest; a robot already inside an obstacle margin may move if it does
-//!   not get closer.
+//!   not get closer (static obstacles only: never into a pedestrian).
+//! - Within `dock_radius` of the goal the tree is offered one extra branch, a
+//!   turn–drive–turn manoeuvre to the goal ([`dock`]), so the robot cannot
+//!   stall just short of the grasp pose.
 //! - `iterations` counts rooted-tree extensions per cycle, not wall-clock time,
 //!   so a seed fully determines the plan.
+pub mod dock;
 pub mod goal;
+pub mod kanayama;
 pub mod kinematics;
 pub mod map;
 pub mod map_yaml;
+pub mod navigator;
 pub mod params;
 pub mod risk;
 pub mod rrt;
 pub mod subtrees;
-pub mod tracker;
 pub mod tree;
 
 pub use crate::rng::Rng;
 pub use goal::{grasp_pose, trolley_obstacle};
+pub use kanayama::{track, TrackerGains};
 pub use kinematics::{control_window, propagate, RobotLimits};
 pub use map::{Cell, OccupancyMap};
+pub use navigator::Navigator;
 pub use params::{MultiParams, PlannerKind, PlannerParams};
 pub use risk::{BoxObstacle, PedestrianTrack, RiskField, RiskParams, SceneRisk};
 pub use rrt::{Plan, PlanStatus, Planner, RobotState, TrajPoint};
-pub use tracker::{track, TrackerGains};

@@ -62,8 +62,19 @@ pub struct PlannerParams {
     /// stand this long (s) below the threshold (an inevitable-collision guard
     /// the papers do not have).
     pub hold: f64,
+    /// While standing in that guard the pedestrians' risk must stay below this
+    /// (lower than `threshold`: a waiting robot cannot dodge a person whose
+    /// predicted path was a little off).
+    pub stand_threshold: f64,
     /// How many of the best end nodes are tried for that guard per cycle.
     pub brake_checks: usize,
+    /// Within this distance (m) of the goal the tree also gets a turn–drive–turn
+    /// branch to the goal (see [`super::dock`]).
+    pub dock_radius: f64,
+    /// When standing still becomes unsafe (someone will walk into the robot),
+    /// a path that only delays the threat is taken once it is this close (s);
+    /// before that the robot waits and grows its tree for a fully safe escape.
+    pub evade_lead: f64,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
 }
@@ -87,7 +98,10 @@ impl Default for PlannerParams {
             max_nodes: 3000,
             on_track_tol: 0.3,
             hold: 4.0,
+            stand_threshold: 0.5,
             brake_checks: 200,
+            dock_radius: 1.5,
+            evade_lead: 2.0,
             multi: MultiParams::default(),
         }
     }
@@ -147,6 +161,8 @@ impl PlannerParams {
             ("planner.goal_tol_theta", self.goal_tol_theta),
             ("planner.align_radius", self.align_radius),
             ("planner.on_track_tol", self.on_track_tol),
+            ("planner.dock_radius", self.dock_radius),
+            ("planner.evade_lead", self.evade_lead),
             ("planner.multi.lambda", self.multi.lambda),
             ("planner.multi.sigma", self.multi.sigma),
             ("planner.multi.mean_spacing", self.multi.mean_spacing),
@@ -159,6 +175,7 @@ impl PlannerParams {
         }
         let unit = [
             ("planner.threshold", self.threshold),
+            ("planner.stand_threshold", self.stand_threshold),
             ("planner.goal_bias", self.goal_bias),
             ("planner.multi.heuristic_prob", self.multi.heuristic_prob),
         ];

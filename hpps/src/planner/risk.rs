@@ -25,6 +25,15 @@ pub trait RiskField {
     fn reachable(&self, _a: [f64; 2], _b: [f64; 2]) -> bool {
         true
     }
+    /// Risk from moving obstacles alone. The default recovers it from
+    /// P = P_s + (1 − P_s)·P_d, and says 1 where the static part already is.
+    fn dynamic_risk(&self, x: f64, y: f64, t: f64) -> f64 {
+        let ps = self.static_risk(x, y);
+        if ps >= 1.0 {
+            return 1.0;
+        }
+        ((self.risk(x, y, t) - ps) / (1.0 - ps)).clamp(0.0, 1.0)
+    }
 }
 
 /// Tunables of the risk model. The paper gives the combination rule only; the
@@ -117,7 +126,7 @@ impl<'a> SceneRisk<'a> {
     }
 
     /// Risk from pedestrians alone at (x, y, t).
-    pub fn dynamic_risk(&self, x: f64, y: f64, t: f64) -> f64 {
+    pub fn pedestrian_risk(&self, x: f64, y: f64, t: f64) -> f64 {
         // Past the horizon the prediction is frozen at its last position, so
         // standing groups stay obstacles for the whole tree depth.
         let dt = (t - self.now).clamp(0.0, self.params.horizon);
@@ -148,7 +157,11 @@ impl RiskField for SceneRisk<'_> {
         if ps >= 1.0 {
             return 1.0;
         }
-        ps + (1.0 - ps) * self.dynamic_risk(x, y, t)
+        ps + (1.0 - ps) * self.pedestrian_risk(x, y, t)
+    }
+
+    fn dynamic_risk(&self, x: f64, y: f64, t: f64) -> f64 {
+        self.pedestrian_risk(x, y, t)
     }
 
     fn static_risk(&self, x: f64, y: f64) -> f64 {

@@ -3,6 +3,7 @@
 //! Gaussian-mixture sampling. One call to [`Planner::plan`] is one cycle:
 //! re-root (or re-initialise), refresh every node's risk, grow a fixed number
 //! of iterations, and return the best trajectory toward the goal.
+use super::dock::dock_controls;
 use super::kinematics::{control_window, propagate, RobotLimits};
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::RiskField;
@@ -208,6 +209,7 @@ impl Planner {
         let rerooted = self.update(state, risk);
         self.update_progress(risk);
         self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
+        self.add_dock_branch(&goal, risk);
         // `iterations` counts rooted-tree extensions. Multi-Risk-RRT samples
         // that only feed the sub-trees are extra (at most 3 per extension), so
         // that both planners grow the rooted tree equally often.
@@ -259,8 +261,10 @@ impl Planner {
         if !keep && self.path.len() == 1 && !self.tree.is_empty() {
             let r = &self.tree.nodes[0];
             let still = |v: f64, w: f64| v.abs() < 1e-6 && w.abs() < 1e-6;
+            // A full tree cannot grow: start afresh rather than wait on it forever.
             if still(r.v, r.w)
                 && still(state.v, state.w)
+                && self.tree.len() < self.params.max_nodes
                 && r.pose.distance(&state.pose) < 0.02
                 && angle_diff(r.pose.theta, state.pose.theta).abs() < 0.02
             {
@@ -280,6 +284,63 @@ impl Planner {
         keep
     }
 
+    /// Near the goal, adds the turn–drive–turn manoeuvre from the root as a
+    /// chain of nodes when it is free and the tree holds no free node at the
+    /// goal yet; [`Planner::find_path`] then prefers it like any node at the goal.
+    fn add_dock_branch(&mut self, goal: &Pose2, risk: &dyn RiskField) {
+        let p = &self.params;
+        let th = self.free_th();
+        let root = self.tree.nodes[0].clone();
+        if root.pose.distance(goal) > p.dock_radius
+            || self.tree.len() + p.max_depth as usize > p.max_nodes
+            || self.tree.nodes.iter().skip(1).any(|n| n.risk <= th && self.at_goal(&n.pose) && self.at_rest(n))
+        {
+            return;
+        }
+        // Aim inside the tolerances, so tracking errors still end at the goal.
+        let tol = (0.5 * p.goal_tol, 0.5 * p.goal_tol_theta);
+        let Some(ctrls) = dock_controls(
+            &RobotState { pose: root.pose, v: root.v, w: root.w, t: root.t },
+            goal,
+            &self.limits,
+            p.dt,
+            p.max_depth as usize,
+            tol,
+        ) else {
+            return;
+        };
+        let nc = p.nv * p.nw;
+        let mut chain: Vec<Node> = Vec::with_capacity(ctrls.len());
+        for &(v, w) in &ctrls {
+            let parent = chain.last().unwrap_or(&root);
+            let pose = propagate(&parent.pose, v, w, p.dt);
+            let mid = propagate(&parent.pose, v, w, 0.5 * p.dt);
+            let t = parent.t + p.dt;
+            let own = self.step_risk(parent, &pose, &mid, t, risk);
+            let inherited = if chain.is_empty() { 0.0 } else { parent.risk };
+            if own.max(inherited) > th {
+                return;
+            }
+            chain.push(Node {
+                pose,
+                v,
+                w,
+                t,
+                parent: 0,
+                depth: parent.depth + 1,
+                own_risk: own,
+                risk: own.max(inherited),
+                open: full_mask(nc),
+                dir: motion_dir(&pose, v),
+            });
+        }
+        let mut parent = 0u32;
+        for mut n in chain {
+            n.parent = parent;
+            parent = self.tree.push(n);
+        }
+    }
+
     /// The free-node threshold (see [`Planner::step_risk`] for backing out of a margin).
     fn free_th(&self) -> f64 {
         self.params.threshold
@@ -292,7 +353,9 @@ impl Planner {
 
     /// Risk of reaching `pose` (via `mid`) at `t` from `parent`. When the parent
     /// is already over the threshold, a step that does not bring the robot
-    /// closer to a static obstacle counts as just free, so it can back out.
+    /// closer to a static obstacle counts as just free, so it can back out of
+    /// a wall's margin; the waiver never covers pedestrians (it once let a
+    /// robot inside a pedestrian's reach drive on into them).
     fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
         let half = 0.5 * self.params.dt;
         let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
@@ -300,7 +363,8 @@ impl Planner {
         if own > th && parent.own_risk > th {
             let c0 = risk.clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
-            if c1 >= c0 - 1e-9 {
+            let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
+            if c1 >= c0 - 1e-9 && people <= th {
                 return th;
             }
         }
@@ -598,6 +662,13 @@ impl Planner {
         }
     }
 
+    /// Whether a node is slow enough to stop within one step: a node passing
+    /// the goal at speed is not at the goal (braking would carry it on).
+    fn at_rest(&self, n: &Node) -> bool {
+        n.v.abs() <= self.limits.a_max * self.params.dt + 1e-9
+            && n.w.abs() <= self.limits.alpha_max * self.params.dt + 1e-9
+    }
+
     /// Whether the robot can stop from node `i` (full deceleration along its
     /// arc) and then stand for `params.hold` seconds without exceeding the
     /// threshold, so a committed trajectory never ends in an inevitable collision.
@@ -628,7 +699,12 @@ impl Planner {
             v = nv;
             w = nw;
             t += dt;
-            if risk.risk(pose.x, pose.y, t) > th {
+            // Standing, the robot is a sitting target for a prediction error:
+            // it only stops where the risk stays well below the threshold.
+            let standing = v.abs() < 1e-9 && w.abs() < 1e-9;
+            if risk.risk(pose.x, pose.y, t) > th
+                || (standing && risk.dynamic_risk(pose.x, pose.y, t) > self.params.stand_threshold)
+            {
                 return Some(t);
             }
         }
@@ -647,7 +723,7 @@ impl Planner {
             if n.risk > th {
                 continue;
             }
-            let c = if self.at_goal(&n.pose) {
+            let c = if self.at_goal(&n.pose) && self.at_rest(n) {
                 -1.0 + 1e-3 * (n.t - root.t)
             } else {
                 p.risk_weight * n.risk + self.goal_cost(&n.pose, n.dir)
@@ -677,6 +753,10 @@ impl Planner {
             // not safe either (someone is walking into the robot), evade: take
             // the free node whose braking sequence stays safe the longest.
             let stay = self.brake_survival(&self.tree.nodes[0], risk, th);
+            // Only an escape that is safe to the end, or, when the threat is
+            // close, the one that stays safe longest: a robot evading a far
+            // threat on a short tree drove itself into a crossing crowd.
+            let urgent = stay.is_some_and(|t| t - self.tree.nodes[0].t < p.evade_lead);
             if let Some(stay_t) = stay {
                 let mut all: Vec<(f64, usize)> = (1..self.tree.len())
                     .filter(|&i| self.tree.nodes[i].risk <= th)
@@ -696,7 +776,7 @@ impl Planner {
                             best = i;
                             break;
                         }
-                        Some(t) if t > best_t + 1e-9 => {
+                        Some(t) if urgent && t > best_t + 1e-9 => {
                             best_t = t;
                             best = i;
                         }

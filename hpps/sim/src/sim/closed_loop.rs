@@ -1,12 +1,14 @@
 //! One closed-loop episode: HPPS-like trolley estimate → grasp goal → planner
 //! (every Δt) → Kanayama tracker (every control tick) → unicycle robot, with
-//! pedestrians moving and collisions checked on the true body outlines.
+//! pedestrians moving, reaching the planner through a noisy tracker, and
+//! collisions checked on the true body outlines.
 use super::pedestrians::{step, Pedestrian};
 use super::scenario::Scenario;
+use super::tracking::{PedTracker, TrackingSpec};
 use hpps::error::Result;
 use hpps::planner::{
-    grasp_pose, propagate, track, trolley_obstacle, BoxObstacle, PlanStatus, Planner, PlannerKind, PlannerParams,
-    RiskParams, RobotLimits, RobotState, SceneRisk, TrackerGains, TrajPoint,
+    grasp_pose, propagate, trolley_obstacle, BoxObstacle, Navigator, PlanStatus, PlannerKind, PlannerParams,
+    RiskParams, RobotLimits, RobotState, SceneRisk, TrackerGains,
 };
 use hpps::pose::{angle_diff, wrap_angle, Pose2};
 use hpps::rng::Rng;
@@ -30,6 +32,11 @@ pub struct SimConfig {
     pub record: bool,
     /// Ablation: do not report pedestrians to the planner (they still move and collide).
     pub blind_to_pedestrians: bool,
+    /// How pedestrians reach the planner; `None`: their true position and velocity.
+    pub tracking: Option<TrackingSpec>,
+    /// The planner keeps this much more room (m) around the estimated trolley
+    /// than its body, for the estimate's error.
+    pub trolley_margin: f64,
 }
 
 impl Default for SimConfig {
@@ -44,6 +51,8 @@ impl Default for SimConfig {
             success_margin: (0.1, 0.1),
             record: false,
             blind_to_pedestrians: false,
+            tracking: Some(TrackingSpec::default()),
+            trolley_margin: 0.1,
         }
     }
 }
@@ -53,8 +62,10 @@ impl Default for SimConfig {
 pub enum Outcome {
     /// At the true grasp pose within tolerance.
     Success,
-    /// The body touched a pedestrian, a wall or the trolley.
+    /// The moving robot touched a pedestrian, a wall or the trolley.
     Collision,
+    /// A pedestrian walked into the robot while it stood still.
+    HitStanding,
     /// Still driving when the scenario's time limit ran out.
     TimedOut,
     /// The planner reported the goal unreachable.
@@ -68,6 +79,7 @@ impl Outcome {
         match self {
             Outcome::Success => "success",
             Outcome::Collision => "collision",
+            Outcome::HitStanding => "hit-standing",
             Outcome::TimedOut => "timed-out",
             Outcome::Unreachable => "unreachable",
             Outcome::Missed => "missed",
@@ -112,6 +124,15 @@ pub fn robot_box(pose: &Pose2, lim: &RobotLimits) -> BoxObstacle {
     }
 }
 
+/// A box grown by `m` on every side.
+pub fn padded(b: BoxObstacle, m: f64) -> BoxObstacle {
+    BoxObstacle {
+        half_length: b.half_length + m,
+        half_width: b.half_width + m,
+        ..b
+    }
+}
+
 /// Whether the robot body touches a blocked map cell or the trolley box.
 pub fn body_hits_static(pose: &Pose2, lim: &RobotLimits, scn: &Scenario, trolley: &BoxObstacle) -> bool {
     let (hl, hw) = (0.5 * lim.length, 0.5 * lim.width);
@@ -153,6 +174,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             p.p[1] += world.range(-j.pedestrian_position, j.pedestrian_position);
             let k = 1.0 + world.range(-j.pedestrian_speed, j.pedestrian_speed);
             p.v = [p.v[0] * k, p.v[1] * k];
+            p.walk_v = [p.walk_v[0] * k, p.walk_v[1] * k];
             p.speed *= k;
             p
         })
@@ -160,12 +182,12 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
     let truth = scn.trolley;
     let grasp = grasp_pose(&truth, &cfg.trolley, scn.standoff);
     let true_box = trolley_obstacle(&truth, &cfg.trolley);
-    let mut planner = Planner::new(kind, cfg.planner.clone(), lim, seed)?;
+    let mut nav = Navigator::new(kind, cfg.planner.clone(), lim, cfg.gains, seed)?;
+    let mut tracker = cfg.tracking.map(|spec| PedTracker::new(spec, seed));
     let per = scn.perception;
     let mut err = [0.0f64; 3];
     let mut first = true;
     let (mut v, mut w) = (0.0, 0.0);
-    let mut traj: Vec<TrajPoint> = vec![];
     let ticks_per_plan = (cfg.planner.dt / cfg.control_dt).round().max(1.0) as u64;
     let max_ticks = (scn.time_limit / cfg.control_dt).ceil() as u64;
     let mut ep = Episode {
@@ -183,6 +205,10 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
         grasp,
     };
     let radius = lim.radius();
+    let truth_of = |peds: &[Pedestrian]| peds.iter().map(|p| (p.p, p.v, p.radius)).collect::<Vec<_>>();
+    if let Some(tr) = tracker.as_mut() {
+        tr.observe(0.0, [pose.x, pose.y], truth_of(&peds));
+    }
     for tick in 0..=max_ticks {
         let t = tick as f64 * cfg.control_dt;
         if tick % ticks_per_plan == 0 {
@@ -198,18 +224,22 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             err[2] = rho * err[2] + k * st * world.normal();
             first = false;
             let est = Pose2::new(truth.x + err[0], truth.y + err[1], wrap_angle(truth.theta + err[2]));
-            planner.set_goal(grasp_pose(&est, &cfg.trolley, scn.standoff));
+            let pedestrians = match (&mut tracker, cfg.blind_to_pedestrians) {
+                (_, true) => vec![],
+                (Some(tr), false) => tr.report(t, &scn.map),
+                (None, false) => peds.iter().map(|p| p.track()).collect(),
+            };
             let risk = SceneRisk {
                 map: &scn.map,
-                boxes: vec![trolley_obstacle(&est, &cfg.trolley)],
-                pedestrians: if cfg.blind_to_pedestrians { vec![] } else { peds.iter().map(|p| p.track()).collect() },
+                boxes: vec![padded(trolley_obstacle(&est, &cfg.trolley), cfg.trolley_margin)],
+                pedestrians,
                 now: t,
                 robot_radius: radius,
                 params: cfg.risk,
             };
             let state = RobotState { pose, v, w, t };
             let start = Instant::now();
-            let plan = planner.plan(&state, &risk);
+            let plan = nav.plan(grasp_pose(&est, &cfg.trolley, scn.standoff), &state, &risk);
             ep.cycle_ms.push(start.elapsed().as_secs_f64() * 1e3);
             if cfg.record {
                 ep.cycle_log.push((t, pose, v, plan.status, plan.rerooted));
@@ -229,34 +259,36 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
                     ep.outcome = Outcome::Unreachable;
                     break;
                 }
-                PlanStatus::Following => traj = plan.trajectory,
-                PlanStatus::NoSafeTrajectory => {
-                    traj.clear();
-                    ep.brake_cycles += 1;
-                }
+                PlanStatus::Following => {}
+                PlanStatus::NoSafeTrajectory => ep.brake_cycles += 1,
             }
         }
         if tick == max_ticks {
             break;
         }
-        (v, w) = track(&traj, &pose, v, w, t, cfg.control_dt, &cfg.gains, &lim);
+        (v, w) = nav.control(&pose, v, w, t, cfg.control_dt);
         let next = propagate(&pose, v, w, cfg.control_dt);
         ep.path_length += next.distance(&pose);
         pose = next;
         step(&mut peds, cfg.control_dt, ([pose.x, pose.y], radius), &scn.map, scn.wrap);
+        if let Some(tr) = tracker.as_mut() {
+            tr.observe(t + cfg.control_dt, [pose.x, pose.y], truth_of(&peds));
+        }
         if cfg.record {
             ep.robot_path.push(pose);
             ep.ped_paths.push(peds.iter().map(|p| p.p).collect());
         }
         let body = robot_box(&pose, &lim);
-        let mut hit = body_hits_static(&pose, &lim, scn, &true_box);
+        let hit_static = body_hits_static(&pose, &lim, scn, &true_box);
+        let mut hit_ped = false;
         for p in &peds {
             let gap = body.distance(p.p[0], p.p[1]) - p.radius;
             ep.min_ped_gap = ep.min_ped_gap.min(gap);
-            hit |= gap <= 0.0;
+            hit_ped |= gap <= 0.0;
         }
-        if hit {
-            ep.outcome = Outcome::Collision;
+        if hit_static || hit_ped {
+            let standing = v.abs() < 1e-6 && w.abs() < 1e-6;
+            ep.outcome = if standing && !hit_static { Outcome::HitStanding } else { Outcome::Collision };
             ep.exec_time = t + cfg.control_dt;
             break;
         }

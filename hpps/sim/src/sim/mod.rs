@@ -5,7 +5,9 @@ pub mod closed_loop;
 pub mod pedestrians;
 pub mod report;
 pub mod scenario;
+pub mod tracking;
 
 pub use closed_loop::{run_episode, Episode, Outcome, SimConfig};
 pub use report::{render_runs, summarize, Summary};
 pub use scenario::Scenario;
+pub use tracking::{PedTracker, TrackingSpec};

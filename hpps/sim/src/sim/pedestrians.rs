@@ -24,18 +24,24 @@ pub struct Pedestrian {
     pub waypoints: Vec<[f64; 2]>,
     pub next_wp: usize,
     pub speed: f64,
+    /// Seconds left standing before walking.
+    pub wait: f64,
+    /// Velocity once walking (constant model).
+    pub walk_v: [f64; 2],
 }
 
 impl Pedestrian {
     pub fn from_spec(s: &PedSpec) -> Self {
         Pedestrian {
             p: s.position,
-            v: s.velocity,
+            v: if s.start_time > 0.0 { [0.0, 0.0] } else { s.velocity },
             radius: s.radius,
             model: s.model,
             waypoints: s.waypoints.clone(),
             next_wp: 0,
             speed: s.speed,
+            wait: s.start_time,
+            walk_v: s.velocity,
         }
     }
 
@@ -56,6 +62,13 @@ pub fn step(peds: &mut [Pedestrian], dt: f64, robot: ([f64; 2], f64), map: &Occu
     let snapshot: Vec<([f64; 2], f64)> = peds.iter().map(|p| (p.p, p.radius)).collect();
     let b = map.bounds();
     for (i, ped) in peds.iter_mut().enumerate() {
+        if ped.wait > 0.0 {
+            ped.wait -= dt;
+            if ped.wait > 1e-9 {
+                continue;
+            }
+            ped.v = ped.walk_v;
+        }
         match ped.model {
             PedModel::Constant => {
                 ped.p[0] += ped.v[0] * dt;

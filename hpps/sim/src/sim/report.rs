@@ -13,8 +13,13 @@ use std::path::Path;
 pub struct Summary {
     pub runs: usize,
     pub successes: usize,
+    /// The moving robot touched someone or something.
     pub collisions: usize,
+    /// Someone walked into the robot while it stood still (counted apart).
+    pub hit_standing: usize,
+    /// Still driving or waiting at the time limit (a stall).
     pub timeouts: usize,
+    /// Unreachable goal, or stopped at the estimated goal but off the true one.
     pub other_failures: usize,
     /// Mean execution time of successful runs, s (NaN if none).
     pub mean_exec_time: f64,
@@ -55,6 +60,7 @@ pub fn summarize(eps: &[Episode]) -> Summary {
         runs: eps.len(),
         successes: count(Outcome::Success),
         collisions: count(Outcome::Collision),
+        hit_standing: count(Outcome::HitStanding),
         timeouts: count(Outcome::TimedOut),
         other_failures: count(Outcome::Unreachable) + count(Outcome::Missed),
         mean_exec_time: mean(ok().map(|e| e.exec_time)),
@@ -69,13 +75,15 @@ impl Summary {
     /// Header matching [`Summary::row`].
     pub fn header() -> String {
         format!(
-            "{:<22} {:<15} {:>5} {:>8} {:>6} {:>8} {:>10} {:>9} {:>10} {:>9}",
+            "{:<22} {:<15} {:>5} {:>8} {:>6} {:>7} {:>8} {:>6} {:>10} {:>9} {:>10} {:>9}",
             "scenario",
             "planner",
             "runs",
             "success",
             "coll.",
+            "hit st.",
             "timeout",
+            "other",
             "exec t (s)",
             "path (m)",
             "cycle med",
@@ -85,13 +93,15 @@ impl Summary {
     /// One table row.
     pub fn row(&self, scenario: &str, planner: &str) -> String {
         format!(
-            "{:<22} {:<15} {:>5} {:>7.0}% {:>6} {:>8} {:>10.1} {:>9.1} {:>7.1} ms {:>6.1} ms",
+            "{:<22} {:<15} {:>5} {:>7.0}% {:>6} {:>7} {:>8} {:>6} {:>10.1} {:>9.1} {:>7.1} ms {:>6.1} ms",
             scenario,
             planner,
             self.runs,
             100.0 * self.successes as f64 / self.runs.max(1) as f64,
             self.collisions,
+            self.hit_standing,
             self.timeouts,
+            self.other_failures,
             self.mean_exec_time,
             self.mean_path_length,
             self.cycle_median_ms,

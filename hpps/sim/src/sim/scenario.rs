@@ -35,6 +35,9 @@ pub struct PedSpec {
     pub speed: f64,
     #[serde(default = "default_radius")]
     pub radius: f64,
+    /// Stands still until this time (s), then walks (e.g. out from behind a pillar).
+    #[serde(default)]
+    pub start_time: f64,
 }
 
 fn default_model() -> PedModel {
@@ -205,6 +208,33 @@ impl Scenario {
         }
         inside("robot.start", self.robot_start.x, self.robot_start.y)?;
         inside("trolley.pose", self.trolley.x, self.trolley.y)?;
+        // The trolley body must stand in free space (a trolley inside a wall
+        // would make the episode meaningless, not merely unreachable).
+        let body = hpps::planner::trolley_obstacle(&self.trolley, &hpps::TrolleyModel::default());
+        let [x0, y0, x1, y1] = self.map.bounds();
+        let step = 0.5 * self.map.resolution;
+        let r = body.half_length.hypot(body.half_width);
+        let (nx, ny) = ((2.0 * r / step).ceil() as usize, (2.0 * r / step).ceil() as usize);
+        for j in 0..=ny {
+            for i in 0..=nx {
+                let (x, y) = (self.trolley.x - r + i as f64 * step, self.trolley.y - r + j as f64 * step);
+                if body.distance(x, y) <= 0.0
+                    && x > x0
+                    && y > y0
+                    && x < x1
+                    && y < y1
+                    && self.map.cell(x, y) != hpps::planner::Cell::Free
+                {
+                    return Err(Error::invalid(
+                        "trolley.pose",
+                        format!(
+                            "the trolley at ({}, {}) overlaps an obstacle of the map at ({x:.2}, {y:.2})",
+                            self.trolley.x, self.trolley.y
+                        ),
+                    ));
+                }
+            }
+        }
         if !(self.time_limit > 0.0 && self.time_limit.is_finite()) {
             return Err(Error::invalid("time_limit", "must be > 0 s"));
         }
@@ -233,10 +263,11 @@ impl Scenario {
                 || ped.radius <= 0.0
                 || ped.speed.is_nan()
                 || ped.speed < 0.0
+                || !(ped.start_time >= 0.0 && ped.start_time.is_finite())
             {
                 return Err(Error::invalid(
                     format!("pedestrian[{i}]"),
-                    "positions, velocity and waypoints must be finite; radius > 0; speed ≥ 0",
+                    "positions, velocity and waypoints must be finite; radius > 0; speed ≥ 0; start_time ≥ 0",
                 ));
             }
         }
