@@ -22,6 +22,8 @@ enum Command {
     Locate(cmd::locate::Args),
     /// Closed-loop planner benchmark: Multi-Risk-RRT vs Risk-RRT on scenario files.
     SimPlan(cmd::sim_plan::Args),
+    /// The closed perception loop over seeds and occlusion conditions: docked share, final error, collisions.
+    SimApproach(cmd::sim_approach::Args),
     /// Render a labelled synthetic airport dataset (YOLO + COCO keypoints) or an approach sequence.
     Synth(cmd::synth::Args),
     /// Run a network on a raw tensor file: `images` in, its outputs out (safetensors).
@@ -50,6 +52,7 @@ fn main() {
         Some(Command::EvalPipeline(a)) => cmd::eval_pipeline::run(a),
         Some(Command::Locate(a)) => cmd::locate::run(a),
         Some(Command::SimPlan(a)) => cmd::sim_plan::run(a),
+        Some(Command::SimApproach(a)) => cmd::sim_approach::run(a),
         Some(Command::Synth(a)) => cmd::synth::run(a),
         Some(Command::Forward(a)) => cmd::forward::run(a),
         Some(Command::Parity(a)) => cmd::parity::run(a),

@@ -28,18 +28,24 @@ fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-test");
     let _ = std::fs::remove_dir_all(&out);
     let args = |out: &PathBuf| Args {
-        frames: 2,
+        frames: 3,
         out: out.clone(),
         nets: nets(),
         quiet: true,
         ..Args::default()
     };
     run(args(&out)).expect("demo runs");
-    for f in ["frames/0000.png", "frames/0001.png", "approach.gif", "pose.png", "demo.json"] {
+    for f in ["frames/0000.png", "frames/0002.png", "approach.gif", "pose.png", "demo.json"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+    // The camera frame (640 × 480) beside a 480 × 480 top-down view.
     let frame = image::open(out.join("frames/0001.png")).expect("a PNG").to_rgb8();
-    assert_eq!((frame.width(), frame.height()), (640, 480));
+    assert_eq!((frame.width(), frame.height()), (640 + 480, 480));
+    // Three perception steps of the closed loop ran and were summarised.
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("demo.json")).unwrap()).unwrap();
+    assert_eq!(summary["frames"], 3, "{summary}");
+    assert!(summary["time_s"].as_f64().unwrap() > 0.0 && summary["outcome"].is_string(), "{summary}");
     // A rerun replaces its own output...
     run(args(&out)).expect("rerun over a previous demo output");
     // ...but never a folder it did not write.

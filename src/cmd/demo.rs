@@ -1,39 +1,37 @@
-//! The main job (`cargo run --release` with no arguments): the whole HPPS on rendered
-//! pixels. An approach sequence is rendered (an idle trolley partly hidden by people, an
-//! occupied trolley beside it); every frame goes through the GPU runtime (YOLOv5 detection,
-//! HRNet keypoints and the orientation network on the idle boxes), then the CPU layer
-//! (ground-plane geometry, world-frame MMAF, Multi-Risk-RRT toward the grasp pose and the
-//! tracking controller). It writes annotated frames, an animation and pose plots, and prints
-//! a per-frame table of latency and pose error with a summary.
-//!
-//! The camera path is the sequence's scripted approach: the planner's command is computed
-//! and reported every frame, but does not move the robot (the closed loop is `hpps sim-plan`).
-//! People positions for the planner come from the scene (HPPS detects trolleys only).
+//! The main job (`cargo run --release` with no arguments): the robot drives itself to
+//! the trolley on what it sees. An airport scene is simulated (an idle trolley partly
+//! hidden by people, an occupied trolley beside it, a pedestrian crossing, pillars);
+//! at every perception step the camera image is rendered from the robot's current
+//! pose and goes through the GPU runtime (YOLOv5 detection, HRNet keypoints and the
+//! orientation network on the idle boxes), then the CPU layer (ground-plane geometry,
+//! world-frame MMAF, grasp goal, Multi-Risk-RRT, Kanayama control) moves the robot
+//! (`hpps_sim::sim::approach_loop`). Simulated time is decoupled from compute time;
+//! `--latency` delays each result by the measured or a given time. It writes the
+//! annotated camera frames beside a top-down view, an animation (streamed, one frame
+//! in memory at a time), pose plots, and a summary: docked or not, final error at the
+//! handle, time, path length, collisions, perception latency.
+use super::approach_view::{annotate_camera, side_by_side, top_down};
 use super::{CliResult, DeviceArgs};
 use crate::annotate::{self, CliError};
 use crate::perception::NetworkArgs;
-use hpps::filter::{MmafParams, WorldFilter};
-use hpps::planner::goal::{grasp_pose, trolley_obstacle};
-use hpps::planner::kanayama::{track, TrackerGains};
-use hpps::planner::kinematics::RobotLimits;
-use hpps::planner::map::OccupancyMap;
-use hpps::planner::params::{PlannerKind, PlannerParams};
-use hpps::planner::risk::{PedestrianTrack, RiskParams, SceneRisk};
-use hpps::planner::rrt::{PlanStatus, Planner, RobotState};
+use hpps::planner::PlannerKind;
 use hpps::Pose2;
 use hpps_models::nms::NmsConfig;
+use hpps_models::perception::{FrameResult, Perception};
+use hpps_sim::eval::scene::Condition;
 use hpps_sim::plot::{save_grid, Figure};
-use hpps_sim::synth::approach::ApproachSequence;
+use hpps_sim::sim::approach_loop::{ApproachLoop, Latency, LoopConfig, LoopOutcome, Seen};
 use hpps_sim::synth::progress::Progress;
+use hpps_sim::synth::render::Rendered;
 use hpps_sim::synth::scene::SynthConfig;
-use image::{Rgba, RgbaImage};
+use image::RgbaImage;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Frames in the approach sequence.
-    #[arg(long, default_value_t = 20)]
+    /// Stop after this many camera frames (0: run until the approach ends).
+    #[arg(long, default_value_t = 0)]
     pub frames: usize,
     /// Scene seed.
     #[arg(long, default_value_t = 7)]
@@ -46,6 +44,16 @@ pub struct Args {
     /// Detection confidence threshold.
     #[arg(long, default_value_t = 0.25)]
     pub conf: f32,
+    /// Delay of each perception result in simulated time: `measured` (this device's
+    /// compute time) or seconds.
+    #[arg(long, default_value = "measured")]
+    pub latency: String,
+    /// Camera frames per second of simulated time.
+    #[arg(long, default_value_t = 2.5)]
+    pub perception_hz: f64,
+    /// What hides the trolley: no_occlusion, static_obstacles (people) or occupied_trolley (people and an occupied trolley).
+    #[arg(long, default_value = "occupied_trolley")]
+    pub condition: String,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -56,11 +64,14 @@ pub struct Args {
 impl Default for Args {
     fn default() -> Self {
         Args {
-            frames: 20,
+            frames: 0,
             seed: 7,
             out: PathBuf::from("out/demo"),
             nets: NetworkArgs::default(),
             conf: 0.25,
+            latency: "measured".into(),
+            perception_hz: 2.5,
+            condition: "occupied_trolley".into(),
             quiet: false,
             device: DeviceArgs::default(),
         }
@@ -91,269 +102,214 @@ fn prepare_out(out: &Path) -> Result<(), CliError> {
     std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
 }
 
-/// One frame's outcome for the target trolley.
-struct FrameRow {
-    detect_ms: f64,
-    pose_ms: f64,
-    cpu_ms: f64,
-    detections: usize,
-    raw: Option<Pose2>,
-    filtered: Option<Pose2>,
-    truth: Pose2,
-    command: Option<(f64, f64)>,
-    status: &'static str,
+/// `--latency`: `measured` or seconds ≥ 0.
+pub fn parse_latency(s: &str) -> Result<Latency, String> {
+    if s == "measured" {
+        return Ok(Latency::Measured);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(Latency::Fixed(v)),
+        _ => Err(format!("--latency: expected `measured` or seconds ≥ 0, got `{s}`")),
+    }
 }
 
-fn err_xy(a: &Pose2, b: &Pose2) -> f64 {
-    ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt()
+/// `--condition` names, as in `eval-localization`.
+pub fn parse_condition(s: &str) -> Result<Condition, String> {
+    Condition::ALL
+        .into_iter()
+        .find(|c| c.slug() == s)
+        .ok_or_else(|| format!("--condition: unknown `{s}` (no_occlusion, static_obstacles, occupied_trolley)"))
+}
+
+/// The GPU step of the loop: the networks on the rendered image; the idle
+/// trolleys' poses in the robot frame and the compute time.
+pub fn perceive(
+    p: &mut Perception,
+    r: &Rendered,
+) -> Result<(Seen, FrameResult, RgbaImage), Box<dyn std::error::Error>> {
+    let rgba = image::DynamicImage::ImageRgb8(r.image.clone()).to_rgba8();
+    let img = annotate::to_runtime(&rgba)?;
+    let t0 = Instant::now();
+    let fr = p.frame(&img)?;
+    let ms = t0.elapsed().as_secs_f64() * 1e3;
+    let idle = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
+    Ok((Seen { idle, compute_ms: ms }, fr, rgba))
+}
+
+/// One row of the per-frame table and plots.
+struct FrameRow {
+    t: f64,
+    ms: f64,
+    detections: usize,
+    estimate: Option<Pose2>,
+    truth: Pose2,
+    robot: Pose2,
+    v: f64,
+    w: f64,
+    status: String,
+}
+
+pub fn run(a: Args) -> CliResult {
+    let latency = parse_latency(&a.latency)?;
+    let condition = parse_condition(&a.condition)?;
+    if !(a.perception_hz.is_finite() && a.perception_hz > 0.0) {
+        return Err("--perception-hz must be > 0".into());
+    }
+    let gpu = a.device.open()?;
+    let t_load = Instant::now();
+    let synth = SynthConfig::default();
+    let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
+    let mut perception = a.nets.load(&gpu, synth.setup, synth.model.clone(), nms)?;
+    eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
+    prepare_out(&a.out)?;
+
+    let cfg = LoopConfig {
+        latency,
+        perception_hz: a.perception_hz,
+        condition,
+        kind: PlannerKind::MultiRiskRrt,
+        ..LoopConfig::default()
+    };
+    let mut lp = ApproachLoop::new(&synth, cfg, a.seed)?;
+    let gif_file = std::fs::File::create(a.out.join("approach.gif"))?;
+    let mut gif = image::codecs::gif::GifEncoder::new_with_speed(gif_file, 20);
+    gif.set_repeat(image::codecs::gif::Repeat::Infinite)?;
+    let mut progress = Progress::new("demo", !a.quiet);
+    let mut rows: Vec<FrameRow> = vec![];
+    let t_run = Instant::now();
+    let names = perception.names.clone();
+    while !lp.done() {
+        if a.frames > 0 && lp.frames >= a.frames {
+            break;
+        }
+        if let Some(r) = lp.camera_due() {
+            let (seen, fr, mut pic) = perceive(&mut perception, &r)?;
+            let ms = seen.compute_ms;
+            lp.deliver(seen);
+            let k = lp.frames - 1;
+            let truth = lp.target_truth;
+            let est = lp.estimate_world();
+            let line = match est {
+                Some(e) => format!(
+                    "t {:.1} s: estimate off by {:.2} m {:.0} deg",
+                    lp.t,
+                    e.distance(&truth),
+                    err_deg(&e, &truth)
+                ),
+                None => format!("t {:.1} s: no trolley estimate yet", lp.t),
+            };
+            annotate_camera(&mut pic, &fr, &names, &line);
+            let view = top_down(&lp, pic.height());
+            let both = side_by_side(&pic, &view);
+            annotate::save_png(&both, &a.out.join(format!("frames/{k:04}.png")), true)?;
+            let small = image::imageops::resize(
+                &both,
+                both.width() / 2,
+                both.height() / 2,
+                image::imageops::FilterType::Triangle,
+            );
+            let delay = image::Delay::from_numer_denom_ms((1000.0 / a.perception_hz) as u32, 1);
+            gif.encode_frame(image::Frame::from_parts(small, 0, 0, delay))?;
+            let status = lp.last_plan.as_ref().map_or("waiting".to_string(), |p| format!("{:?}", p.status));
+            rows.push(FrameRow {
+                t: lp.t,
+                ms,
+                detections: fr.detections.len(),
+                estimate: est,
+                truth,
+                robot: lp.pose,
+                v: lp.v,
+                w: lp.w,
+                status,
+            });
+            let frac = (lp.t / lp.cfg.time_limit).clamp(0.0, 1.0);
+            progress.update((frac * 1000.0) as usize, 1000);
+        }
+        lp.tick();
+    }
+    progress.update(1000, 1000);
+    drop(gif);
+    write_plots(&a.out.join("pose.png"), &rows)?;
+    print_table(&rows, &gpu.summary.name);
+    let (ep, eh) = lp.final_error();
+    let mean_ms = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
+    let ended = if lp.done() { lp.outcome } else { LoopOutcome::Running };
+    println!(
+        "\napproach: {} after {:.1} s simulated ({:.0} s wall), {:.1} m driven, final error at the handle {:.3} m / {:.1} deg, \
+         {} camera frames (trolley located in {}), perception latency {:.0} ms mean, closest pedestrian gap {:.2} m",
+        ended.name(),
+        lp.t,
+        t_run.elapsed().as_secs_f64(),
+        lp.path_length,
+        ep,
+        eh.to_degrees(),
+        lp.frames,
+        lp.frames_located,
+        mean_ms,
+        lp.min_ped_gap
+    );
+    let summary = serde_json::json!({
+        "adapter": gpu.summary.name, "seed": a.seed, "condition": condition.slug(),
+        "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
+        "outcome": ended.name(), "docked": ended == LoopOutcome::Docked,
+        "final_position_error_m": ep, "final_heading_error_deg": eh.to_degrees(),
+        "time_s": lp.t, "path_length_m": lp.path_length,
+        "collision": matches!(ended, LoopOutcome::Collision | LoopOutcome::HitStanding),
+        "frames": lp.frames, "frames_located": lp.frames_located,
+        "perception_latency_ms_mean": mean_ms, "latency": a.latency, "perception_hz": a.perception_hz,
+        "wall_s": t_run.elapsed().as_secs_f64(),
+    });
+    std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;
+    println!("wrote {}/frames/*.png, approach.gif, pose.png, {MARKER}", a.out.display());
+    Ok(())
 }
 
 fn err_deg(a: &Pose2, b: &Pose2) -> f64 {
     hpps::pose::angle_diff(a.theta, b.theta).abs().to_degrees()
 }
 
-pub fn run(a: Args) -> CliResult {
-    if a.frames < 2 {
-        return Err("--frames must be at least 2".into());
-    }
-    let gpu = a.device.open()?;
-    let t_load = Instant::now();
-    let cfg = SynthConfig::default();
-    let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
-    let mut perception = a.nets.load(&gpu, cfg.setup, cfg.model.clone(), nms)?;
-    eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
-
-    prepare_out(&a.out)?;
-    let seq = ApproachSequence::new(&cfg, a.frames, a.seed)?;
-    let model = cfg.model.clone();
-
-    // Planner over an open hall; trolleys are box obstacles, people predicted at constant velocity.
-    let limits = RobotLimits::default();
-    let mut planner = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), limits, a.seed)?;
-    let [x0, x1] = seq.scene.room.x_range;
-    let [y0, y1] = seq.scene.room.y_range;
-    let res = 0.1;
-    let map = OccupancyMap::from_fn(
-        ((x1 - x0) as f64 / res) as usize,
-        ((y1 - y0) as f64 / res) as usize,
-        res,
-        [x0 as f64, y0 as f64],
-        |_, _| false,
-    );
-    let mut filter = WorldFilter::new(MmafParams::default());
-    let mut rows: Vec<FrameRow> = vec![];
-    let mut gif_frames: Vec<image::Frame> = vec![];
-    let mut progress = Progress::new("demo", !a.quiet);
-    let (mut v, mut w) = (0.0, 0.0);
-    for k in 0..seq.len() {
-        progress.update(k, seq.len());
-        let rendered = seq.render(&cfg, k);
-        let robot = seq.robot_poses[k];
-        let truth = rendered.labels.trolleys[seq.target].pose_world;
-        let rgba: RgbaImage = image::DynamicImage::ImageRgb8(rendered.image).to_rgba8();
-        let img = annotate::to_runtime(&rgba)?;
-
-        let fr = perception.frame(&img)?;
-        let t2 = Instant::now();
-        let located: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
-        let prior = filter.world();
-        let raw = located.iter().map(|p| robot.compose(p)).min_by(|p, q| {
-            let d = |x: &Pose2| match prior {
-                Some(f) => err_xy(x, &f),
-                None => err_xy(x, &robot.compose(&Pose2::new(7.0, 0.0, 0.0))),
-            };
-            d(p).total_cmp(&d(q))
-        });
-        let filtered = match raw {
-            Some(world) => Some(filter.push(robot.inverse().compose(&world), robot)),
-            None => filter.world(),
-        };
-
-        // Plan toward the grasp pose of the filtered estimate.
-        let (mut command, mut status) = (None, "no target");
-        if let Some(f) = filtered {
-            planner.set_goal(grasp_pose(&f, &model, 0.45));
-            let scene = seq.scene_at(k);
-            let pedestrians = scene
-                .people
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    let vel = match seq.walker {
-                        Some((wi, vw)) if wi == i => vw,
-                        _ => [0.0, 0.0],
-                    };
-                    PedestrianTrack {
-                        x: p.x as f64,
-                        y: p.y as f64,
-                        vx: vel[0] as f64,
-                        vy: vel[1] as f64,
-                        radius: 0.3,
-                    }
-                })
-                .collect();
-            let mut boxes = vec![trolley_obstacle(&f, &model)];
-            boxes.extend(
-                located
-                    .iter()
-                    .map(|p| robot.compose(p))
-                    .filter(|p| err_xy(p, &f) > 0.5)
-                    .map(|p| trolley_obstacle(&p, &model)),
-            );
-            let risk = SceneRisk {
-                map: &map,
-                boxes,
-                pedestrians,
-                now: k as f64 * seq.dt,
-                robot_radius: limits.radius(),
-                params: RiskParams::default(),
-            };
-            let state = RobotState { pose: robot, v, w, t: k as f64 * seq.dt };
-            let plan = planner.plan(&state, &risk);
-            status = match plan.status {
-                PlanStatus::Reached => "reached",
-                PlanStatus::Following => "following",
-                PlanStatus::NoSafeTrajectory => "brake",
-                PlanStatus::Unreachable => "unreachable",
-                PlanStatus::NoGoal => "no goal",
-            };
-            let (cv, cw) = if plan.status == PlanStatus::Following {
-                track(&plan.trajectory, &robot, v, w, state.t, seq.dt, &TrackerGains::default(), &limits)
-            } else {
-                (0.0, 0.0)
-            };
-            v = cv;
-            w = cw;
-            command = Some((cv, cw));
-        }
-        let cpu_ms = fr.geometry_ms + t2.elapsed().as_secs_f64() * 1e3;
-
-        // Annotate.
-        let mut pic = rgba;
-        for d in &fr.detections {
-            let c = annotate::palette(d.class);
-            annotate::rect(&mut pic, d.x0, d.y0, d.x1, d.y1, 2, c);
-            let name = perception.names.get(d.class).map(String::as_str).unwrap_or("?");
-            annotate::text(&mut pic, d.x0, (d.y0 - 10.0).max(0.0), &format!("{name} {:.2}", d.conf), 1, c);
-        }
-        for t in &fr.idle {
-            for kp in &t.keypoints {
-                if kp.conf > 0.2 {
-                    annotate::disc(&mut pic, kp.x, kp.y, 3.0, Rgba([255, 255, 0, 255]));
-                }
-            }
-        }
-        let line = match filtered {
-            Some(f) => format!("frame {k}: target error {:.2} m {:.0} deg", err_xy(&f, &truth), err_deg(&f, &truth)),
-            None => format!("frame {k}: no target yet"),
-        };
-        annotate::text(&mut pic, 6.0, 6.0, &line, 2, Rgba([255, 255, 255, 255]));
-        annotate::save_png(&pic, &a.out.join(format!("frames/{k:04}.png")), true)?;
-        let small =
-            image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
-        gif_frames.push(image::Frame::from_parts(small, 0, 0, image::Delay::from_numer_denom_ms(300, 1)));
-
-        rows.push(FrameRow {
-            detect_ms: fr.detect_ms,
-            pose_ms: fr.pose_ms,
-            cpu_ms,
-            detections: fr.detections.len(),
-            raw,
-            filtered,
-            truth,
-            command,
-            status,
-        });
-    }
-    progress.update(seq.len(), seq.len());
-
-    write_gif(&a.out.join("approach.gif"), gif_frames)?;
-    write_plots(&a.out.join("pose.png"), &rows)?;
-    print_table(&rows, &gpu.summary.name);
-    let summary = serde_json::json!({
-        "adapter": gpu.summary.name, "frames": rows.len(), "seed": a.seed,
-        "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
-        "frames_with_pose": rows.iter().filter(|r| r.filtered.is_some()).count(),
-    });
-    std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;
-    println!("wrote {}/frames/*.png, approach.gif, pose.png", a.out.display());
-    Ok(())
-}
-
-fn write_gif(path: &Path, frames: Vec<image::Frame>) -> Result<(), Box<dyn std::error::Error>> {
-    let file = std::fs::File::create(path)?;
-    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(file, 20);
-    enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
-    enc.encode_frames(frames)?;
-    Ok(())
-}
-
 fn write_plots(path: &Path, rows: &[FrameRow]) -> Result<(), Box<dyn std::error::Error>> {
     let series = |f: &dyn Fn(&Pose2) -> f64, pick: &dyn Fn(&FrameRow) -> Option<Pose2>| -> Vec<(f64, f64)> {
-        rows.iter().enumerate().map(|(k, r)| (k as f64, pick(r).map(|p| f(&p)).unwrap_or(f64::NAN))).collect()
+        rows.iter().map(|r| (r.t, pick(r).map(|p| f(&p)).unwrap_or(f64::NAN))).collect()
     };
     let truth = |r: &FrameRow| Some(r.truth);
-    let raw = |r: &FrameRow| r.raw;
-    let filt = |r: &FrameRow| r.filtered;
+    let est = |r: &FrameRow| r.estimate;
     let fig = |title: &str, f: &dyn Fn(&Pose2) -> f64, unit: &str| {
         Figure::new(title)
-            .x_label("frame")
+            .x_label("simulated time (s)")
             .y_label(unit)
             .line("truth", series(f, &truth))
-            .scatter("HPPS raw", series(f, &raw))
-            .line("HPPS + MMAF", series(f, &filt))
+            .line("HPPS + MMAF", series(f, &est))
     };
+    let robot: Vec<(f64, f64)> = rows.iter().map(|r| (r.robot.x, r.robot.y)).collect();
     let figs = [
         fig("trolley x (world)", &|p| p.x, "m"),
         fig("trolley y (world)", &|p| p.y, "m"),
         fig("trolley yaw (world)", &|p| p.theta.to_degrees(), "deg"),
+        Figure::new("robot path").x_label("x (m)").y_label("y (m)").equal_aspect(true).line("robot", robot),
     ];
-    save_grid(&figs, 3, 480, 320, path, true)?;
+    save_grid(&figs, 2, 480, 320, path, true)?;
     Ok(())
 }
 
 fn print_table(rows: &[FrameRow], adapter: &str) {
-    println!("\nHPPS demo on {adapter}");
+    println!("\nHPPS closed-loop approach on {adapter}");
     println!(
-        "{:>5} {:>9} {:>9} {:>7} {:>5} {:>10} {:>10} {:>10} {:>16} {:>11}",
-        "frame", "detect", "pose", "cpu", "dets", "raw err", "MMAF err", "MMAF yaw", "cmd v, w", "planner"
+        "{:>5} {:>7} {:>9} {:>5} {:>10} {:>9} {:>13} {:>17}",
+        "frame", "t (s)", "compute", "dets", "est err", "est yaw", "cmd v, w", "planner"
     );
     for (k, r) in rows.iter().enumerate() {
-        let raw = r.raw.map(|p| format!("{:.3} m", err_xy(&p, &r.truth))).unwrap_or_else(|| "-".into());
-        let (fe, fy) = match r.filtered {
-            Some(p) => (format!("{:.3} m", err_xy(&p, &r.truth)), format!("{:.1} deg", err_deg(&p, &r.truth))),
+        let (e, y) = match r.estimate {
+            Some(p) => (format!("{:.3} m", p.distance(&r.truth)), format!("{:.1} deg", err_deg(&p, &r.truth))),
             None => ("-".into(), "-".into()),
         };
-        let cmd = r.command.map(|(v, w)| format!("{v:.2}, {w:.2}")).unwrap_or_else(|| "-".into());
         println!(
-            "{k:>5} {:>6.0} ms {:>6.0} ms {:>4.1} ms {:>5} {raw:>10} {fe:>10} {fy:>10} {cmd:>16} {:>11}",
-            r.detect_ms, r.pose_ms, r.cpu_ms, r.detections, r.status
-        );
-    }
-    let n = rows.len() as f64;
-    let mean = |f: &dyn Fn(&FrameRow) -> f64| rows.iter().map(f).sum::<f64>() / n;
-    let with: Vec<&FrameRow> = rows.iter().filter(|r| r.filtered.is_some()).collect();
-    let raw_n = rows.iter().filter(|r| r.raw.is_some()).count();
-    println!(
-        "\nsummary: {} frames, latency per frame {:.0} ms (detect {:.0}, keypoints+orientation {:.0}, CPU layer {:.1}); \
-         target located in {raw_n}/{} frames",
-        rows.len(),
-        mean(&|r| r.detect_ms + r.pose_ms + r.cpu_ms),
-        mean(&|r| r.detect_ms),
-        mean(&|r| r.pose_ms),
-        mean(&|r| r.cpu_ms),
-        rows.len()
-    );
-    if !with.is_empty() {
-        let m = with.len() as f64;
-        let last = with[with.len() - 1];
-        println!(
-            "filtered pose error: mean {:.3} m / {:.1} deg over {} frames; last frame {:.3} m / {:.1} deg",
-            with.iter().map(|r| err_xy(&r.filtered.unwrap_or(r.truth), &r.truth)).sum::<f64>() / m,
-            with.iter().map(|r| err_deg(&r.filtered.unwrap_or(r.truth), &r.truth)).sum::<f64>() / m,
-            with.len(),
-            err_xy(&last.filtered.unwrap_or(last.truth), &last.truth),
-            err_deg(&last.filtered.unwrap_or(last.truth), &last.truth),
+            "{k:>5} {:>7.1} {:>6.0} ms {:>5} {e:>10} {y:>9} {:>13} {:>17}",
+            r.t,
+            r.ms,
+            r.detections,
+            format!("{:.2}, {:.2}", r.v, r.w),
+            r.status
         );
     }
 }

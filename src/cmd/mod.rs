@@ -1,4 +1,5 @@
 //! One module per subcommand. Each exposes `Args` and `run(Args) -> CliResult`.
+pub mod approach_view;
 pub mod bench;
 pub mod demo;
 pub mod detect;
@@ -9,6 +10,7 @@ pub mod forward;
 pub mod keypoints;
 pub mod locate;
 pub mod parity;
+pub mod sim_approach;
 pub mod sim_plan;
 pub mod synth;
 pub mod track;

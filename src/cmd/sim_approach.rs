@@ -1,0 +1,138 @@
+//! `hpps sim-approach`: the closed perception loop of the demo over seeds and the
+//! three occlusion conditions, networks on the GPU runtime in the loop: docked
+//! share, final error at the handle against the true grasp pose, collisions,
+//! stalls, time and perception latency, as a table and `summary.json`.
+use super::demo::{parse_condition, parse_latency, perceive};
+use super::{CliResult, DeviceArgs};
+use crate::perception::NetworkArgs;
+use hpps_models::nms::NmsConfig;
+use hpps_sim::eval::scene::Condition;
+use hpps_sim::sim::approach_loop::{ApproachLoop, LoopConfig, LoopOutcome};
+use hpps_sim::sim::report::quantile;
+use hpps_sim::synth::progress::Progress;
+use hpps_sim::synth::scene::SynthConfig;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Seeds per condition.
+    #[arg(long, default_value_t = 20)]
+    pub runs: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 1000)]
+    pub seed: u64,
+    /// Conditions to run (repeatable): no_occlusion, static_obstacles, occupied_trolley; default all three.
+    #[arg(long)]
+    pub condition: Vec<String>,
+    /// Perception result delay in simulated time: `measured` or seconds.
+    #[arg(long, default_value = "measured")]
+    pub latency: String,
+    #[command(flatten)]
+    pub nets: NetworkArgs,
+    /// Folder for summary.json (created; an existing summary.json is not replaced without --force).
+    #[arg(long, default_value = "out/sim-approach")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    /// Print the table as JSON on stdout instead.
+    #[arg(long)]
+    pub json: bool,
+    #[arg(long)]
+    pub quiet: bool,
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+pub fn run(a: Args) -> CliResult {
+    let latency = parse_latency(&a.latency)?;
+    let conditions: Vec<Condition> = if a.condition.is_empty() {
+        Condition::ALL.to_vec()
+    } else {
+        a.condition.iter().map(|s| parse_condition(s)).collect::<Result<_, _>>()?
+    };
+    if a.runs == 0 || a.seed.checked_add(a.runs).is_none() {
+        return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
+    }
+    let summary_path = a.out.join("summary.json");
+    if summary_path.exists() && !a.force {
+        return Err(format!("{}: exists; refusing to overwrite it (use --force)", summary_path.display()).into());
+    }
+    let gpu = a.device.open()?;
+    let synth = SynthConfig::default();
+    let mut perception = a.nets.load(&gpu, synth.setup, synth.model.clone(), NmsConfig::default())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let total = conditions.len() * a.runs as usize;
+    let mut progress = Progress::new("sim-approach", !a.quiet && std::io::stderr().is_terminal());
+    let mut rows = vec![];
+    let mut done = 0;
+    for &c in &conditions {
+        let mut eps = vec![];
+        for seed in a.seed..a.seed + a.runs {
+            let cfg = LoopConfig { latency, condition: c, ..LoopConfig::default() };
+            let mut lp = ApproachLoop::new(&synth, cfg, seed)?;
+            lp.run(|r| perceive(&mut perception, r).map(|x| x.0), |_, _| Ok::<(), Box<dyn std::error::Error>>(()))?;
+            let (ep, eh) = lp.final_error();
+            let lat = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
+            eps.push((lp.outcome, ep, eh.to_degrees(), lp.t, lp.path_length, lat));
+            done += 1;
+            progress.update(done, total);
+        }
+        let n = eps.len() as f64;
+        let count = |o: LoopOutcome| eps.iter().filter(|e| e.0 == o).count();
+        let docked: Vec<_> = eps.iter().filter(|e| e.0 == LoopOutcome::Docked).collect();
+        let pe: Vec<f64> = eps.iter().map(|e| e.1).collect();
+        let he: Vec<f64> = eps.iter().map(|e| e.2).collect();
+        rows.push(serde_json::json!({
+            "condition": c.slug(), "runs": eps.len(),
+            "docked": count(LoopOutcome::Docked), "docked_pct": 100.0 * count(LoopOutcome::Docked) as f64 / n,
+            "missed": count(LoopOutcome::Missed), "collisions": count(LoopOutcome::Collision),
+            "hit_standing": count(LoopOutcome::HitStanding), "timeouts": count(LoopOutcome::TimedOut),
+            "unreachable": count(LoopOutcome::Unreachable),
+            "final_pos_err_median_m": quantile(&pe, 0.5), "final_pos_err_p90_m": quantile(&pe, 0.9),
+            "final_yaw_err_median_deg": quantile(&he, 0.5), "final_yaw_err_p90_deg": quantile(&he, 0.9),
+            "mean_time_docked_s": docked.iter().map(|e| e.3).sum::<f64>() / docked.len().max(1) as f64,
+            "mean_path_m": eps.iter().map(|e| e.4).sum::<f64>() / n,
+            "perception_latency_ms_mean": eps.iter().map(|e| e.5).sum::<f64>() / n,
+            "seeds": [a.seed, a.seed + a.runs - 1],
+        }));
+    }
+    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "rows": rows });
+    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(());
+    }
+    println!(
+        "{:<18} {:>5} {:>7} {:>6} {:>6} {:>7} {:>8} {:>16} {:>16} {:>9}",
+        "condition",
+        "runs",
+        "docked",
+        "missed",
+        "coll.",
+        "hit st.",
+        "timeout",
+        "pos err med/p90",
+        "yaw err med/p90",
+        "latency"
+    );
+    for r in &rows {
+        println!(
+            "{:<18} {:>5} {:>6.0}% {:>6} {:>6} {:>7} {:>8} {:>7.3}/{:.3} m {:>7.1}/{:.1} deg {:>6.0} ms",
+            r["condition"].as_str().unwrap_or(""),
+            r["runs"],
+            r["docked_pct"].as_f64().unwrap_or(0.0),
+            r["missed"],
+            r["collisions"],
+            r["hit_standing"],
+            r["timeouts"],
+            r["final_pos_err_median_m"].as_f64().unwrap_or(f64::NAN),
+            r["final_pos_err_p90_m"].as_f64().unwrap_or(f64::NAN),
+            r["final_yaw_err_median_deg"].as_f64().unwrap_or(f64::NAN),
+            r["final_yaw_err_p90_deg"].as_f64().unwrap_or(f64::NAN),
+            r["perception_latency_ms_mean"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+    println!("wrote {} ({} on {})", summary_path.display(), a.latency, gpu.summary.name);
+    Ok(())
+}
