@@ -95,6 +95,7 @@ fn track_writes_one_json_line_per_frame() {
         trolley: None,
         odometry: Some(dir.join("odometry.jsonl")),
         stamps: None,
+        fps: 10.0,
         out: Some(out.clone()),
         force: false,
         nets: nets(),

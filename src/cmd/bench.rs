@@ -5,14 +5,15 @@
 //! the network the file holds. `--model a,b,c` sweeps several models in one call. `--json`
 //! prints the report that users post for their device, with the hpps version and commit.
 use super::{CliResult, DeviceArgs};
-use hpps_models::hrnet::{synth::Spec, GraphOptions, PoseModel};
-use hpps_models::yolov5::{synth as yolo_synth, Yolov5};
+use hpps_models::hrnet::{random_weights::Spec, GraphOptions, PoseModel};
+use hpps_models::yolov5::{random_weights, Yolov5};
 use hpps_runtime::{weights, Executable, Gpu, Shape, Weights};
 use serde_json::json;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
+/// `hpps bench` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// yolov5n, yolov5s, hrnet-w32, mebow or hpps-frame (yolov5s + 3 crops through HRNet-W32 and
@@ -38,6 +39,7 @@ pub struct Args {
     /// Use this weights file instead of seeded random weights (yolov5*, hrnet-w32, mebow).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -87,7 +89,7 @@ fn yolo(
         Some(p) => (p.clone(), false),
         None => {
             let (gd, gw) = if name == "yolov5s" { (0.33, 0.50) } else { (0.33, 0.25) };
-            (temp_weights(name, &yolo_synth::state_dict(gd, gw, 80, 2026))?, true)
+            (temp_weights(name, &random_weights::state_dict(gd, gw, 80, 2026))?, true)
         }
     };
     let w = Weights::open(&path)?;
@@ -202,6 +204,7 @@ fn load(gpu: &Arc<Gpu>, a: &Args, model: &str) -> Result<Vec<Loaded>, Box<dyn st
 
 const MODELS: &[&str] = &["yolov5n", "yolov5s", "hrnet-w32", "mebow", "hpps-frame"];
 
+/// Runs `hpps bench`.
 pub fn run(a: Args) -> CliResult {
     if a.batch == 0 || a.runs == 0 {
         return Err("--batch and --runs must be at least 1".into());

@@ -28,6 +28,7 @@ use image::RgbaImage;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// `hpps demo` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Stop after this many camera frames (0: run until the approach ends).
@@ -39,6 +40,7 @@ pub struct Args {
     /// Output folder (a previous demo output there is replaced; anything else is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
     /// Detection confidence threshold.
@@ -57,6 +59,7 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -78,6 +81,7 @@ impl Default for Args {
     }
 }
 
+/// `hpps` without a subcommand: the demo with its defaults.
 pub fn run_default() -> CliResult {
     run(Args::default())
 }
@@ -149,6 +153,7 @@ struct FrameRow {
     status: String,
 }
 
+/// Runs `hpps demo`.
 pub fn run(a: Args) -> CliResult {
     let latency = parse_latency(&a.latency)?;
     let condition = parse_condition(&a.condition)?;

@@ -14,6 +14,7 @@ use hpps_sim::synth::scene::SynthConfig;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+/// `hpps sim-approach` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Seeds per condition.
@@ -28,22 +29,27 @@ pub struct Args {
     /// Perception result delay in simulated time: `measured` or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
+    /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
     /// Folder for summary.json (created; an existing summary.json is not replaced without --force).
     #[arg(long, default_value = "out/sim-approach")]
     pub out: PathBuf,
+    /// Replace an existing summary.json.
     #[arg(long)]
     pub force: bool,
     /// Print the table as JSON on stdout instead.
     #[arg(long)]
     pub json: bool,
+    /// No progress bar (there is none when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
+    /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
 }
 
+/// Runs `hpps sim-approach`.
 pub fn run(a: Args) -> CliResult {
     let latency = parse_latency(&a.latency)?;
     let conditions: Vec<Condition> = if a.condition.is_empty() {

@@ -11,6 +11,7 @@ use hpps_sim::synth::progress::Progress;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 
+/// `hpps sim-plan` options.
 #[derive(clap::Args)]
 pub struct Args {
     /// Scenario TOML file(s) (see scenarios/README.md); repeat the flag for several.
@@ -46,6 +47,7 @@ pub struct Args {
     pub quiet: bool,
 }
 
+/// Runs `hpps sim-plan`.
 pub fn run(args: Args) -> CliResult {
     let kinds: Vec<PlannerKind> = match args.planner.as_str() {
         "both" => vec![PlannerKind::MultiRiskRrt, PlannerKind::RiskRrt],

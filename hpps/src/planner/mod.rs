@@ -27,6 +27,7 @@
 //!   stall just short of the grasp pose.
 //! - `iterations` counts rooted-tree extensions per cycle, not wall-clock time,
 //!   so a seed fully determines the plan.
+pub mod approach;
 pub mod dock;
 pub mod goal;
 pub mod kanayama;
@@ -41,6 +42,7 @@ pub mod subtrees;
 pub mod tree;
 
 pub use crate::rng::Rng;
+pub use approach::{ApproachPlanner, Command};
 pub use goal::{grasp_pose, trolley_obstacle};
 pub use kanayama::{track, TrackerGains};
 pub use kinematics::{control_window, propagate, RobotLimits};
@@ -49,3 +51,8 @@ pub use navigator::Navigator;
 pub use params::{MultiParams, PlannerKind, PlannerParams};
 pub use risk::{BoxObstacle, PedestrianTrack, RiskField, RiskParams, SceneRisk};
 pub use rrt::{Plan, PlanStatus, Planner, RobotState, TrajPoint};
+
+/// Euclidean distance between two points of the plane.
+pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
