@@ -3,12 +3,12 @@
 //! simulator use (grasp pose, trolley box obstacles, Multi-Risk-RRT, Kanayama tracking) so a
 //! robot integrator does not have to assemble them.
 use super::goal::{grasp_pose, trolley_obstacle};
+use super::kanayama::{track, TrackerGains};
 use super::kinematics::RobotLimits;
 use super::map::OccupancyMap;
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::{PedestrianTrack, RiskParams, SceneRisk};
 use super::rrt::{PlanStatus, Planner, RobotState};
-use super::tracker::{track, TrackerGains};
 use crate::error::Result;
 use crate::pose::Pose2;
 use crate::ros::Twist;
