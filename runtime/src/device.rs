@@ -224,32 +224,39 @@ pub struct Gpu {
     tuner: Option<std::sync::Mutex<crate::tune::Tuner>>,
 }
 
-impl Gpu {
-    /// Open the adapter picked by `wanted` (a case-insensitive name substring), else by
-    /// `HPPS_ADAPTER`, else the best by device type.
-    pub fn new(wanted: Option<&str>) -> Result<Gpu> {
-        let env = std::env::var("HPPS_ADAPTER").ok().filter(|s| !s.is_empty());
-        let wanted = wanted.map(str::to_string).or(env);
-        let all = adapters();
-        if all.is_empty() {
-            return Err(Error::NoAdapter);
-        }
-        let adapter = match &wanted {
-            Some(w) => {
-                let lw = w.to_lowercase();
-                let found = all.iter().find(|a| a.get_info().name.to_lowercase().contains(&lw));
-                match found {
-                    Some(a) => a.clone(),
-                    None => {
-                        let available =
-                            all.iter().map(|a| format!("{:?}", a.get_info().name)).collect::<Vec<_>>().join(", ");
-                        return Err(Error::NoMatchingAdapter { wanted: w.clone(), available });
-                    }
-                }
-            }
-            None => all[0].clone(),
+/// Which of `names` (in `hpps devices` order) [`Gpu::new`] opens for `wanted`, else
+/// `HPPS_ADAPTER`: a number is an index, anything else a case-insensitive name substring;
+/// with neither, the first (the best by device type).
+pub fn pick_adapter(wanted: Option<&str>, names: &[String]) -> Result<usize> {
+    let env = std::env::var("HPPS_ADAPTER").ok().filter(|s| !s.is_empty());
+    let wanted = wanted.map(str::to_string).or(env);
+    if names.is_empty() {
+        return Err(Error::NoAdapter);
+    }
+    let Some(w) = wanted else { return Ok(0) };
+    let available = || names.iter().enumerate().map(|(i, n)| format!("[{i}] {n:?}")).collect::<Vec<_>>().join(", ");
+    if let Ok(i) = w.trim().parse::<usize>() {
+        return if i < names.len() {
+            Ok(i)
+        } else {
+            Err(Error::NoMatchingAdapter { wanted: w.clone(), available: available() })
         };
-        Self::open(&adapter)
+    }
+    let lw = w.to_lowercase();
+    names
+        .iter()
+        .position(|n| n.to_lowercase().contains(&lw))
+        .ok_or_else(|| Error::NoMatchingAdapter { wanted: w.clone(), available: available() })
+}
+
+impl Gpu {
+    /// Open the adapter picked by `wanted` (its index in `hpps devices`, or a case-insensitive
+    /// name substring), else by `HPPS_ADAPTER`, else the best by device type.
+    pub fn new(wanted: Option<&str>) -> Result<Gpu> {
+        let all = adapters();
+        let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+        let i = pick_adapter(wanted, &names)?;
+        Self::open(&all[i])
     }
 
     fn open(adapter: &wgpu::Adapter) -> Result<Gpu> {

@@ -24,7 +24,7 @@ pub mod tune;
 pub mod weights;
 mod winograd;
 
-pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu, Precision};
+pub use device::{conv_rule, list_adapters, pick_adapter, AdapterSummary, Gpu, Precision};
 pub use error::{Error, Result};
 pub use executor::{Executable, OpTiming};
 pub use graph::{ConvVariant, Graph, RootId, Shape, TensorId};

@@ -1,6 +1,6 @@
 //! `hpps devices`: every Vulkan adapter, with what decides how this runtime uses it.
 use super::CliResult;
-use hpps_runtime::{list_adapters, AdapterSummary, Error};
+use hpps_runtime::{list_adapters, pick_adapter, AdapterSummary, Error};
 
 /// `hpps devices` options.
 #[derive(clap::Args, Default)]
@@ -8,6 +8,10 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Mark the adapter this selection picks (index or name substring), as the GPU commands
+    /// would open it.
+    #[arg(long, env = "HPPS_ADAPTER")]
+    pub adapter: Option<String>,
 }
 
 /// Runs `hpps devices`.
@@ -16,12 +20,16 @@ pub fn run(args: Args) -> CliResult {
     if adapters.is_empty() {
         return Err(Error::NoAdapter.into());
     }
+    // The one a GPU command would open with the same --adapter / HPPS_ADAPTER.
+    let names: Vec<String> = adapters.iter().map(|a| a.name.clone()).collect();
+    let chosen = pick_adapter(args.adapter.as_deref(), &names)?;
     if args.json {
         let list: Vec<serde_json::Value> = adapters
             .iter()
-            .map(|a| {
+            .enumerate()
+            .map(|(i, a)| {
                 serde_json::json!({
-                    "name": a.name, "backend": a.backend, "type": a.device_type,
+                    "index": i, "chosen": i == chosen, "name": a.name, "backend": a.backend, "type": a.device_type,
                     "driver": a.driver, "driver_info": a.driver_info, "features": a.features,
                     "subgroup_size": [a.subgroup_size.0, a.subgroup_size.1],
                     "max_storage_buffer_binding_size": a.max_storage_binding,
@@ -37,7 +45,11 @@ pub fn run(args: Args) -> CliResult {
         return Ok(());
     }
     for (i, a) in adapters.iter().enumerate() {
-        let pick = if i == 0 { "  (default)" } else { "" };
+        let pick = match (i == chosen, &args.adapter) {
+            (true, Some(_)) => "  <- chosen (--adapter / HPPS_ADAPTER)",
+            (true, None) => "  <- chosen (default)",
+            _ => "",
+        };
         println!("[{i}] {}{pick}", a.name);
         println!("    backend {}, type {}, driver {} ({})", a.backend, a.device_type, a.driver, a.driver_info);
         let feats = if a.features.is_empty() { "none".to_string() } else { a.features.join(", ") };
@@ -54,7 +66,7 @@ pub fn run(args: Args) -> CliResult {
             println!("    note: software adapter (runs on the CPU)");
         }
     }
-    println!("Pick one with --adapter SUBSTRING or HPPS_ADAPTER=SUBSTRING; the conv kernel with HPPS_CONV=direct|subgroup|tiled.");
+    println!("Pick one with --adapter INDEX|SUBSTRING or HPPS_ADAPTER=INDEX|SUBSTRING; the conv kernel with HPPS_CONV=direct|subgroup|tiled.");
     Ok(())
 }
 

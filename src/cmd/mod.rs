@@ -19,7 +19,7 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 /// `--adapter`, shared by every command that runs on the GPU.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct DeviceArgs {
-    /// Adapter to use: a case-insensitive substring of its name (see `hpps devices`).
+    /// Adapter to use: its index in `hpps devices`, or a case-insensitive substring of its name.
     #[arg(long, env = "HPPS_ADAPTER")]
     pub adapter: Option<String>,
     /// Convolution precision: f32 (default), f16-storage (f16 weights, f32 arithmetic) or
