@@ -174,30 +174,39 @@ pub struct Gpu {
     tuner: Option<std::sync::Mutex<crate::tune::Tuner>>,
 }
 
+/// Which of `names` (in `hpps devices` order) [`Gpu::new`] opens for `wanted`: a number is
+/// an index, anything else a case-insensitive name substring; with neither, the first (the
+/// best by device type).
+pub fn pick_adapter(wanted: Option<&str>, names: &[String]) -> Result<usize> {
+    let wanted = wanted.filter(|s| !s.is_empty()).map(str::to_string);
+    if names.is_empty() {
+        return Err(Error::NoAdapter);
+    }
+    let Some(w) = wanted else { return Ok(0) };
+    let available = || names.iter().enumerate().map(|(i, n)| format!("[{i}] {n:?}")).collect::<Vec<_>>().join(", ");
+    if let Ok(i) = w.trim().parse::<usize>() {
+        return if i < names.len() {
+            Ok(i)
+        } else {
+            Err(Error::NoMatchingAdapter { wanted: w.clone(), available: available() })
+        };
+    }
+    let lw = w.to_lowercase();
+    names
+        .iter()
+        .position(|n| n.to_lowercase().contains(&lw))
+        .ok_or_else(|| Error::NoMatchingAdapter { wanted: w.clone(), available: available() })
+}
+
 impl Gpu {
-    /// Open the adapter `options.adapter` names (a case-insensitive name substring), else the
-    /// best by device type. A conv family the adapter cannot run is an error here.
+    /// Open the adapter `options.adapter` picks (its index in `hpps devices`, or a
+    /// case-insensitive name substring), else the best by device type. A conv family the
+    /// adapter cannot run is an error here.
     pub fn new(options: GpuOptions) -> Result<Gpu> {
         let all = adapters();
-        if all.is_empty() {
-            return Err(Error::NoAdapter);
-        }
-        let adapter = match &options.adapter {
-            Some(w) => {
-                let lw = w.to_lowercase();
-                let found = all.iter().find(|a| a.get_info().name.to_lowercase().contains(&lw));
-                match found {
-                    Some(a) => a.clone(),
-                    None => {
-                        let available =
-                            all.iter().map(|a| format!("{:?}", a.get_info().name)).collect::<Vec<_>>().join(", ");
-                        return Err(Error::NoMatchingAdapter { wanted: w.clone(), available });
-                    }
-                }
-            }
-            None => all[0].clone(),
-        };
-        Self::open(&adapter, options)
+        let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+        let i = pick_adapter(options.adapter.as_deref(), &names)?;
+        Self::open(&all[i], options)
     }
 
     fn open(adapter: &wgpu::Adapter, options: GpuOptions) -> Result<Gpu> {

@@ -30,7 +30,7 @@ pub mod tune;
 pub mod weights;
 
 pub use conv_algo::{ConvAlgo, ConvKey};
-pub use device::{conv_rule, list_adapters, AdapterSummary, Gpu};
+pub use device::{conv_rule, list_adapters, pick_adapter, AdapterSummary, Gpu};
 pub use error::{Error, Result};
 pub use executor::{Executable, OpTiming};
 pub use graph::Graph;

@@ -1,4 +1,5 @@
 //! One module per subcommand. Each exposes `Args` and `run(Args) -> CliResult`.
+pub mod approach_view;
 pub mod bench;
 pub mod demo;
 pub mod detect;
@@ -9,6 +10,7 @@ pub mod forward;
 pub mod keypoints;
 pub mod locate;
 pub mod parity;
+pub mod sim_approach;
 pub mod sim_plan;
 pub mod synth;
 pub mod track;
@@ -21,7 +23,7 @@ pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 /// error that names it.
 #[derive(clap::Args, Clone, Debug)]
 pub struct DeviceArgs {
-    /// Adapter to use: a case-insensitive substring of its name (see `hpps devices`).
+    /// Adapter to use: its index in `hpps devices`, or a case-insensitive substring of its name.
     #[arg(long, env = "HPPS_ADAPTER")]
     pub adapter: Option<String>,
     /// Convolution precision: f32, f16-storage (f16 weights, f32 arithmetic) or f16 (also f16
