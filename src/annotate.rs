@@ -15,9 +15,32 @@ impl std::fmt::Display for CliError {
 
 impl std::error::Error for CliError {}
 
+/// An image file's reader, its format recognised by content (a PNG named `.jpg` is read as
+/// the PNG it is), with the errors a user can act on.
+fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, CliError> {
+    if path.is_dir() {
+        return Err(CliError(format!("{}: is a directory, not an image file", path.display())));
+    }
+    let fail = |e: &dyn std::fmt::Display| CliError(format!("{}: cannot read image: {e}", path.display()));
+    let r = image::ImageReader::open(path).map_err(|e| fail(&e))?;
+    let r = r.with_guessed_format().map_err(|e| fail(&e))?;
+    if r.format().is_none() {
+        return Err(CliError(format!(
+            "{}: not an image this tool reads (PNG, JPEG, BMP or GIF, recognised by content)",
+            path.display()
+        )));
+    }
+    Ok(r)
+}
+
+/// Width and height of an image file from its header, without decoding the pixels.
+pub fn dimensions(path: &Path) -> Result<(u32, u32), CliError> {
+    reader(path)?.into_dimensions().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))
+}
+
 /// Read any image the `image` crate knows, as RGBA.
 pub fn load_rgba(path: &Path) -> Result<RgbaImage, CliError> {
-    let img = image::open(path).map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
+    let img = reader(path)?.decode().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
     let rgba = img.to_rgba8();
     if rgba.width() == 0 || rgba.height() == 0 {
         return Err(CliError(format!("{}: image is empty", path.display())));
@@ -30,13 +53,9 @@ pub fn to_runtime(img: &RgbaImage) -> Result<hpps_runtime::Image, CliError> {
     hpps_runtime::Image::new(img.width(), img.height(), img.as_raw().clone()).map_err(|e| CliError(e.to_string()))
 }
 
-/// Save a PNG, refusing to overwrite an existing file unless `force`.
+/// Save a PNG atomically, refusing to overwrite an existing file unless `force`.
 pub fn save_png(img: &RgbaImage, path: &Path, force: bool) -> Result<(), CliError> {
-    if path.exists() && !force {
-        return Err(CliError(format!("{} already exists; pass --force to overwrite", path.display())));
-    }
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| CliError(format!("{}: cannot write PNG: {e}", path.display())))
+    hpps::output::write_png(img, path, force).map_err(|e| CliError(e.to_string()))
 }
 
 pub fn put(img: &mut RgbaImage, x: i64, y: i64, c: Rgba<u8>) {

@@ -10,9 +10,10 @@
 //! and reported every frame, but does not move the robot (the closed loop is `hpps sim-plan`).
 //! People positions for the planner come from the scene (HPPS detects trolleys only).
 use super::{CliResult, DeviceArgs};
-use crate::annotate::{self, CliError};
+use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::filter::{MmafParams, WorldFilter};
+use hpps::output::{self, OutputDir};
 use hpps::planner::goal::{grasp_pose, trolley_obstacle};
 use hpps::planner::kinematics::RobotLimits;
 use hpps::planner::map::OccupancyMap;
@@ -38,7 +39,8 @@ pub struct Args {
     /// Scene seed.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Output folder (a previous demo output there is replaced; anything else is refused).
+    /// Output folder: new or empty, or a previous demo output (whose own files, listed in its
+    /// manifest, are replaced; other files are kept; a folder the demo did not write is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
     #[command(flatten)]
@@ -71,24 +73,18 @@ pub fn run_default() -> CliResult {
     run(Args::default())
 }
 
-/// File that marks a folder as this demo's output, so a rerun may replace it.
-const MARKER: &str = "demo.json";
+/// Owner line of the output folder's manifest.
+const OWNER: &str = "hpps demo";
 
-fn prepare_out(out: &Path) -> Result<(), CliError> {
-    if out.exists() {
-        let ours = out.join(MARKER).exists();
-        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
-        if !ours && !empty {
-            return Err(CliError(format!(
-                "{} exists and is not a previous demo output; choose another --out",
-                out.display()
-            )));
-        }
-        if ours {
-            std::fs::remove_dir_all(out).map_err(|e| CliError(format!("{}: cannot clear: {e}", out.display())))?;
-        }
-    }
-    std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
+/// Every file a run of `frames` frames writes, relative to `--out`.
+fn planned_files(frames: usize) -> Vec<String> {
+    let mut v: Vec<String> = (0..frames).map(frame_file).collect();
+    v.extend(["approach.gif", "pose.png", "demo.json"].map(String::from));
+    v
+}
+
+fn frame_file(k: usize) -> String {
+    format!("frames/{k:04}.png")
 }
 
 /// One frame's outcome for the target trolley.
@@ -116,6 +112,7 @@ pub fn run(a: Args) -> CliResult {
     if a.frames < 2 {
         return Err("--frames must be at least 2".into());
     }
+    OutputDir::check(&a.out, OWNER, &planned_files(a.frames))?;
     let gpu = a.device.open()?;
     let t_load = Instant::now();
     let cfg = SynthConfig::default();
@@ -123,7 +120,7 @@ pub fn run(a: Args) -> CliResult {
     let mut perception = a.nets.load(&gpu, cfg.setup, cfg.model.clone(), nms)?;
     eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
 
-    prepare_out(&a.out)?;
+    let mut out = OutputDir::prepare(&a.out, OWNER, &planned_files(a.frames))?;
     let seq = ApproachSequence::new(&cfg, a.frames, a.seed)?;
     let model = cfg.model.clone();
 
@@ -248,7 +245,7 @@ pub fn run(a: Args) -> CliResult {
             None => format!("frame {k}: no target yet"),
         };
         annotate::text(&mut pic, 6.0, 6.0, &line, 2, Rgba([255, 255, 255, 255]));
-        annotate::save_png(&pic, &a.out.join(format!("frames/{k:04}.png")), true)?;
+        annotate::save_png(&pic, &out.file(&frame_file(k))?, true)?;
         let small =
             image::imageops::resize(&pic, pic.width() / 2, pic.height() / 2, image::imageops::FilterType::Triangle);
         gif_frames.push(image::Frame::from_parts(small, 0, 0, image::Delay::from_numer_denom_ms(300, 1)));
@@ -267,25 +264,27 @@ pub fn run(a: Args) -> CliResult {
     }
     progress.update(seq.len(), seq.len());
 
-    write_gif(&a.out.join("approach.gif"), gif_frames)?;
-    write_plots(&a.out.join("pose.png"), &rows)?;
+    write_gif(&out.file("approach.gif")?, gif_frames)?;
+    write_plots(&out.file("pose.png")?, &rows)?;
     print_table(&rows, &gpu.summary.name);
     let summary = serde_json::json!({
         "adapter": gpu.summary.name, "frames": rows.len(), "seed": a.seed,
         "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
         "frames_with_pose": rows.iter().filter(|r| r.filtered.is_some()).count(),
     });
-    std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;
+    output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;
     println!("wrote {}/frames/*.png, approach.gif, pose.png", a.out.display());
     Ok(())
 }
 
 fn write_gif(path: &Path, frames: Vec<image::Frame>) -> Result<(), Box<dyn std::error::Error>> {
-    let file = std::fs::File::create(path)?;
-    let mut enc = image::codecs::gif::GifEncoder::new_with_speed(file, 20);
-    enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
-    enc.encode_frames(frames)?;
-    Ok(())
+    let mut file = output::AtomicFile::create(path, true)?;
+    {
+        let mut enc = image::codecs::gif::GifEncoder::new_with_speed(file.writer(), 20);
+        enc.set_repeat(image::codecs::gif::Repeat::Infinite)?;
+        enc.encode_frames(frames)?;
+    }
+    Ok(file.commit()?)
 }
 
 fn write_plots(path: &Path, rows: &[FrameRow]) -> Result<(), Box<dyn std::error::Error>> {
