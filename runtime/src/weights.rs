@@ -137,8 +137,29 @@ impl Weights {
         Error::MissingTensor { path: self.path.clone(), name: name.to_string() }
     }
 
-    /// Read `name` as f32, any supported dtype.
+    /// Read `name` as f32, any supported dtype; NaN or Inf anywhere is an error naming the
+    /// tensor and the first bad index.
     pub fn get(&self, name: &str) -> Result<HostTensor> {
+        let t = self.get_any(name)?;
+        // NaN or Inf in a weight poisons every output (YOLOv5 then finds nothing; a NaN in a
+        // branch HRNet fuses can hide as finite, wrong heatmaps): refuse it here, by name.
+        if let Some((i, v)) = t.first_non_finite() {
+            return Err(Error::File {
+                path: self.path.clone(),
+                reason: format!(
+                    "tensor `{name}` has a non-finite value ({v}) at index {:?} of shape {:?}; the file is corrupt \
+                     or was saved from a diverged training run",
+                    t.index_of(i),
+                    t.shape
+                ),
+            });
+        }
+        Ok(t)
+    }
+
+    /// As [`Weights::get`] but non-finite values are returned, not refused: for data that is
+    /// compared rather than computed with (a parity reference that reports them itself).
+    pub fn get_any(&self, name: &str) -> Result<HostTensor> {
         let st = self.st();
         let view = st.tensor(name).map_err(|_| self.missing(name))?;
         let bytes = view.data();
@@ -158,22 +179,8 @@ impl Weights {
                 })
             }
         };
-        let t = HostTensor { shape: view.shape().to_vec(), data };
-        // NaN or Inf in a weight poisons every output (YOLOv5 then finds nothing; a NaN in a
-        // branch HRNet fuses can hide as finite, wrong heatmaps): refuse it here, by name.
-        if let Some((i, v)) = t.first_non_finite() {
-            return Err(Error::File {
-                path: self.path.clone(),
-                reason: format!(
-                    "tensor `{name}` has a non-finite value ({v}) at index {:?} of shape {:?}; the file is corrupt \
-                     or was saved from a diverged training run",
-                    t.index_of(i),
-                    t.shape
-                ),
-            });
-        }
         self.used.borrow_mut().insert(name.to_string());
-        Ok(t)
+        Ok(HostTensor { shape: view.shape().to_vec(), data })
     }
 
     /// Read `name` and check its shape.

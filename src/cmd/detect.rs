@@ -155,9 +155,10 @@ pub fn run(a: Args) -> CliResult {
 
     let t = std::time::Instant::now();
     let mut results = Vec::with_capacity(inputs.len());
-    for chunk in inputs.chunks(a.batch) {
+    for (chunk, files) in inputs.chunks(a.batch).zip(a.images.chunks(a.batch)) {
         let refs: Vec<&hpps_runtime::Image> = chunk.iter().collect();
-        results.extend(net.detect(&refs, width, height, &cfg)?);
+        let names = || files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+        results.extend(net.detect(&refs, width, height, &cfg).map_err(|e| CliError(format!("{}: {e}", names())))?);
     }
     eprintln!(
         "{} image(s) at {width}x{height} in {:.3} s (first call includes compiling the network)",

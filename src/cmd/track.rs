@@ -62,7 +62,8 @@ fn frames_in(dir: &Path) -> Result<Vec<PathBuf>, String> {
     Ok(v)
 }
 
-fn odometry(path: &Path, frames: usize) -> Result<Vec<Pose2>, String> {
+/// Parses the `--odometry` file: one `{"x", "y", "theta"}` JSON line per frame.
+pub fn odometry(path: &Path, frames: usize) -> Result<Vec<Pose2>, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut poses = vec![];
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
