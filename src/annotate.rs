@@ -33,13 +33,29 @@ fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::
     Ok(r)
 }
 
+/// Largest picture read, in pixels: 64 megapixels (256 MiB as RGBA; an 8K frame is 33 MP). A
+/// few hundred bytes can declare a far larger picture, which would take gigabytes and minutes.
+pub const MAX_PIXELS: u64 = 64 << 20;
+
 /// Width and height of an image file from its header, without decoding the pixels.
 pub fn dimensions(path: &Path) -> Result<(u32, u32), CliError> {
-    reader(path)?.into_dimensions().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))
+    let (w, h) =
+        reader(path)?.into_dimensions().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
+    if w as u64 * h as u64 > MAX_PIXELS {
+        return Err(CliError(format!(
+            "{}: the image declares {w}x{h} pixels ({:.0} megapixels); the tools read up to {} megapixels, \
+             resize it first",
+            path.display(),
+            w as f64 * h as f64 / 1e6,
+            MAX_PIXELS >> 20
+        )));
+    }
+    Ok((w, h))
 }
 
 /// Read any image the `image` crate knows, as RGBA.
 pub fn load_rgba(path: &Path) -> Result<RgbaImage, CliError> {
+    dimensions(path)?;
     let img = reader(path)?.decode().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
     let rgba = img.to_rgba8();
     if rgba.width() == 0 || rgba.height() == 0 {

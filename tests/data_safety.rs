@@ -157,6 +157,7 @@ fn track_args(dir: &Path, nets: NetworkArgs) -> cmd::track::Args {
         camera: dir.join("camera.toml"),
         trolley: None,
         odometry: None,
+        stamps: None,
         out: Some(dir.join("poses.jsonl")),
         force: false,
         scale_intrinsics: false,
@@ -270,4 +271,12 @@ fn sim_plan_checks_every_output_before_the_runs() {
     };
     let e = cmd::sim_plan::run(args).expect_err("must refuse").to_string();
     assert!(e.contains("--iterations must be at least 1"), "{e}");
+}
+
+#[test]
+fn an_image_declaring_a_huge_size_is_refused_before_decoding() {
+    // Found by the fuzzer: 290 bytes of GIF declaring 19456x6320 took 1.5 GB and over a minute.
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fuzz/corpus/image/gif_declares_123_megapixels.bin");
+    let e = hpps_cli::annotate::load_rgba(&p).unwrap_err().to_string();
+    assert!(e.contains("19456x6320") && e.contains("up to 64 megapixels"), "{e}");
 }

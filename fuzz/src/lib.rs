@@ -95,10 +95,14 @@ fn keypoints(data: &[u8], _: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// `hpps track --odometry` with its stamps: the input is `odometry NUL stamps`.
 fn odometry(data: &[u8], dir: &Path) -> Result<(), String> {
-    let p = write(dir, "odom.jsonl", data);
-    let frames = text(data).lines().filter(|l| !l.trim().is_empty()).count();
-    hpps_cli::cmd::track::odometry(&p, frames)?;
+    let cut = data.iter().position(|&b| b == 0).unwrap_or(data.len());
+    let p = write(dir, "odom.jsonl", &data[..cut]);
+    write(dir, "stamps.jsonl", data.get(cut + 1..).unwrap_or_default());
+    let lines = text(&data[..cut]).lines().filter(|l| !l.trim().is_empty()).count();
+    let frames: Vec<PathBuf> = (0..lines.min(64)).map(|k| dir.join(format!("{k:06}.png"))).collect();
+    hpps_cli::cmd::track::odometry(&p, None, &frames)?;
     Ok(())
 }
 

@@ -191,8 +191,14 @@ fn write_seeds(root: &Path) {
     put("keypoints", "kp_example_bins.json", &read("configs/kp_example_bins.json"));
     put(
         "odometry",
-        "odom.jsonl",
+        "per_frame.bin",
         b"{\"x\": 0.0, \"y\": 0.0, \"theta\": 0.0}\n{\"x\": 0.25, \"y\": -0.01, \"theta\": 0.02}\n",
+    );
+    put(
+        "odometry",
+        "stamped.bin",
+        b"{\"stamp\": 0.0, \"x\": 0.0, \"y\": 0.0, \"theta\": 0.0}\n{\"stamp\": 0.5, \"x\": 0.25, \"y\": -0.01, \"theta\": 0.02}\n\0\
+          {\"frame\": \"000000.png\", \"stamp\": 0.1}\n{\"frame\": \"000001.png\", \"stamp\": 0.4}\n",
     );
     let mut m = MAP_YAML.as_bytes().to_vec();
     m.push(0);
