@@ -53,16 +53,14 @@ impl NetworkArgs {
         model: TrolleyModel,
         nms: NmsConfig,
     ) -> Result<Perception, Box<dyn std::error::Error>> {
-        let orientation = self.orientation_path();
-        Ok(Perception::load(
-            gpu,
-            &self.detector,
-            &self.keypoints,
-            orientation.as_deref(),
-            setup,
-            model,
-            self.size,
+        let config = PerceptionConfig {
+            detector: self.detector.clone(),
+            keypoints: self.keypoints.clone(),
+            orientation: self.orientation_path(),
+            size: self.size,
             nms,
-        )?)
+            ..PerceptionConfig::default()
+        };
+        Ok(Perception::new(gpu, setup, model, &config)?)
     }
 }

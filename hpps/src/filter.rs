@@ -139,10 +139,10 @@ impl Mmaf {
             idx = vec![self.window.len() - 1];
         }
         let k = idx.len() as f64;
-        if idx.iter().all(|&i| self.covs[i].is_some()) {
+        let covs: Option<Vec<Cov3>> = idx.iter().map(|&i| self.covs[i]).collect();
+        if let Some(covs) = covs {
             let mut c = [[0.0; 3]; 3];
-            for &i in &idx {
-                let ci = self.covs[i].expect("checked");
+            for ci in covs {
                 for (r, row) in c.iter_mut().enumerate() {
                     for (q, v) in row.iter_mut().enumerate() {
                         *v += ci[r][q] / (k * k);

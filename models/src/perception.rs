@@ -56,6 +56,17 @@ pub struct IdleTrolley {
     pub estimate: Option<TrolleyEstimate>,
 }
 
+impl IdleTrolley {
+    /// The keypoints as the geometry takes them (joint index, pixel, confidence).
+    pub fn keypoint_obs(&self) -> Vec<KeypointObs> {
+        keypoint_obs(&self.keypoints)
+    }
+}
+
+fn keypoint_obs(kps: &[Keypoint]) -> Vec<KeypointObs> {
+    kps.iter().enumerate().map(|(j, k)| KeypointObs::new(j, k.x as f64, k.y as f64, k.conf as f64)).collect()
+}
+
 /// Everything one frame gave, before tracking.
 pub struct FrameResult {
     /// All detections, sorted by confidence.
@@ -181,72 +192,47 @@ fn open(path: &Path, what: &str) -> Result<Weights, PerceptionError> {
 }
 
 impl Perception {
-    /// Load the networks (a keypoint HRNet plus an orientation network, or one MEBOW-style
-    /// network giving both when `orientation` is None) and compile (and warm up) everything for up to `MAX_IDLE`
-    /// crops, so the first frame runs at steady-state speed.
-    #[allow(clippy::too_many_arguments)]
-    pub fn load(
-        gpu: &Arc<Gpu>,
-        detector: &Path,
-        keypoints: &Path,
-        orientation: Option<&Path>,
-        setup: CameraSetup,
-        model: TrolleyModel,
-        size: usize,
-        nms: NmsConfig,
-    ) -> Result<Perception, PerceptionError> {
-        let det_w = open(detector, "detector")?;
-        let kp_w = open(keypoints, "keypoint")?;
-        let or_w = orientation.map(|p| open(p, "orientation")).transpose()?;
-        let mut detector = Yolov5::new(gpu, &det_w)?;
-        let poser = PoseEstimator::new(gpu, &kp_w, or_w.as_ref())?;
-        if poser.bins().is_none() {
-            return Err(PerceptionError::Setup(format!(
-                "{} has no orientation head and no --orientation network was given; HPPS needs the yaw",
-                keypoints.display()
-            )));
-        }
-        let names = detector.names().to_vec();
-        let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
-        let warm = Image::new(8, 8, vec![128; 256])?;
-        detector.detect(&[&warm], size, size, &nms)?;
-        let mut p = Perception {
-            detector,
-            poser,
-            names,
-            idle_class,
-            size,
-            nms,
-            setup,
-            model,
-            geometry: GeometryParams::default(),
-            tracker: Tracker::new(TrackerParams::default()),
-            last_stamp: None,
-        };
-        for n in 1..=MAX_IDLE {
-            p.poser.prepare(n)?;
-        }
-        Ok(p)
-    }
-
-    /// Builds the pipeline from `config`'s weights and a camera.
+    /// Loads the networks named in `config` (a keypoint HRNet plus an orientation network, or
+    /// one MEBOW-style network giving both when `config.orientation` is None) and compiles and
+    /// warms up everything for up to `MAX_IDLE` crops, so the first frame runs at steady-state
+    /// speed.
     pub fn new(
         gpu: &Arc<Gpu>,
         setup: CameraSetup,
         model: TrolleyModel,
         config: &PerceptionConfig,
     ) -> Result<Perception, PerceptionError> {
-        let mut p = Perception::load(
-            gpu,
-            &config.detector,
-            &config.keypoints,
-            config.orientation.as_deref(),
+        let det_w = open(&config.detector, "detector")?;
+        let kp_w = open(&config.keypoints, "keypoint")?;
+        let or_w = config.orientation.as_deref().map(|p| open(p, "orientation")).transpose()?;
+        let mut detector = Yolov5::new(gpu, &det_w)?;
+        let poser = PoseEstimator::new(gpu, &kp_w, or_w.as_ref())?;
+        if poser.bins().is_none() {
+            return Err(PerceptionError::Setup(format!(
+                "{} has no orientation head and no --orientation network was given; HPPS needs the yaw",
+                config.keypoints.display()
+            )));
+        }
+        let names = detector.names().to_vec();
+        let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
+        let warm = Image::new(8, 8, vec![128; 256])?;
+        detector.detect(&[&warm], config.size, config.size, &config.nms)?;
+        let mut p = Perception {
+            detector,
+            poser,
+            names,
+            idle_class,
+            size: config.size,
+            nms: config.nms,
             setup,
             model,
-            config.size,
-            config.nms,
-        )?;
-        p.tracker = Tracker::new(config.tracker);
+            geometry: GeometryParams::default(),
+            tracker: Tracker::new(config.tracker),
+            last_stamp: None,
+        };
+        for n in 1..=MAX_IDLE {
+            p.poser.prepare(n)?;
+        }
         Ok(p)
     }
 
@@ -344,12 +330,7 @@ impl Perception {
                     let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
                     decode_standard(&probs).ok()
                 });
-                let kps: Vec<KeypointObs> = p
-                    .keypoints
-                    .iter()
-                    .enumerate()
-                    .map(|(j, kp)| KeypointObs::new(j, kp.x as f64, kp.y as f64, kp.conf as f64))
-                    .collect();
+                let kps = keypoint_obs(&p.keypoints);
                 let estimate = orientation
                     .as_ref()
                     .and_then(|o| locate(&self.setup, &self.model, &kps, &o.yaw_input(), &self.geometry).estimate);

@@ -37,7 +37,7 @@ pub struct Args {
     /// Scene seed.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Output folder (a previous demo output there is replaced; anything else is refused).
+    /// Output folder (the files of a previous demo output there are replaced, other files kept; any other non-empty folder is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
     /// The networks to load.
@@ -100,10 +100,37 @@ fn prepare_out(out: &Path) -> Result<(), CliError> {
             )));
         }
         if ours {
-            std::fs::remove_dir_all(out).map_err(|e| CliError(format!("{}: cannot clear: {e}", out.display())))?;
+            clear_previous(out)
+                .map_err(|e| CliError(format!("{}: cannot clear the previous demo output: {e}", out.display())))?;
         }
     }
     std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
+}
+
+/// Removes only the files a previous demo run wrote (its summary, animation, plot and numbered
+/// frames), so anything a user put in the folder survives a rerun.
+fn clear_previous(out: &Path) -> std::io::Result<()> {
+    for name in [MARKER, "approach.gif", "pose.png"] {
+        let p = out.join(name);
+        if p.is_file() {
+            std::fs::remove_file(p)?;
+        }
+    }
+    let frames = out.join("frames");
+    if frames.is_dir() {
+        for e in std::fs::read_dir(&frames)? {
+            let p = e?.path();
+            let stem_is_index =
+                p.file_stem().and_then(|s| s.to_str()).is_some_and(|s| s.bytes().all(|b| b.is_ascii_digit()));
+            if p.is_file() && stem_is_index && p.extension().is_some_and(|e| e == "png") {
+                std::fs::remove_file(p)?;
+            }
+        }
+        if std::fs::read_dir(&frames)?.next().is_none() {
+            std::fs::remove_dir(&frames)?;
+        }
+    }
+    Ok(())
 }
 
 /// `--latency`: `measured` or seconds ≥ 0.
@@ -316,5 +343,33 @@ fn print_table(rows: &[FrameRow], adapter: &str) {
             format!("{:.2}, {:.2}", r.v, r.w),
             r.status
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rerun_removes_only_the_demos_own_files() {
+        let dir = std::env::temp_dir().join(format!("hpps-demo-out-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("frames")).unwrap();
+        for f in [MARKER, "approach.gif", "pose.png", "frames/0000.png", "frames/0001.png"] {
+            std::fs::write(dir.join(f), b"demo").unwrap();
+        }
+        std::fs::write(dir.join("thesis.tex"), b"mine").unwrap();
+        std::fs::write(dir.join("frames/notes.txt"), b"mine").unwrap();
+        prepare_out(&dir).unwrap();
+        assert_eq!(std::fs::read(dir.join("thesis.tex")).unwrap(), b"mine");
+        assert_eq!(std::fs::read(dir.join("frames/notes.txt")).unwrap(), b"mine");
+        for f in [MARKER, "approach.gif", "pose.png", "frames/0000.png", "frames/0001.png"] {
+            assert!(!dir.join(f).exists(), "{f} should have been replaced");
+        }
+        // A folder that is not a demo output is refused and left alone.
+        std::fs::remove_file(dir.join("frames/notes.txt")).unwrap();
+        assert!(prepare_out(&dir).is_err());
+        assert!(dir.join("thesis.tex").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

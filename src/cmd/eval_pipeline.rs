@@ -8,7 +8,7 @@
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
-use hpps::geometry::{locate, GeometryParams, KeypointObs};
+use hpps::geometry::{locate, GeometryParams};
 use hpps::relabel::resolve;
 use hpps::tracker::{Tracker, TrackerParams};
 use hpps::Pose2;
@@ -92,12 +92,7 @@ fn run_frame(
             .filter(|(_, v)| *v >= 0.3)
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(t, _)| {
-                let keypoints: Vec<KeypointObs> = t
-                    .keypoints
-                    .iter()
-                    .enumerate()
-                    .map(|(j, k)| KeypointObs::new(j, k.x as f64, k.y as f64, k.conf as f64))
-                    .collect();
+                let keypoints = t.keypoint_obs();
                 let orientation: Vec<f64> = t.orientation_bins.iter().map(|&x| x as f64).collect();
                 let pose = t.estimate.as_ref().map(|e| e.pose);
                 let plain = GeometryParams { relabel: false, ..p.geometry };

@@ -226,9 +226,9 @@ pub fn run(a: Args) -> CliResult {
     } else {
         print_table(&report);
     }
-    match first {
-        Some(n) => {
-            let l = report.layers.iter().find(|l| l.name == n).expect("named layer");
+    match report.layers.iter().find(|l| !l.ok) {
+        Some(l) => {
+            let n = &l.name;
             if l.non_finite_got + l.non_finite_want > 0 {
                 Err(format!(
                     "`{n}` holds non-finite values ({} in the model's output, {} in the reference; first at {:?})",

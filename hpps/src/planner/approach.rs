@@ -3,12 +3,13 @@
 //! simulator use (grasp pose, trolley box obstacles, Multi-Risk-RRT, Kanayama tracking) so a
 //! robot integrator does not have to assemble them.
 use super::goal::{grasp_pose, trolley_obstacle};
-use super::kanayama::{track, TrackerGains};
+use super::kanayama::TrackerGains;
 use super::kinematics::RobotLimits;
 use super::map::OccupancyMap;
+use super::navigator::Navigator;
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::{PedestrianTrack, RiskParams, SceneRisk};
-use super::rrt::{PlanStatus, Planner, RobotState};
+use super::rrt::{PlanStatus, RobotState};
 use crate::error::Result;
 use crate::pose::Pose2;
 use crate::ros::Twist;
@@ -28,12 +29,10 @@ pub struct Command {
 /// Multi-Risk-RRT toward the grasp pose of a trolley, with the robot's last command as its
 /// velocity state. All poses are in one fixed frame (odometry, REP-105 `odom`).
 pub struct ApproachPlanner {
-    planner: Planner,
+    nav: Navigator,
     map: OccupancyMap,
     limits: RobotLimits,
     model: TrolleyModel,
-    /// Tracking gains of the Kanayama controller.
-    pub gains: TrackerGains,
     /// Pedestrian risk settings.
     pub risk: RiskParams,
     /// Distance from the trolley's handle end to the grasp pose, metres.
@@ -46,11 +45,16 @@ impl ApproachPlanner {
     /// makes the plan reproducible.
     pub fn new(map: OccupancyMap, model: TrolleyModel, limits: RobotLimits, seed: u64) -> Result<Self> {
         Ok(ApproachPlanner {
-            planner: Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), limits, seed)?,
+            nav: Navigator::new(
+                PlannerKind::MultiRiskRrt,
+                PlannerParams::default(),
+                limits,
+                TrackerGains::default(),
+                seed,
+            )?,
             map,
             limits,
             model,
-            gains: TrackerGains::default(),
             risk: RiskParams::default(),
             standoff: 0.45,
             last: (0.0, 0.0),
@@ -64,6 +68,11 @@ impl ApproachPlanner {
         let n = ((2.0 * half_size / res).ceil() as usize).max(2);
         let map = OccupancyMap::from_fn(n, n, res, [-half_size, -half_size], |_, _| false);
         Self::new(map, model, RobotLimits::default(), seed)
+    }
+
+    /// Tracking gains of the Kanayama controller.
+    pub fn gains_mut(&mut self) -> &mut TrackerGains {
+        &mut self.nav.gains
     }
 
     /// The robot's limits.
@@ -85,7 +94,6 @@ impl ApproachPlanner {
         pedestrians: &[PedestrianTrack],
     ) -> Command {
         let goal = grasp_pose(target, &self.model, self.standoff);
-        self.planner.set_goal(goal);
         let mut boxes = vec![trolley_obstacle(target, &self.model)];
         boxes.extend(other_trolleys.iter().map(|p| trolley_obstacle(p, &self.model)));
         let risk = SceneRisk {
@@ -98,13 +106,10 @@ impl ApproachPlanner {
         };
         let (v0, w0) = self.last;
         let state = RobotState { pose: *robot, v: v0, w: w0, t: stamp };
-        let plan = self.planner.plan(&state, &risk);
-        let (v, w) = if plan.status == PlanStatus::Following {
-            track(&plan.trajectory, robot, v0, w0, stamp, dt, &self.gains, &self.limits)
-        } else {
-            self.limits.clamp_command(v0, w0, 0.0, 0.0, dt)
-        };
+        let status = self.nav.plan(goal, &state, &risk).status;
+        // Without a committed trajectory the controller brakes.
+        let (v, w) = self.nav.control(robot, v0, w0, stamp, dt);
         self.last = (v, w);
-        Command { twist: Twist::unicycle(v, w), status: plan.status, goal }
+        Command { twist: Twist::unicycle(v, w), status, goal }
     }
 }
