@@ -70,11 +70,6 @@ impl ApproachPlanner {
         Self::new(map, model, RobotLimits::default(), seed)
     }
 
-    /// Tracking gains of the Kanayama controller.
-    pub fn gains_mut(&mut self) -> &mut TrackerGains {
-        &mut self.nav.gains
-    }
-
     /// The robot's limits.
     pub fn limits(&self) -> &RobotLimits {
         &self.limits
