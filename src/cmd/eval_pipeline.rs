@@ -174,7 +174,9 @@ pub fn run(a: Args) -> CliResult {
             let (net, poses) = run_frame(&mut p, &tf)?;
             tally.add(&tf, &net);
             frames_run += 1;
-            let odom = hpps::odometry::pose_at(&odo, k as f64 * seq.dt).unwrap_or(seq.robot_poses[k]);
+            // Never fall back to the true pose: that would flatter the filtered error.
+            let odom = hpps::odometry::pose_at(&odo, k as f64 * seq.dt)
+                .ok_or_else(|| format!("approach frame {k}: no odometry at {:.2} s", k as f64 * seq.dt))?;
             tracker.update(odom, &poses);
             let t = tf.target_label();
             rows.push(ApproachRow {
