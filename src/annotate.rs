@@ -15,9 +15,48 @@ impl std::fmt::Display for CliError {
 
 impl std::error::Error for CliError {}
 
+/// An image file's reader, its format recognised by content (a PNG named `.jpg` is read as
+/// the PNG it is), with the errors a user can act on.
+fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>, CliError> {
+    if path.is_dir() {
+        return Err(CliError(format!("{}: is a directory, not an image file", path.display())));
+    }
+    let fail = |e: &dyn std::fmt::Display| CliError(format!("{}: cannot read image: {e}", path.display()));
+    let r = image::ImageReader::open(path).map_err(|e| fail(&e))?;
+    let r = r.with_guessed_format().map_err(|e| fail(&e))?;
+    if r.format().is_none() {
+        return Err(CliError(format!(
+            "{}: not an image this tool reads (PNG, JPEG, BMP or GIF, recognised by content)",
+            path.display()
+        )));
+    }
+    Ok(r)
+}
+
+/// Largest picture read, in pixels: 64 megapixels (256 MiB as RGBA; an 8K frame is 33 MP). A
+/// few hundred bytes can declare a far larger picture, which would take gigabytes and minutes.
+pub const MAX_PIXELS: u64 = 64 << 20;
+
+/// Width and height of an image file from its header, without decoding the pixels.
+pub fn dimensions(path: &Path) -> Result<(u32, u32), CliError> {
+    let (w, h) =
+        reader(path)?.into_dimensions().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
+    if w as u64 * h as u64 > MAX_PIXELS {
+        return Err(CliError(format!(
+            "{}: the image declares {w}x{h} pixels ({:.0} megapixels); the tools read up to {} megapixels, \
+             resize it first",
+            path.display(),
+            w as f64 * h as f64 / 1e6,
+            MAX_PIXELS >> 20
+        )));
+    }
+    Ok((w, h))
+}
+
 /// Read any image the `image` crate knows, as RGBA.
 pub fn load_rgba(path: &Path) -> Result<RgbaImage, CliError> {
-    let img = image::open(path).map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
+    dimensions(path)?;
+    let img = reader(path)?.decode().map_err(|e| CliError(format!("{}: cannot read image: {e}", path.display())))?;
     let rgba = img.to_rgba8();
     if rgba.width() == 0 || rgba.height() == 0 {
         return Err(CliError(format!("{}: image is empty", path.display())));
@@ -30,13 +69,9 @@ pub fn to_runtime(img: &RgbaImage) -> Result<hpps_runtime::Image, CliError> {
     hpps_runtime::Image::new(img.width(), img.height(), img.as_raw().clone()).map_err(|e| CliError(e.to_string()))
 }
 
-/// Save a PNG, refusing to overwrite an existing file unless `force`.
+/// Save a PNG atomically, refusing to overwrite an existing file unless `force`.
 pub fn save_png(img: &RgbaImage, path: &Path, force: bool) -> Result<(), CliError> {
-    if path.exists() && !force {
-        return Err(CliError(format!("{} already exists; pass --force to overwrite", path.display())));
-    }
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| CliError(format!("{}: cannot write PNG: {e}", path.display())))
+    hpps::output::write_png(img, path, force).map_err(|e| CliError(e.to_string()))
 }
 
 /// Sets one pixel, ignoring coordinates outside the image.

@@ -35,7 +35,7 @@ fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {
         ..Args::default()
     };
     run(args(&out)).expect("demo runs");
-    for f in ["frames/0000.png", "frames/0002.png", "approach.gif", "pose.png", "demo.json"] {
+    for f in ["frames/0000.png", "frames/0002.png", "approach.gif", "pose.png", "demo.json", ".hpps-outputs"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
     // The camera frame (640 × 480) beside a 480 × 480 top-down view.
@@ -53,7 +53,7 @@ fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {
     std::fs::create_dir_all(&foreign).unwrap();
     std::fs::write(foreign.join("notes.txt"), "mine").unwrap();
     let e = run(args(&foreign)).expect_err("must refuse").to_string();
-    assert!(e.contains("not a previous demo output"), "{e}");
+    assert!(e.contains("not written by hpps demo"), "{e}");
     assert_eq!(std::fs::read_to_string(foreign.join("notes.txt")).unwrap(), "mine");
 }
 
@@ -98,6 +98,7 @@ fn track_writes_one_json_line_per_frame() {
         fps: 10.0,
         out: Some(out.clone()),
         force: false,
+        scale_intrinsics: false,
         nets: nets(),
         device: Default::default(),
     };

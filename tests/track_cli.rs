@@ -51,6 +51,7 @@ fn track_matches_odometry_by_time_and_reports_ros_poses() {
         fps: 10.0,
         out: Some(out),
         force: true,
+        scale_intrinsics: false,
         nets: Default::default(),
         device: Default::default(),
     };

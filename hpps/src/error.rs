@@ -12,6 +12,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+    /// An output file exists and `--force` was not given.
+    #[error("{path} already exists; pass --force to overwrite it")]
+    Exists { path: PathBuf },
     /// A file could be read but not parsed (TOML/JSON syntax or a wrong type).
     #[error("{path}: {msg}")]
     Parse { path: PathBuf, msg: String },
@@ -38,19 +41,10 @@ pub fn read_text(path: &std::path::Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })
 }
 
-/// Writes a text file, naming it on failure. Refuses to replace an existing
+/// Writes a text file atomically, naming it on failure. Refuses to replace an existing
 /// file unless `force` is set, so a user's file is never overwritten silently.
 pub fn write_text(path: &std::path::Path, text: &str, force: bool) -> Result<()> {
-    if path.exists() && !force {
-        return Err(Error::Io {
-            path: path.to_path_buf(),
-            source: std::io::Error::new(
-                std::io::ErrorKind::AlreadyExists,
-                "file exists; refusing to overwrite it (use --force)",
-            ),
-        });
-    }
-    std::fs::write(path, text).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+    crate::output::write_bytes(path, text.as_bytes(), force)
 }
 
 /// Fails unless `v` is finite, naming the field.

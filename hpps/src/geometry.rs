@@ -28,6 +28,7 @@
 //!
 //! One keypoint that passes the guards is enough for a pose.
 use crate::camera::CameraSetup;
+use crate::error::Error;
 use crate::pose::{wrap_angle, Pose2};
 use crate::trolley::TrolleyModel;
 use glam::{DVec2, DVec3};
@@ -113,6 +114,24 @@ pub struct GeometryParams {
 
 fn yes() -> bool {
     true
+}
+
+impl GeometryParams {
+    /// Every threshold a finite number in its range (a NaN threshold would reject nothing).
+    pub fn validate(&self) -> crate::error::Result<()> {
+        let field = |f: &str, v: f64, ok: bool, range: &str| {
+            if v.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(Error::invalid(f, format!("must be a finite number {range}, got {v}")))
+            }
+        };
+        field("min_conf", self.min_conf, (0.0..=1.0).contains(&self.min_conf), "in [0, 1]")?;
+        field("min_ray_plane_cos", self.min_ray_plane_cos, (0.0..=1.0).contains(&self.min_ray_plane_cos), "in [0, 1]")?;
+        field("min_height_gap", self.min_height_gap, self.min_height_gap >= 0.0, ">= 0")?;
+        field("max_range", self.max_range, self.max_range > 0.0, "> 0")?;
+        field("pixel_sigma", self.pixel_sigma, self.pixel_sigma >= 0.0, ">= 0")
+    }
 }
 
 impl Default for GeometryParams {

@@ -44,6 +44,9 @@ fn one() -> f64 {
     1.0
 }
 
+/// Largest |`yaw_deg`| accepted.
+pub const MAX_YAW_DEG: f64 = 720.0;
+
 /// One keypoint entry of `kp.json`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -135,8 +138,9 @@ impl KpFile {
             return Err(err("\"yaw_frame\"/\"yaw_sigma_deg\" only go with \"yaw_deg\"".into()));
         }
         if let Some(y) = f.yaw_deg {
-            if !y.is_finite() {
-                return Err(err(format!("yaw_deg must be finite, got {y}")));
+            // Beyond a few turns the number is a mistake, and sin/cos of it are noise.
+            if !(y.is_finite() && y.abs() <= MAX_YAW_DEG) {
+                return Err(err(format!("yaw_deg must be an angle in degrees within ±{MAX_YAW_DEG}, got {y:e}")));
             }
         }
         if let Some(s) = f.yaw_sigma_deg {
@@ -212,6 +216,18 @@ impl KpFile {
 /// Runs the geometry on a parsed file. Errors when no keypoint is usable, listing
 /// every keypoint's reason.
 pub fn locate_file(setup: &CameraSetup, model: &TrolleyModel, kp: &KpFile, p: &GeometryParams) -> Result<LocateOutput> {
+    p.validate()?;
+    let cam = &setup.camera;
+    for (i, k) in kp.keypoints.iter().enumerate() {
+        // Pixel centres at integer coordinates: the image spans [-0.5, width - 0.5].
+        let inside = (-0.5..=cam.width as f64 - 0.5).contains(&k.u) && (-0.5..=cam.height as f64 - 0.5).contains(&k.v);
+        if !inside {
+            return Err(Error::invalid(
+                format!("keypoints[{i}]"),
+                format!("({}, {}) lies outside the camera's {}x{} image", k.u, k.v, cam.width, cam.height),
+            ));
+        }
+    }
     let yaw = kp.yaw_input()?;
     let located: Located = locate(setup, model, &kp.observations(), &yaw, p);
     let rejected: Vec<RejectedKp> =

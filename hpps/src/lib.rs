@@ -9,7 +9,8 @@
 //! Perception path: keypoints ([`geometry::KeypointObs`]) and the orientation bins
 //! ([`orientation::decode`]) give a pose in the robot frame ([`geometry::locate`]);
 //! [`filter::WorldFilter`] / [`tracker::Tracker`] refine it over time in the odometry
-//! frame. [`kpfile`] is the `hpps locate` input; [`rng`] is a small seeded PRNG.
+//! frame. [`kpfile`] is the `hpps locate` input; [`rng`] is a small seeded PRNG; [`output`]
+//! is how every command writes files (checked up front, atomic, never a user's file lost).
 pub mod camera;
 pub mod error;
 pub mod filter;
@@ -17,6 +18,7 @@ pub mod geometry;
 pub mod kpfile;
 pub mod odometry;
 pub mod orientation;
+pub mod output;
 pub mod planner;
 pub mod pose;
 pub mod relabel;

@@ -42,13 +42,14 @@ fn lines(path: &Path) -> Result<Vec<(usize, serde_json::Value)>> {
 }
 
 fn number(path: &Path, line: usize, v: &serde_json::Value, key: &str) -> Result<f64> {
-    match v.get(key).and_then(|x| x.as_f64()) {
-        Some(x) if x.is_finite() => Ok(x),
-        _ => Err(Error::Parse {
-            path: path.to_path_buf(),
-            msg: format!("line {line}: missing finite number `{key}`"),
-        }),
-    }
+    let msg = match v.get(key) {
+        None => format!("line {line}: missing number `{key}`"),
+        Some(x) => match x.as_f64() {
+            Some(f) if f.is_finite() => return Ok(f),
+            _ => format!("line {line}: `{key}` must be a finite number, got {x}"),
+        },
+    };
+    Err(Error::Parse { path: path.to_path_buf(), msg })
 }
 
 /// Reads `odometry.jsonl`; stamps must increase strictly.

@@ -116,6 +116,15 @@ impl TrolleyModel {
             return Err(Error::invalid("keypoints", "the model needs at least one keypoint"));
         }
         for (i, k) in self.keypoints.iter().enumerate() {
+            if k.name.trim().is_empty() {
+                return Err(Error::invalid(format!("keypoints[{i}].name"), "must not be empty"));
+            }
+            if let Some(j) = self.keypoints[..i].iter().position(|o| o.name == k.name) {
+                return Err(Error::invalid(
+                    format!("keypoints[{i}].name"),
+                    format!("`{}` is also the name of keypoints[{j}]; every keypoint needs its own name", k.name),
+                ));
+            }
             for (f, v) in [("x", k.x), ("y", k.y), ("zeta", k.zeta)] {
                 check_finite(&format!("keypoints[{i}].{f}"), v)?;
             }

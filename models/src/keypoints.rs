@@ -220,6 +220,10 @@ impl PoseEstimator {
                 exe.run_with(|enc| pre.record(enc))?.into_iter().find(|(n, _)| n == "orientation").map(|(_, t)| t);
         }
         let kps = kps.ok_or_else(|| Error::invalid("internal: the keypoint graph has no `keypoints` output"))?;
+        kps.check_finite("the keypoint network's output `keypoints`")?;
+        if let Some(o) = &orientation {
+            o.check_finite("the orientation network's output `orientation`")?;
+        }
         let bins = orientation.as_ref().map(|o| o.numel() / n);
         Ok(crops
             .iter()

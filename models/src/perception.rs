@@ -213,6 +213,16 @@ impl Perception {
                 config.keypoints.display()
             )));
         }
+        if poser.joints() != model.len() {
+            return Err(PerceptionError::Setup(format!(
+                "{} predicts {} keypoints but the trolley model has {} ({}); the model's keypoints must be the \
+                 network's joints, in order",
+                config.keypoints.display(),
+                poser.joints(),
+                model.len(),
+                model.keypoints.iter().map(|k| k.name.as_str()).collect::<Vec<_>>().join(", ")
+            )));
+        }
         let names = detector.names().to_vec();
         let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
         let warm = Image::new(8, 8, vec![128; 256])?;

@@ -166,6 +166,17 @@ impl Preprocessor {
         }
         let limit = self.gpu.limits.max_storage_buffer_binding_size;
         let total: u64 = images.iter().map(|i| i.rgba.len() as u64).sum();
+        if let Some(big) = images.iter().find(|i| i.rgba.len() as u64 > limit) {
+            // No batch or input size helps with one picture larger than a binding: say so.
+            let side = ((limit / 4) as f64).sqrt() as u64;
+            return Err(Error::invalid(format!(
+                "a {}x{} image is {} bytes as RGBA, more than this adapter's largest storage binding ({limit} \
+                 bytes); resize it first (to at most about {side}x{side} pixels)",
+                big.width,
+                big.height,
+                big.rgba.len()
+            )));
+        }
         if total > limit {
             return Err(Error::LimitExceeded { bytes: total, limit });
         }

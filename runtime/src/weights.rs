@@ -37,11 +37,49 @@ impl HostTensor {
     pub fn numel(&self) -> usize {
         self.data.len()
     }
+
+    /// The first element that is NaN or infinite: its flat index and value.
+    pub fn first_non_finite(&self) -> Option<(usize, f32)> {
+        self.data.iter().position(|v| !v.is_finite()).map(|i| (i, self.data[i]))
+    }
+
+    /// `flat` as a multi-dimensional index of this shape, e.g. `[3, 0, 1, 2]`.
+    pub fn index_of(&self, flat: usize) -> Vec<usize> {
+        let mut rest = flat;
+        let mut idx = vec![0; self.shape.len()];
+        for (d, &n) in self.shape.iter().enumerate().rev() {
+            if n > 0 {
+                idx[d] = rest % n;
+                rest /= n;
+            }
+        }
+        idx
+    }
+
+    /// Fails when an element is NaN or infinite, naming `what`, the element and its value: a
+    /// network output or input that is not finite is a broken model or input, never a result.
+    /// One pass over host memory, negligible beside the dispatch that produced it.
+    pub fn check_finite(&self, what: &str) -> Result<()> {
+        match self.first_non_finite() {
+            None => Ok(()),
+            Some((i, v)) => Err(Error::invalid(format!(
+                "{what} has a non-finite value ({v}) at index {:?} of shape {:?}; the weights or the input are broken",
+                self.index_of(i),
+                self.shape
+            ))),
+        }
+    }
 }
 
 impl Weights {
     pub fn open(path: impl AsRef<Path>) -> Result<Weights> {
         let path = path.as_ref().to_path_buf();
+        if path.is_dir() {
+            return Err(Error::File {
+                path,
+                reason: "is a directory, not a safetensors file".into(),
+            });
+        }
         let file = std::fs::File::open(&path)
             .map_err(|e| Error::File { path: path.clone(), reason: format!("cannot open: {e}") })?;
         // SAFETY: the file is only read; a concurrent writer could change bytes under us, which
@@ -101,8 +139,29 @@ impl Weights {
         Error::MissingTensor { path: self.path.clone(), name: name.to_string() }
     }
 
-    /// Read `name` as f32, any supported dtype.
+    /// Read `name` as f32, any supported dtype; NaN or Inf anywhere is an error naming the
+    /// tensor and the first bad index.
     pub fn get(&self, name: &str) -> Result<HostTensor> {
+        let t = self.get_any(name)?;
+        // NaN or Inf in a weight poisons every output (YOLOv5 then finds nothing; a NaN in a
+        // branch HRNet fuses can hide as finite, wrong heatmaps): refuse it here, by name.
+        if let Some((i, v)) = t.first_non_finite() {
+            return Err(Error::File {
+                path: self.path.clone(),
+                reason: format!(
+                    "tensor `{name}` has a non-finite value ({v}) at index {:?} of shape {:?}; the file is corrupt \
+                     or was saved from a diverged training run",
+                    t.index_of(i),
+                    t.shape
+                ),
+            });
+        }
+        Ok(t)
+    }
+
+    /// As [`Weights::get`] but non-finite values are returned, not refused: for data that is
+    /// compared rather than computed with (a parity reference that reports them itself).
+    pub fn get_any(&self, name: &str) -> Result<HostTensor> {
         let st = self.st();
         let view = st.tensor(name).map_err(|_| self.missing(name))?;
         let bytes = view.data();
@@ -256,19 +315,22 @@ impl<'a> Prefix<'a> {
     }
 }
 
-/// Write named f32 tensors to a safetensors file, refusing to overwrite unless `overwrite`.
+/// Write named f32 tensors to a safetensors file (atomically: a failed write leaves the
+/// previous file), refusing to overwrite unless `overwrite`.
 pub fn save(
     path: &Path,
     tensors: &[(String, HostTensor)],
     metadata: Option<std::collections::HashMap<String, String>>,
     overwrite: bool,
 ) -> Result<()> {
-    if path.exists() && !overwrite {
-        return Err(Error::File {
+    let file_err = |e: hpps::Error| match e {
+        hpps::Error::Exists { .. } => Error::File {
             path: path.to_path_buf(),
             reason: "already exists; pass --force to overwrite".into(),
-        });
-    }
+        },
+        e => Error::File { path: path.to_path_buf(), reason: output_reason(e) },
+    };
+    hpps::output::check_new(path, overwrite).map_err(file_err)?;
     let bytes: Vec<Vec<u8>> = tensors.iter().map(|(_, t)| bytemuck::cast_slice(&t.data).to_vec()).collect();
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
         .iter()
@@ -279,8 +341,17 @@ pub fn save(
             Ok((n.clone(), v))
         })
         .collect::<Result<_>>()?;
-    safetensors::serialize_to_file(views, &metadata, path).map_err(|e| Error::File {
+    let data = safetensors::serialize(views, &metadata).map_err(|e| Error::File {
         path: path.to_path_buf(),
-        reason: format!("cannot write: {e}"),
-    })
+        reason: format!("cannot serialise: {e}"),
+    })?;
+    hpps::output::write_bytes(path, &data, overwrite).map_err(file_err)
+}
+
+/// The reason of an output error without the path (which `Error::File` prints itself).
+fn output_reason(e: hpps::Error) -> String {
+    match e {
+        hpps::Error::Io { source, .. } => source.to_string(),
+        other => other.to_string(),
+    }
 }

@@ -12,8 +12,9 @@
 //! handle, time, path length, collisions, perception latency.
 use super::approach_view::{annotate_camera, side_by_side, top_down};
 use super::{CliResult, DeviceArgs};
-use crate::annotate::{self, CliError};
+use crate::annotate;
 use crate::perception::NetworkArgs;
+use hpps::output::{self, AtomicFile, OutputDir};
 use hpps::planner::PlannerKind;
 use hpps::Pose2;
 use hpps_models::nms::NmsConfig;
@@ -37,7 +38,8 @@ pub struct Args {
     /// Scene seed.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
-    /// Output folder (the files of a previous demo output there are replaced, other files kept; any other non-empty folder is refused).
+    /// Output folder: new or empty, or a previous demo output (whose own files, listed in its
+    /// manifest, are replaced; other files are kept; a folder the demo did not write is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
     /// The networks to load.
@@ -86,51 +88,19 @@ pub fn run_default() -> CliResult {
     run(Args { device: DeviceArgs::from_env()?, ..Args::default() })
 }
 
-/// File that marks a folder as this demo's output, so a rerun may replace it.
-const MARKER: &str = "demo.json";
+/// Owner line of the output folder's manifest.
+const OWNER: &str = "hpps demo";
 
-fn prepare_out(out: &Path) -> Result<(), CliError> {
-    if out.exists() {
-        let ours = out.join(MARKER).exists();
-        let empty = std::fs::read_dir(out).map(|mut d| d.next().is_none()).unwrap_or(false);
-        if !ours && !empty {
-            return Err(CliError(format!(
-                "{} exists and is not a previous demo output; choose another --out",
-                out.display()
-            )));
-        }
-        if ours {
-            clear_previous(out)
-                .map_err(|e| CliError(format!("{}: cannot clear the previous demo output: {e}", out.display())))?;
-        }
-    }
-    std::fs::create_dir_all(out.join("frames")).map_err(|e| CliError(format!("{}: {e}", out.display())))
+/// The files a run writes besides its frames, relative to `--out` (frames are checked as they are
+/// written: a frame file the manifest does not list is never overwritten).
+fn planned_files(frames: usize) -> Vec<String> {
+    let mut v: Vec<String> = (0..frames).map(frame_file).collect();
+    v.extend(["approach.gif", "pose.png", "demo.json"].map(String::from));
+    v
 }
 
-/// Removes only the files a previous demo run wrote (its summary, animation, plot and numbered
-/// frames), so anything a user put in the folder survives a rerun.
-fn clear_previous(out: &Path) -> std::io::Result<()> {
-    for name in [MARKER, "approach.gif", "pose.png"] {
-        let p = out.join(name);
-        if p.is_file() {
-            std::fs::remove_file(p)?;
-        }
-    }
-    let frames = out.join("frames");
-    if frames.is_dir() {
-        for e in std::fs::read_dir(&frames)? {
-            let p = e?.path();
-            let stem_is_index =
-                p.file_stem().and_then(|s| s.to_str()).is_some_and(|s| s.bytes().all(|b| b.is_ascii_digit()));
-            if p.is_file() && stem_is_index && p.extension().is_some_and(|e| e == "png") {
-                std::fs::remove_file(p)?;
-            }
-        }
-        if std::fs::read_dir(&frames)?.next().is_none() {
-            std::fs::remove_dir(&frames)?;
-        }
-    }
-    Ok(())
+fn frame_file(k: usize) -> String {
+    format!("frames/{k:04}.png")
 }
 
 /// `--latency`: `measured` or seconds ≥ 0.
@@ -187,13 +157,15 @@ pub fn run(a: Args) -> CliResult {
     if !(a.perception_hz.is_finite() && a.perception_hz > 0.0) {
         return Err("--perception-hz must be > 0".into());
     }
+    OutputDir::check(&a.out, OWNER, &planned_files(a.frames))?;
     let gpu = a.device.open()?;
     let t_load = Instant::now();
     let synth = SynthConfig::default();
     let nms = NmsConfig { conf: a.conf, ..NmsConfig::default() };
     let mut perception = a.nets.load(&gpu, synth.setup, synth.model.clone(), nms)?;
     eprintln!("models loaded and warmed in {:.1} s", t_load.elapsed().as_secs_f64());
-    prepare_out(&a.out)?;
+
+    let mut out = OutputDir::prepare(&a.out, OWNER, &planned_files(a.frames))?;
 
     let cfg = LoopConfig {
         latency,
@@ -203,8 +175,9 @@ pub fn run(a: Args) -> CliResult {
         ..LoopConfig::default()
     };
     let mut lp = ApproachLoop::new(&synth, cfg, a.seed)?;
-    let gif_file = std::fs::File::create(a.out.join("approach.gif"))?;
-    let mut gif = image::codecs::gif::GifEncoder::new_with_speed(gif_file, 20);
+    // Streamed one frame at a time into a temporary file, renamed into place at the end.
+    let mut gif_file = AtomicFile::create(&out.file("approach.gif")?, true)?;
+    let mut gif = image::codecs::gif::GifEncoder::new_with_speed(gif_file.writer(), 20);
     gif.set_repeat(image::codecs::gif::Repeat::Infinite)?;
     let mut progress = Progress::new("demo", !a.quiet);
     let mut rows: Vec<FrameRow> = vec![];
@@ -233,7 +206,7 @@ pub fn run(a: Args) -> CliResult {
             annotate_camera(&mut pic, &fr, &names, &line);
             let view = top_down(&lp, pic.height());
             let both = side_by_side(&pic, &view);
-            annotate::save_png(&both, &a.out.join(format!("frames/{k:04}.png")), true)?;
+            annotate::save_png(&both, &out.file(&frame_file(k))?, true)?;
             let small = image::imageops::resize(
                 &both,
                 both.width() / 2,
@@ -261,7 +234,8 @@ pub fn run(a: Args) -> CliResult {
     }
     progress.update(1000, 1000);
     drop(gif);
-    write_plots(&a.out.join("pose.png"), &rows)?;
+    gif_file.commit()?;
+    write_plots(&out.file("pose.png")?, &rows)?;
     print_table(&rows, &gpu.summary.name);
     let (ep, eh) = lp.final_error();
     let mean_ms = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
@@ -291,8 +265,8 @@ pub fn run(a: Args) -> CliResult {
         "perception_latency_ms_mean": mean_ms, "latency": a.latency, "perception_hz": a.perception_hz,
         "wall_s": t_run.elapsed().as_secs_f64(),
     });
-    std::fs::write(a.out.join(MARKER), serde_json::to_string_pretty(&summary)?)?;
-    println!("wrote {}/frames/*.png, approach.gif, pose.png, {MARKER}", a.out.display());
+    output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;
+    println!("wrote {}/frames/*.png, approach.gif, pose.png, demo.json", a.out.display());
     Ok(())
 }
 
@@ -343,33 +317,5 @@ fn print_table(rows: &[FrameRow], adapter: &str) {
             format!("{:.2}, {:.2}", r.v, r.w),
             r.status
         );
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_rerun_removes_only_the_demos_own_files() {
-        let dir = std::env::temp_dir().join(format!("hpps-demo-out-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(dir.join("frames")).unwrap();
-        for f in [MARKER, "approach.gif", "pose.png", "frames/0000.png", "frames/0001.png"] {
-            std::fs::write(dir.join(f), b"demo").unwrap();
-        }
-        std::fs::write(dir.join("thesis.tex"), b"mine").unwrap();
-        std::fs::write(dir.join("frames/notes.txt"), b"mine").unwrap();
-        prepare_out(&dir).unwrap();
-        assert_eq!(std::fs::read(dir.join("thesis.tex")).unwrap(), b"mine");
-        assert_eq!(std::fs::read(dir.join("frames/notes.txt")).unwrap(), b"mine");
-        for f in [MARKER, "approach.gif", "pose.png", "frames/0000.png", "frames/0001.png"] {
-            assert!(!dir.join(f).exists(), "{f} should have been replaced");
-        }
-        // A folder that is not a demo output is refused and left alone.
-        std::fs::remove_file(dir.join("frames/notes.txt")).unwrap();
-        assert!(prepare_out(&dir).is_err());
-        assert!(dir.join("thesis.tex").exists());
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

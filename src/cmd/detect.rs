@@ -3,6 +3,7 @@
 //! optionally writes JSON and an annotated PNG per image.
 use super::{CliResult, DeviceArgs};
 use crate::annotate::{self, CliError};
+use hpps::output::OutputPlan;
 use hpps_models::nms::NmsConfig;
 use hpps_models::yolov5::{ImageDetections, Yolov5};
 use hpps_models::Network;
@@ -106,13 +107,6 @@ fn annotate_path(out: &Path, index: usize, count: usize) -> PathBuf {
     out.with_file_name(format!("{stem}_{index}.png"))
 }
 
-fn refuse_existing(path: &Path, force: bool) -> Result<(), CliError> {
-    if path.exists() && !force {
-        return Err(CliError(format!("{} already exists; pass --force to overwrite", path.display())));
-    }
-    Ok(())
-}
-
 fn draw(img: &mut image::RgbaImage, r: &ImageDetections, names: &[String]) {
     let side = img.width().min(img.height()) as f32;
     let thick = (side / 320.0).round().max(1.0) as i64 + 1;
@@ -141,12 +135,16 @@ pub fn run(a: Args) -> CliResult {
     };
     cfg.check()?;
     // Check every output and input before the slow part.
+    let mut plan = OutputPlan::new(a.force).input("--detector", &a.detector);
+    for p in &a.images {
+        plan = plan.input("an input image", p);
+    }
     if let Some(j) = &a.json {
-        refuse_existing(j, a.force)?;
+        plan = plan.output("--json", j)?;
     }
     if let Some(out) = &a.annotate {
         for i in 0..a.images.len() {
-            refuse_existing(&annotate_path(out, i, a.images.len()), a.force)?;
+            plan = plan.output("--annotate", &annotate_path(out, i, a.images.len()))?;
         }
     }
     let pictures: Vec<image::RgbaImage> = a.images.iter().map(|p| annotate::load_rgba(p)).collect::<Result<_, _>>()?;
@@ -160,9 +158,10 @@ pub fn run(a: Args) -> CliResult {
 
     let t = std::time::Instant::now();
     let mut results = Vec::with_capacity(inputs.len());
-    for chunk in inputs.chunks(a.batch) {
+    for (chunk, files) in inputs.chunks(a.batch).zip(a.images.chunks(a.batch)) {
         let refs: Vec<&hpps_runtime::Image> = chunk.iter().collect();
-        results.extend(net.detect(&refs, width, height, &cfg)?);
+        let names = || files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+        results.extend(net.detect(&refs, width, height, &cfg).map_err(|e| CliError(format!("{}: {e}", names())))?);
     }
     eprintln!(
         "{} image(s) at {width}x{height} in {:.3} s (first call includes compiling the network)",
@@ -210,9 +209,7 @@ pub fn run(a: Args) -> CliResult {
             classes: &names,
             images: json_images,
         };
-        refuse_existing(j, a.force)?;
-        std::fs::write(j, serde_json::to_string_pretty(&doc)? + "\n")
-            .map_err(|e| CliError(format!("{}: cannot write JSON: {e}", j.display())))?;
+        hpps::output::write_bytes(j, (serde_json::to_string_pretty(&doc)? + "\n").as_bytes(), a.force)?;
         println!("wrote {}", j.display());
     }
     Ok(())

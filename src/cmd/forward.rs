@@ -29,9 +29,10 @@ pub struct Args {
 
 /// Runs `hpps forward`.
 pub fn run(a: Args) -> CliResult {
-    if a.output.exists() && !a.force {
-        return Err(format!("{} already exists; pass --force to overwrite", a.output.display()).into());
-    }
+    hpps::output::OutputPlan::new(a.force)
+        .input("--input", &a.input)
+        .input("--weights", &a.weights)
+        .output("--output", &a.output)?;
     let input = Weights::open(&a.input)?;
     let images = input.get("images")?;
     let gpu = a.device.open()?;

@@ -5,6 +5,7 @@
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use hpps::orientation::{decode, Refine};
+use hpps::output::OutputPlan;
 use hpps_models::keypoints::{crop_for_box, Pose, PoseEstimator};
 use hpps_runtime::Weights;
 use image::Rgba;
@@ -78,9 +79,11 @@ fn check_box(b: [f32; 4], i: usize, w: u32, h: u32, aspect: f32) -> Result<(), S
 /// Runs `hpps keypoints`.
 pub fn run(a: Args) -> CliResult {
     if let Some(out) = &a.annotate {
-        if out.exists() && !a.force {
-            return Err(format!("{} already exists; pass --force to overwrite", out.display()).into());
+        let mut plan = OutputPlan::new(a.force).input("the image", &a.image).input("--keypoints", &a.keypoints);
+        if let Some(o) = &a.orientation {
+            plan = plan.input("--orientation", o);
         }
+        plan.output("--annotate", out)?;
     }
     let img = annotate::load_rgba(&a.image)?;
     let (iw, ih) = (img.width(), img.height());

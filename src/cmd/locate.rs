@@ -76,6 +76,9 @@ pub fn run(args: Args) -> CliResult {
         None => TrolleyModel::default(),
     };
     let kps = KpFile::load_many(&args.keypoints)?;
+    if !(0.0..=1.0).contains(&args.min_conf) {
+        return Err(format!("--min-conf must be a number in [0, 1], got {}", args.min_conf).into());
+    }
     if !(args.pixel_sigma >= 0.0 && args.pixel_sigma.is_finite()) {
         return Err(format!("--pixel-sigma must be >= 0, got {}", args.pixel_sigma).into());
     }

@@ -182,7 +182,7 @@ pub fn run(a: Args) -> CliResult {
     compared.sort_by_key(|(n, _)| order.iter().position(|o| o == n).unwrap_or(usize::MAX));
     let mut layers = vec![];
     for (name, got) in compared {
-        let want = reference.get(name)?;
+        let want = reference.get_any(name)?;
         if want.shape != got.shape {
             return Err(format!(
                 "{}: `{name}` has shape {:?} in the reference, the model gives {:?} (was REF made from these weights?)",

@@ -5,6 +5,7 @@
 //! planning time per cycle, and a PNG of one run's trajectories per scenario.
 //! Pedestrians reach the planner through a noisy tracker unless `--perfect-tracking`.
 use super::CliResult;
+use hpps::output::OutputPlan;
 use hpps::planner::PlannerKind;
 use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
 use hpps_sim::synth::progress::Progress;
@@ -62,16 +63,25 @@ pub fn run(args: Args) -> CliResult {
     }
     let scenarios: Vec<Scenario> = args.scenario.iter().map(|p| Scenario::load(p)).collect::<Result<_, _>>()?;
     let summary_path = args.out.join("summary.json");
-    let mut outputs = vec![summary_path.clone()];
-    outputs.extend(scenarios.iter().map(|s| args.out.join(format!("{}.png", s.name))));
-    if !args.force {
-        if let Some(p) = outputs.iter().find(|p| p.exists()) {
-            return Err(format!("{}: exists; refusing to overwrite it (use --force)", p.display()).into());
-        }
+    if args.out.exists() && !args.out.is_dir() {
+        return Err(format!("{}: --out exists and is not a folder", args.out.display()).into());
     }
     std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: {e}", args.out.display()))?;
+    // Every output is checked before the runs: none exists (unless --force), none is a folder,
+    // none is a scenario file, no two are the same.
+    let mut plan = OutputPlan::new(args.force);
+    for p in &args.scenario {
+        plan = plan.input("--scenario", p);
+    }
+    plan = plan.output("summary.json", &summary_path)?;
+    for s in &scenarios {
+        plan = plan.output(&format!("the plot of scenario `{}`", s.name), &args.out.join(format!("{}.png", s.name)))?;
+    }
     let mut cfg = SimConfig::default();
     if let Some(n) = args.iterations {
+        if n == 0 {
+            return Err("--iterations must be at least 1 (tree expansions per planning cycle)".into());
+        }
         cfg.planner.iterations = n;
     }
     if args.perfect_tracking {
@@ -143,8 +153,7 @@ pub fn run(args: Args) -> CliResult {
     let json = serde_json::json!({
         "tracking": cfg.tracking, "seeds": [args.seed, args.seed + args.runs - 1], "rows": json,
     });
-    std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)
-        .map_err(|e| format!("{}: {e}", summary_path.display()))?;
+    hpps::output::write_bytes(&summary_path, serde_json::to_string_pretty(&json)?.as_bytes(), args.force)?;
     println!("wrote {} and one PNG per scenario in {}", summary_path.display(), args.out.display());
     Ok(())
 }

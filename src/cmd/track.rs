@@ -22,6 +22,7 @@ use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::odometry::{pose_at, read_odometry, read_stamps};
+use hpps::output::{AtomicFile, OutputPlan};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_models::nms::NmsConfig;
 use std::io::Write;
@@ -55,6 +56,10 @@ pub struct Args {
     /// Replace the --out file if it exists.
     #[arg(long)]
     pub force: bool,
+    /// Frames whose size differs from the camera file's width x height are refused; with this
+    /// flag the intrinsics are scaled to the frames' size instead (the same lens, resized images).
+    #[arg(long)]
+    pub scale_intrinsics: bool,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -130,7 +135,7 @@ fn stamps(a: &Args, frames: &[PathBuf]) -> Result<Vec<f64>, Box<dyn std::error::
 
 /// Robot pose per frame: time-stamped odometry interpolated at each frame's stamp, or (a file
 /// without stamps) one pose per frame in frame order.
-fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2>, Box<dyn std::error::Error>> {
+pub fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2>, Box<dyn std::error::Error>> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
     let stamped = serde_json::from_str::<serde_json::Value>(first).ok().is_some_and(|v| v.get("stamp").is_some());
@@ -171,10 +176,75 @@ fn odometry(path: &Path, frames: &[PathBuf], stamps: &[f64]) -> Result<Vec<Pose2
     Ok(poses)
 }
 
+/// The frames' common size, read from their headers (no decoding).
+fn frame_size(frames: &[PathBuf]) -> Result<(u32, u32), String> {
+    let mut size = None;
+    for p in frames {
+        let wh = annotate::dimensions(p).map_err(|e| e.to_string())?;
+        match size {
+            None => size = Some((p, wh)),
+            Some((first, s)) if s != wh => {
+                return Err(format!(
+                    "{}: {}x{} differs from {} ({}x{}); all frames must have the same size",
+                    p.display(),
+                    wh.0,
+                    wh.1,
+                    first.display(),
+                    s.0,
+                    s.1
+                ))
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(size.map(|(_, s)| s).unwrap_or((0, 0)))
+}
+
+/// The camera for frames of `size`: the file's own when the sizes agree, scaled intrinsics
+/// when asked for, else an error (a resized frame with unscaled intrinsics gives wrong poses).
+fn camera_for(mut setup: CameraSetup, size: (u32, u32), scale: bool, camera: &Path) -> Result<CameraSetup, String> {
+    let c = &mut setup.camera;
+    if (c.width, c.height) == size {
+        return Ok(setup);
+    }
+    if !scale {
+        return Err(format!(
+            "the frames are {}x{} but {} describes a {}x{} camera; pass frames of the camera's size, \
+             or --scale-intrinsics if they are the same lens resized",
+            size.0,
+            size.1,
+            camera.display(),
+            c.width,
+            c.height
+        ));
+    }
+    let (sx, sy) = (size.0 as f64 / c.width as f64, size.1 as f64 / c.height as f64);
+    // Pixel-centre convention: scale about the image corner (-0.5, -0.5).
+    c.fx *= sx;
+    c.fy *= sy;
+    c.cx = (c.cx + 0.5) * sx - 0.5;
+    c.cy = (c.cy + 0.5) * sy - 0.5;
+    (c.width, c.height) = size;
+    setup.validate().map_err(|e| e.to_string())?;
+    Ok(setup)
+}
+
 /// Runs `hpps track`.
 pub fn run(a: Args) -> CliResult {
+    let mut plan = OutputPlan::new(a.force).input("--camera", &a.camera);
+    for p in [&a.trolley, &a.odometry, &a.stamps, &a.nets.orientation].into_iter().flatten() {
+        plan = plan.input("an input file", p);
+    }
+    plan = plan.input("--detector", &a.nets.detector).input("--keypoints", &a.nets.keypoints);
     let frames = frames_in(&a.frames)?;
-    let setup = CameraSetup::load(&a.camera)?;
+    for f in &frames {
+        plan = plan.input("a frame", f);
+    }
+    if let Some(p) = &a.out {
+        plan.output("--out", p)?;
+    }
+    let size = frame_size(&frames)?;
+    let setup = camera_for(CameraSetup::load(&a.camera)?, size, a.scale_intrinsics, &a.camera)?;
     let model = match &a.trolley {
         Some(p) => TrolleyModel::load(p)?,
         None => TrolleyModel::default(),
@@ -184,17 +254,29 @@ pub fn run(a: Args) -> CliResult {
         Some(p) => odometry(p, &frames, &stamps)?,
         None => vec![Pose2::new(0.0, 0.0, 0.0); frames.len()],
     };
-    let mut out: Box<dyn Write> = match &a.out {
-        Some(p) => {
-            if p.exists() && !a.force {
-                return Err(format!("{} already exists; pass --force to overwrite", p.display()).into());
-            }
-            Box::new(std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?)
-        }
-        None => Box::new(std::io::stdout()),
-    };
     let gpu = a.device.open()?;
     let mut perception = a.nets.load(&gpu, setup, model, NmsConfig::default())?;
+    // The file appears only once the whole run succeeded; a failed run leaves nothing.
+    let mut file = a.out.as_deref().map(|p| AtomicFile::create(p, a.force)).transpose()?;
+    let result = match file.as_mut() {
+        Some(f) => run_frames(&frames, &stamps, &odo, &mut perception, f),
+        None => run_frames(&frames, &stamps, &odo, &mut perception, &mut std::io::stdout()),
+    };
+    match (result, file, &a.out) {
+        (Ok(()), Some(f), _) => Ok(f.commit()?),
+        (Ok(()), None, _) => Ok(()),
+        (Err(e), Some(_), Some(p)) => Err(format!("{e}; nothing was written to {}", p.display()).into()),
+        (Err(e), _, _) => Err(e),
+    }
+}
+
+fn run_frames(
+    frames: &[PathBuf],
+    stamps: &[f64],
+    odo: &[Pose2],
+    perception: &mut hpps_models::perception::Perception,
+    out: &mut dyn Write,
+) -> CliResult {
     for (k, path) in frames.iter().enumerate() {
         let img = annotate::to_runtime(&annotate::load_rgba(path)?)?;
         let (fr, tracks) = perception.process_frame(&img, odo[k], stamps[k])?;

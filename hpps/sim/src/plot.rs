@@ -15,7 +15,7 @@
 //! Non-finite points (NaN) are skipped and break a line, which is how "no pose in
 //! this frame" shows as a gap.
 use crate::font::{ink, GLYPH_H, GLYPH_W};
-use hpps::error::{Error, Result};
+use hpps::error::Result;
 use image::{Rgb, RgbImage};
 use std::path::Path;
 
@@ -269,14 +269,7 @@ pub fn save_grid(figs: &[Figure], cols: u32, cell_w: u32, cell_h: u32, path: &Pa
 }
 
 fn save_image(img: &RgbImage, path: &Path, force: bool) -> Result<()> {
-    if path.exists() && !force {
-        return Err(Error::Image {
-            path: path.to_path_buf(),
-            msg: "file exists; refusing to overwrite it (use --force)".into(),
-        });
-    }
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|e| Error::Image { path: path.to_path_buf(), msg: e.to_string() })
+    hpps::output::write_png(img, path, force)
 }
 
 /// "Nice" tick positions (1, 2, 5 × 10^k steps) with labels.

@@ -199,8 +199,14 @@ impl PlannerParams {
         if self.nv == 0 || self.nw == 0 || self.nv * self.nw > 64 {
             return Err(Error::invalid("planner.nv", "need nv ≥ 1, nw ≥ 1 and nv·nw ≤ 64"));
         }
-        if self.max_depth == 0 || self.iterations == 0 || self.max_nodes < 2 {
-            return Err(Error::invalid("planner.max_depth", "max_depth, iterations must be ≥ 1 and max_nodes ≥ 2"));
+        for (f, v, min) in [
+            ("max_depth", self.max_depth as usize, 1),
+            ("iterations", self.iterations, 1),
+            ("max_nodes", self.max_nodes, 2),
+        ] {
+            if v < min {
+                return Err(Error::invalid(format!("planner.{f}"), format!("must be at least {min}, got {v}")));
+            }
         }
         Ok(())
     }

@@ -93,6 +93,7 @@ impl Yolov5 {
             .find(|(n, _)| n == "pred")
             .map(|(_, t)| t)
             .ok_or_else(|| Error::invalid("no pred output"))?;
+        pred.check_finite("the detector's output `pred`")?;
         let per_image = nms(&pred, cfg)?;
         Ok(per_image
             .into_iter()

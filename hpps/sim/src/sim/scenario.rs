@@ -236,7 +236,10 @@ impl Scenario {
             }
         }
         if !(self.time_limit > 0.0 && self.time_limit.is_finite()) {
-            return Err(Error::invalid("time_limit", "must be > 0 s"));
+            return Err(Error::invalid(
+                "time_limit",
+                format!("must be a finite number of seconds > 0, got {}", self.time_limit),
+            ));
         }
         if !(self.standoff >= 0.0 && self.standoff.is_finite()) {
             return Err(Error::invalid("trolley.standoff", "must be ≥ 0 m"));

@@ -85,13 +85,13 @@ pub(crate) fn mkdir(p: &Path) -> Result<()> {
     std::fs::create_dir_all(p).map_err(|source| Error::Io { path: p.to_path_buf(), source })
 }
 
+// The folder was checked by `check_output_dir`; files are replaced atomically.
 pub(crate) fn write(p: &Path, text: &str) -> Result<()> {
-    std::fs::write(p, text).map_err(|source| Error::Io { path: p.to_path_buf(), source })
+    hpps::output::write_bytes(p, text.as_bytes(), true)
 }
 
 pub(crate) fn save_png(img: &image::RgbImage, p: &Path) -> Result<()> {
-    img.save_with_format(p, image::ImageFormat::Png)
-        .map_err(|e| Error::Image { path: p.to_path_buf(), msg: e.to_string() })
+    hpps::output::write_png(img, p, true)
 }
 
 /// YOLO label text for one image (see the module docs).
