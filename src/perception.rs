@@ -20,7 +20,7 @@ pub struct NetworkArgs {
     /// exists, else the keypoint network must carry the orientation head.
     #[arg(long)]
     pub orientation: Option<PathBuf>,
-    /// Detector input size (multiple of 32).
+    /// Detector input size N: a square N x N letterbox, a multiple of 32.
     #[arg(long, default_value_t = 320)]
     pub size: usize,
 }

@@ -67,7 +67,7 @@ fn keypoints_command_rejects_bad_boxes_before_touching_the_gpu() {
         assert!(e.contains(want) && e.contains("--box #1"), "{b}: {e}");
     }
     let mut a = args(src, &["1,2,30,40"], None, false);
-    a.input_size = "192".into();
+    a.input_size = "192x".into();
     let e = run(a).unwrap_err().to_string();
-    assert!(e.contains("WIDTHxHEIGHT"), "{e}");
+    assert!(e.contains("--input-size `192x`") && e.contains("WxH (width x height"), "{e}");
 }

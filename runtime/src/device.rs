@@ -327,7 +327,7 @@ impl Gpu {
         }
         if s.is_software() {
             line.push_str(
-                "\nwarning: this is a software (CPU) Vulkan adapter; expect seconds per frame, not milliseconds",
+                "\nwarning: this is a software (CPU) Vulkan adapter: the networks run on the CPU, far slower than on a GPU",
             );
         }
         line

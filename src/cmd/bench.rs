@@ -20,7 +20,7 @@ pub struct Args {
     /// MEBOW); several, comma-separated, sweep them in one call (one report each).
     #[arg(long, default_value = "yolov5n", value_delimiter = ',')]
     pub model: Vec<String>,
-    /// Input size: one number for a square input, or WxH (width first, as in every hpps command).
+    /// Input size WxH (width x height) as in every hpps command, or N for a square input.
     /// Default 640 for YOLOv5, 192x256 for HRNet/MEBOW.
     #[arg(long)]
     pub size: Option<String>,
@@ -44,20 +44,11 @@ pub struct Args {
     pub device: DeviceArgs,
 }
 
-/// `--size` as (height, width): `N` or `WxH`.
+/// `--size` as (height, width), read as `N` or `WxH` by the shared [`super::parse_wxh`].
 fn parse_size(s: &Option<String>, default: (usize, usize)) -> Result<(usize, usize), String> {
     let Some(s) = s else { return Ok(default) };
-    let parse = |v: &str| match v.trim().parse::<usize>() {
-        Ok(n) if n > 0 => Ok(n),
-        _ => Err(format!("--size: `{s}` is not N or WxH with positive numbers")),
-    };
-    match s.split_once('x') {
-        Some((w, h)) => Ok((parse(h)?, parse(w)?)),
-        None => {
-            let v = parse(s)?;
-            Ok((v, v))
-        }
-    }
+    let (w, h) = super::parse_wxh("--size", s)?;
+    Ok((h, w))
 }
 
 /// One network compiled for the benchmark, with what it took to get there.

@@ -25,7 +25,7 @@ pub struct Args {
     /// A separate orientation network (MEBOW weights).
     #[arg(long)]
     pub orientation: Option<PathBuf>,
-    /// Network input size, WIDTHxHEIGHT.
+    /// Network input size WxH (width x height), or N for a square crop.
     #[arg(long, default_value = "192x256")]
     pub input_size: String,
     /// Draw the boxes, keypoints and orientation arrows into this PNG.
@@ -55,12 +55,11 @@ fn parse_box(s: &str, i: usize) -> Result<[f32; 4], String> {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("--input-size `{s}`: expected WIDTHxHEIGHT"))?;
-    let p = |t: &str| t.trim().parse::<u32>().map_err(|_| format!("--input-size `{s}`: `{t}` is not a whole number"));
-    Ok((p(w)?, p(h)?))
+    let (w, h) = super::parse_wxh("--input-size", s)?;
+    let fit = |v: usize| u32::try_from(v).map_err(|_| format!("--input-size `{s}`: {v} is too large"));
+    Ok((fit(w)?, fit(h)?))
 }
 
-/// A box must lie inside the picture (a user typed it) and have an area.
 fn check_box(b: [f32; 4], i: usize, w: u32, h: u32, aspect: f32) -> Result<(), String> {
     crop_for_box(b, w, h, aspect).map_err(|e| format!("--box #{}: {e}", i + 1))?;
     if b[0] < 0.0 || b[1] < 0.0 || b[2] > w as f32 || b[3] > h as f32 {

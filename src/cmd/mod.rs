@@ -18,6 +18,34 @@ pub mod track;
 /// Every subcommand returns this; the message is printed as `error: ...`.
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
+pub use hpps_sim::synth::progress::Progress;
+
+/// `--size` of every command: `N` (square) or `WxH`, width first, both positive whole numbers.
+/// Returns (width, height); `flag` names the option in the error.
+pub fn parse_wxh(flag: &str, s: &str) -> Result<(usize, usize), String> {
+    let bad =
+        || format!("{flag} `{s}`: expected N or WxH (width x height, e.g. 640 or 640x384), positive whole numbers");
+    let num = |t: &str| match t.trim().parse::<usize>() {
+        Ok(n) if n > 0 => Ok(n),
+        _ => Err(bad()),
+    };
+    match s.split_once(['x', 'X']) {
+        Some((w, h)) => Ok((num(w)?, num(h)?)),
+        None => {
+            let n = num(s)?;
+            Ok((n, n))
+        }
+    }
+}
+
+/// On a software (CPU) adapter, says once on stderr what `what` (e.g. "the first frame") cost
+/// on this device, measured: the adapter line only warns that the networks run on the CPU.
+pub fn note_software_cost(gpu: &hpps_runtime::Gpu, what: &str, secs: f64) {
+    if gpu.summary.is_software() {
+        eprintln!("note: software adapter: {what} took {secs:.2} s on this device");
+    }
+}
+
 /// The device options shared by every command that runs on the GPU: each flag also reads
 /// its `HPPS_*` environment variable, and a value that is not one of the listed ones is an
 /// error that names it.

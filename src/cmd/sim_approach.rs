@@ -11,7 +11,6 @@ use hpps_sim::sim::approach_loop::{ApproachLoop, LoopConfig, LoopOutcome};
 use hpps_sim::sim::report::quantile;
 use hpps_sim::synth::progress::Progress;
 use hpps_sim::synth::scene::SynthConfig;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 
 /// `hpps sim-approach` options.
@@ -69,7 +68,7 @@ pub fn run(a: Args) -> CliResult {
     let mut perception = a.nets.load(&gpu, synth.setup, synth.model.clone(), NmsConfig::default())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let total = conditions.len() * a.runs as usize;
-    let mut progress = Progress::new("sim-approach", !a.quiet && std::io::stderr().is_terminal());
+    let mut progress = Progress::new("sim-approach", !a.quiet);
     let mut rows = vec![];
     let mut done = 0;
     for &c in &conditions {

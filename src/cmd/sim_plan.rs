@@ -9,7 +9,6 @@ use hpps::output::OutputPlan;
 use hpps::planner::PlannerKind;
 use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
 use hpps_sim::synth::progress::Progress;
-use std::io::IsTerminal;
 use std::path::PathBuf;
 
 /// `hpps sim-plan` options.
@@ -88,7 +87,7 @@ pub fn run(args: Args) -> CliResult {
         cfg.tracking = None;
     }
     let total = scenarios.len() * kinds.len() * args.runs as usize;
-    let mut progress = Progress::new("sim-plan", !args.quiet && !args.verbose && std::io::stderr().is_terminal());
+    let mut progress = Progress::new("sim-plan", !args.quiet && !args.verbose);
     let mut done = 0;
     cfg.planner.validate()?;
     let half = (0.5 * cfg.trolley.body.length, 0.5 * cfg.trolley.body.width);

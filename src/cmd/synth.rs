@@ -43,7 +43,7 @@ pub struct Args {
     /// Write into a non-empty --out, overwriting files of the same names.
     #[arg(long)]
     pub force: bool,
-    /// No progress bar.
+    /// No progress bar (there is none when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
 }

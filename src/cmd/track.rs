@@ -18,7 +18,7 @@
 //!     "odom": {"header": {"stamp": {"sec": 12, "nanosec": 430000000}, "frame_id": "odom"},
 //!              "pose": {"pose": {"position": {..}, "orientation": {..}}, "covariance": [36 numbers]}},
 //!     "base_footprint": {..}}]}`.
-use super::{CliResult, DeviceArgs};
+use super::{CliResult, DeviceArgs, Progress};
 use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::odometry::{pose_at, read_odometry, read_stamps};
@@ -259,8 +259,8 @@ pub fn run(a: Args) -> CliResult {
     // The file appears only once the whole run succeeded; a failed run leaves nothing.
     let mut file = a.out.as_deref().map(|p| AtomicFile::create(p, a.force)).transpose()?;
     let result = match file.as_mut() {
-        Some(f) => run_frames(&frames, &stamps, &odo, &mut perception, f),
-        None => run_frames(&frames, &stamps, &odo, &mut perception, &mut std::io::stdout()),
+        Some(f) => run_frames(&frames, &stamps, &odo, &mut perception, &gpu, f),
+        None => run_frames(&frames, &stamps, &odo, &mut perception, &gpu, &mut std::io::stdout()),
     };
     match (result, file, &a.out) {
         (Ok(()), Some(f), _) => Ok(f.commit()?),
@@ -275,11 +275,17 @@ fn run_frames(
     stamps: &[f64],
     odo: &[Pose2],
     perception: &mut hpps_models::perception::Perception,
+    gpu: &hpps_runtime::Gpu,
     out: &mut dyn Write,
 ) -> CliResult {
+    let mut progress = Progress::new("track", frames.len() > 1);
     for (k, path) in frames.iter().enumerate() {
         let img = annotate::to_runtime(&annotate::load_rgba(path)?)?;
+        let t0 = std::time::Instant::now();
         let (fr, tracks) = perception.process_frame(&img, odo[k], stamps[k])?;
+        if k == 0 {
+            super::note_software_cost(gpu, "the first frame", t0.elapsed().as_secs_f64());
+        }
         let trolleys: Vec<serde_json::Value> = tracks
             .iter()
             .map(|t| {
@@ -296,6 +302,7 @@ fn run_frames(
             "latency_ms": fr.detect_ms + fr.pose_ms + fr.geometry_ms,
         });
         writeln!(out, "{line}")?;
+        progress.update(k + 1, frames.len());
     }
     Ok(())
 }

@@ -1,6 +1,8 @@
-//! A dependency-free progress bar on stderr: `label [#####.....] 12/40 3.1 it/s ETA 9 s`.
-//! Redrawn in place with `\r` at most ten times a second; a final newline on finish.
-use std::io::Write;
+//! The one progress bar of every long command, on stderr:
+//! `label [#####.....] 12/40 3.1 it/s ETA 9 s`. Redrawn in place with `\r` at most ten times a
+//! second, with a final newline on finish, and only when stderr is a terminal: in a log file
+//! or a pipe a `\r` redraw is noise, so there it draws nothing.
+use std::io::{IsTerminal, Write};
 use std::time::Instant;
 
 pub struct Progress {
@@ -11,14 +13,25 @@ pub struct Progress {
 }
 
 impl Progress {
-    /// `enabled = false` makes every call a no-op (for `--quiet` and tests).
+    /// A bar that draws only when `enabled` (false for `--quiet` and tests) and stderr is a
+    /// terminal; otherwise every call is a no-op.
     pub fn new(label: &str, enabled: bool) -> Self {
+        Self::with_terminal(label, enabled, std::io::stderr().is_terminal())
+    }
+
+    /// As [`Progress::new`], with the terminal test given (`terminal = false`: never draws).
+    pub fn with_terminal(label: &str, enabled: bool, terminal: bool) -> Self {
         Progress {
             label: label.to_string(),
             start: Instant::now(),
             last: None,
-            enabled,
+            enabled: enabled && terminal,
         }
+    }
+
+    /// True when this bar draws anything.
+    pub fn is_drawn(&self) -> bool {
+        self.enabled
     }
 
     /// The bar text for `done` of `total` after `secs` seconds (no terminal control).
@@ -51,6 +64,8 @@ impl Progress {
         let _ = write!(err, "\r{}", Self::line(&self.label, done, total, secs));
         if done >= total {
             let _ = writeln!(err);
+            // Finished: a later update (a loop that reports completion twice) draws nothing.
+            self.enabled = false;
         }
         let _ = err.flush();
     }
@@ -65,5 +80,12 @@ mod tests {
         let l = Progress::line("synth", 10, 40, 2.0);
         assert!(l.starts_with("synth [########......................] 10/40 5.0 it/s ETA 6 s"), "{l}");
         assert!(Progress::line("x", 3, 3, 1.0).contains(&"#".repeat(30)));
+    }
+
+    #[test]
+    fn draws_only_on_a_terminal_and_when_enabled() {
+        assert!(Progress::with_terminal("x", true, true).is_drawn());
+        assert!(!Progress::with_terminal("x", true, false).is_drawn());
+        assert!(!Progress::with_terminal("x", false, true).is_drawn());
     }
 }
