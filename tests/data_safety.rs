@@ -102,17 +102,12 @@ fn forward_refuses_to_write_over_its_input_or_weights_even_with_force() {
 fn detect_args(images: Vec<PathBuf>, json: Option<PathBuf>, annotate: Option<PathBuf>) -> cmd::detect::Args {
     cmd::detect::Args {
         images,
-        detector: PathBuf::from("no/such/detector.safetensors"),
+        detector: Some(PathBuf::from("no/such/detector.safetensors")),
         json,
         annotate,
-        size: "320".into(),
-        conf: 0.25,
-        iou: 0.45,
-        max_det: 300,
-        agnostic: false,
-        batch: 8,
+        size: Some("320".into()),
         force: true,
-        device: Default::default(),
+        ..Default::default()
     }
 }
 

@@ -29,17 +29,10 @@ impl Drop for TempDir {
 fn args(images: Vec<PathBuf>, detector: PathBuf) -> detect::Args {
     detect::Args {
         images,
-        detector,
-        json: None,
-        annotate: None,
-        size: "640".into(),
-        conf: 0.25,
-        iou: 0.45,
-        max_det: 300,
-        agnostic: false,
-        batch: 8,
-        force: false,
+        detector: Some(detector),
+        size: Some("640".into()),
         device: DeviceArgs::default(),
+        ..Default::default()
     }
 }
 
@@ -76,7 +69,7 @@ fn detect_command_reproduces_pytorch_boxes_in_original_pixels() {
     let json = dir.0.join("det.json");
     let png = dir.0.join("annotated.png");
     let mut a = args(vec![p0.clone(), p1.clone()], golden("yolov5n_nc2.weights.safetensors"));
-    a.size = "320x256".into();
+    a.size = Some("320x256".into());
     a.json = Some(json.clone());
     a.annotate = Some(png.clone());
     detect::run(a).unwrap();
@@ -117,7 +110,7 @@ fn detect_command_reproduces_pytorch_boxes_in_original_pixels() {
 
     // Existing outputs are not overwritten without --force.
     let mut again = args(vec![p0.clone(), p1.clone()], golden("yolov5n_nc2.weights.safetensors"));
-    again.size = "320x256".into();
+    again.size = Some("320x256".into());
     again.json = Some(json.clone());
     let e = run_err(again);
     assert!(e.contains("det.json already exists; pass --force"), "{e}");
@@ -145,7 +138,7 @@ fn bad_images_sizes_weights_and_thresholds_are_clear_errors() {
     }
     for size in ["300", "320x250", "0", "abc", "32x"] {
         let mut a = args(vec![good.clone()], weights.clone());
-        a.size = size.into();
+        a.size = Some(size.into());
         let e = run_err(a);
         assert!(e.contains(&format!("--size `{size}`")), "{e}");
     }
