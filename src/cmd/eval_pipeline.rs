@@ -5,7 +5,7 @@
 //! paper's table (HPPS per frame, HPPS + MMAF, Xiao's EPnP fed the same network keypoints),
 //! keypoint accuracy and orientation error per visibility bucket, the detector's mAP per class
 //! and the approach by distance. Scoring lives in `hpps_sim::eval::pipeline`.
-use super::{CliResult, DeviceArgs};
+use super::{CliResult, DeviceArgs, Progress};
 use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::geometry::{locate, GeometryParams};
@@ -18,7 +18,7 @@ use hpps_sim::eval::pipeline::{
     sequence_from_net, ApproachRow, NetDetection, NetFrame, NetTrolley, PerceptionTally, TruthFrame,
 };
 use hpps_sim::eval::scene::Condition;
-use hpps_sim::eval::{format_report, prepare_out_dir, run_sequence, stats, write_plots, EvalConfig};
+use hpps_sim::eval::{format_report, prepare_out_dir, run_sequence, write_plots, EvalConfig};
 use hpps_sim::synth::approach::{ApproachSequence, OdometryNoise};
 use hpps_sim::synth::SynthConfig;
 use std::path::PathBuf;
@@ -145,19 +145,26 @@ pub fn run(a: Args) -> CliResult {
     let mut tally = PerceptionTally::default();
     let mut results = vec![];
     let mut frames_run = 0usize;
+    let total = Condition::ALL.len() * a.frames + if a.approach_frames >= 2 { a.approach_frames } else { 0 };
+    let mut progress = Progress::new("eval-pipeline", true);
     for c in Condition::ALL {
         let base = condition_scene(c, a.seed);
         let (mut truths, mut visible, mut nets) = (vec![], vec![], vec![]);
         for i in 0..a.frames {
             let k = i * a.stride;
             let tf = render_condition_frame(&synth, &base, k, speed, fps);
+            let t_frame = Instant::now();
             let (net, _) = run_frame(&mut p, &tf)?;
             tally.add(&tf, &net);
             let t = tf.target_label();
             truths.push(t.pose_base);
             visible.push(t.keypoints.iter().filter(|k| k.visibility == 2).count());
             nets.push(net);
+            if frames_run == 0 {
+                super::note_software_cost(&gpu, "the first frame", t_frame.elapsed().as_secs_f64());
+            }
             frames_run += 1;
+            progress.update(frames_run, total);
         }
         let mut r = run_sequence(sequence_from_net(c, &truths, &visible, &nets), &cfg);
         r.sequence.occupied = None;
@@ -174,6 +181,7 @@ pub fn run(a: Args) -> CliResult {
             let (net, poses) = run_frame(&mut p, &tf)?;
             tally.add(&tf, &net);
             frames_run += 1;
+            progress.update(frames_run, total);
             // Never fall back to the true pose: that would flatter the filtered error.
             let odom = hpps::odometry::pose_at(&odo, k as f64 * seq.dt)
                 .ok_or_else(|| format!("approach frame {k}: no odometry at {:.2} s", k as f64 * seq.dt))?;
@@ -187,20 +195,10 @@ pub fn run(a: Args) -> CliResult {
             });
         }
     }
+    progress.update(total, total);
     let names = p.names.clone();
     let secs = t0.elapsed().as_secs_f64();
-    let table: Vec<serde_json::Value> = results
-        .iter()
-        .flat_map(|r| {
-            r.methods.iter().map(move |m| {
-                let s = stats(&r.sequence, m);
-                serde_json::json!({"condition": r.sequence.condition.slug(), "method": m.name,
-                    "mean_abs_err": {"x_m": s.mean[0], "y_m": s.mean[1], "theta_rad": s.mean[2]},
-                    "std_abs_err": {"x_m": s.std[0], "y_m": s.std[1], "theta_rad": s.std[2]},
-                    "with_pose": s.with_pose, "frames": s.frames})
-            })
-        })
-        .collect();
+    let table = super::eval_localization::table_json(&results);
     let json = serde_json::json!({
         "seed": a.seed, "frames_per_condition": a.frames, "stride": a.stride, "approach_frames": a.approach_frames,
         "weights": {"detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path()},
