@@ -111,3 +111,51 @@ fn track_writes_one_json_line_per_frame() {
     let e = hpps_cli::cmd::track::run(args()).expect_err("existing output").to_string();
     assert!(e.contains("already exists"), "{e}");
 }
+
+#[test]
+fn demo_json_prints_one_line_per_perception_step_then_the_summary() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("demo-json");
+    let _ = std::fs::remove_dir_all(&out);
+    let g = |f: &str| golden(f).display().to_string();
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_hpps"))
+        .args(["demo", "--frames", "2", "--json", "--size", "256", "--detector"])
+        .arg(g("yolov5n_nc2.weights.safetensors"))
+        .args(["--keypoints", &g("mebow_small_b360.weights.safetensors")])
+        .args(["--orientation", &g("mebow_small_b360.weights.safetensors")])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    assert!(run.status.success(), "{stderr}");
+    // stdout is JSON lines and nothing else: two perception steps and the summary.
+    let lines: Vec<serde_json::Value> =
+        stdout.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: `{l}`"))).collect();
+    assert_eq!(lines.len(), 3, "{stdout}");
+    let mut t_prev = 0.0;
+    for (k, f) in lines[..2].iter().enumerate() {
+        assert_eq!(f["type"], "frame", "{f}");
+        assert_eq!(f["frame"], k, "{f}");
+        let t = f["t_s"].as_f64().unwrap();
+        assert!(t > t_prev, "simulated time runs forward: {f}");
+        t_prev = t;
+        assert!(f["compute_ms"].as_f64().unwrap() > 0.0, "{f}");
+        assert!(f["detections"].is_u64() && f["planner"].is_string(), "{f}");
+        assert!(f["truth"]["x"].as_f64().unwrap().is_finite() && f["robot"]["theta"].is_f64(), "{f}");
+        // An estimate and its errors come together or not at all.
+        assert_eq!(f["estimate"].is_null(), f["position_error_m"].is_null(), "{f}");
+    }
+    let s = &lines[2];
+    assert_eq!(s["type"], "summary", "{s}");
+    assert_eq!(s["frames"], 2, "{s}");
+    assert!(s["outcome"].is_string() && s["time_s"].as_f64().unwrap() >= t_prev, "{s}");
+    // The summary is the one in demo.json; the "wrote ..." lines went to stderr.
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("demo.json")).unwrap()).unwrap();
+    assert_eq!(file["frames"], s["frames"]);
+    assert_eq!(file["time_s"], s["time_s"]);
+    assert!(stderr.contains("wrote ") && !stdout.contains("wrote "), "{stderr}");
+}

@@ -58,9 +58,13 @@ pub struct Args {
     /// What hides the trolley: no_occlusion, static_obstacles (people) or occupied_trolley (people and an occupied trolley).
     #[arg(long, default_value = "occupied_trolley")]
     pub condition: String,
-    /// No progress bar.
+    /// No progress bar (there is none when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
+    /// Print one JSON object per perception step on stdout (`"type": "frame"`) instead of the
+    /// table, then the summary (`"type": "summary"`, as demo.json); other messages go to stderr.
+    #[arg(long)]
+    pub json: bool,
     /// The adapter, precision and autotune options.
     #[command(flatten)]
     pub device: DeviceArgs,
@@ -78,6 +82,7 @@ impl Default for Args {
             perception_hz: 2.5,
             condition: "occupied_trolley".into(),
             quiet: false,
+            json: false,
             device: DeviceArgs::default(),
         }
     }
@@ -190,6 +195,9 @@ pub fn run(a: Args) -> CliResult {
         if let Some(r) = lp.camera_due() {
             let (seen, fr, mut pic) = perceive(&mut perception, &r)?;
             let ms = seen.compute_ms;
+            if rows.is_empty() {
+                super::note_software_cost(&gpu, "the first perception step", ms / 1e3);
+            }
             lp.deliver(seen);
             let k = lp.frames - 1;
             let truth = lp.target_truth;
@@ -227,6 +235,9 @@ pub fn run(a: Args) -> CliResult {
                 w: lp.w,
                 status,
             });
+            if a.json {
+                println!("{}", frame_json(k, rows.last().expect("just pushed")));
+            }
             let frac = (lp.t / lp.cfg.time_limit).clamp(0.0, 1.0);
             progress.update((frac * 1000.0) as usize, 1000);
         }
@@ -236,11 +247,15 @@ pub fn run(a: Args) -> CliResult {
     drop(gif);
     gif_file.commit()?;
     write_plots(&out.file("pose.png")?, &rows)?;
-    print_table(&rows, &gpu.summary.name);
+    if !a.json {
+        print_table(&rows, &gpu.summary.name);
+    }
     let (ep, eh) = lp.final_error();
     let mean_ms = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
     let ended = if lp.done() { lp.outcome } else { LoopOutcome::Running };
-    println!(
+    // With --json, stdout carries the JSON lines alone.
+    let say = |line: String| if a.json { eprintln!("{line}") } else { println!("{line}") };
+    say(format!(
         "\napproach: {} after {:.1} s simulated ({:.0} s wall), {:.1} m driven, final error at the handle {:.3} m / {:.1} deg, \
          {} camera frames (trolley located in {}), perception latency {:.0} ms mean, closest pedestrian gap {:.2} m",
         ended.name(),
@@ -253,7 +268,7 @@ pub fn run(a: Args) -> CliResult {
         lp.frames_located,
         mean_ms,
         lp.min_ped_gap
-    );
+    ));
     let summary = serde_json::json!({
         "adapter": gpu.summary.name, "seed": a.seed, "condition": condition.slug(),
         "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
@@ -266,7 +281,12 @@ pub fn run(a: Args) -> CliResult {
         "wall_s": t_run.elapsed().as_secs_f64(),
     });
     output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;
-    println!("wrote {}/frames/*.png, approach.gif, pose.png, demo.json", a.out.display());
+    if a.json {
+        let mut last = summary.clone();
+        last["type"] = "summary".into();
+        println!("{last}");
+    }
+    say(format!("wrote {}/frames/*.png, approach.gif, pose.png, demo.json", a.out.display()));
     Ok(())
 }
 
@@ -296,6 +316,21 @@ fn write_plots(path: &Path, rows: &[FrameRow]) -> Result<(), Box<dyn std::error:
     ];
     save_grid(&figs, 2, 480, 320, path, true)?;
     Ok(())
+}
+
+fn pose_json(p: &Pose2) -> serde_json::Value {
+    serde_json::json!({"x": p.x, "y": p.y, "theta": p.theta})
+}
+
+/// One perception step as `--json` prints it: the row of the text table, with numbers.
+fn frame_json(k: usize, r: &FrameRow) -> serde_json::Value {
+    serde_json::json!({
+        "type": "frame", "frame": k, "t_s": r.t, "compute_ms": r.ms, "detections": r.detections,
+        "estimate": r.estimate.as_ref().map(pose_json), "truth": pose_json(&r.truth),
+        "position_error_m": r.estimate.map(|p| p.distance(&r.truth)),
+        "yaw_error_deg": r.estimate.map(|p| err_deg(&p, &r.truth)),
+        "robot": pose_json(&r.robot), "v": r.v, "w": r.w, "planner": r.status,
+    })
 }
 
 fn print_table(rows: &[FrameRow], adapter: &str) {
