@@ -2,6 +2,7 @@
 //! The `hpps` command-line tool's library half: the subcommands, plus re-exports of
 //! the workspace crates so tests, benchmarks and users can reach everything from one crate.
 pub mod annotate;
+pub mod cli;
 pub mod cmd;
 pub mod perception;
 pub use hpps;
