@@ -43,17 +43,20 @@ fn num(v: f64) -> serde_json::Value {
 }
 
 /// The localisation table, one row per condition and method: mean and standard deviation of
-/// the |x|, |y| (m) and |theta| (rad) errors over the frames with a pose. `eval-pipeline`
-/// writes the same rows.
+/// the |x|, |y| (m) and |theta| (rad) errors over the frames with a pose (`null` when the
+/// method gave none). `eval-pipeline` writes the same rows.
 pub fn table_json(results: &[ConditionResult]) -> Vec<serde_json::Value> {
     results
         .iter()
         .flat_map(|r| {
             r.methods.iter().map(move |m| {
                 let s = stats(&r.sequence, m);
+                let errs = |v: [f64; 3]| match s.with_pose {
+                    0 => serde_json::json!({"x_m": null, "y_m": null, "theta_rad": null}),
+                    _ => serde_json::json!({"x_m": num(v[0]), "y_m": num(v[1]), "theta_rad": num(v[2])}),
+                };
                 serde_json::json!({"condition": r.sequence.condition.slug(), "method": m.name,
-                    "mean_abs_err": {"x_m": num(s.mean[0]), "y_m": num(s.mean[1]), "theta_rad": num(s.mean[2])},
-                    "std_abs_err": {"x_m": num(s.std[0]), "y_m": num(s.std[1]), "theta_rad": num(s.std[2])},
+                    "mean_abs_err": errs(s.mean), "std_abs_err": errs(s.std),
                     "with_pose": s.with_pose, "frames": s.frames})
             })
         })
