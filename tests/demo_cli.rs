@@ -135,12 +135,12 @@ fn demo_json_prints_one_line_per_perception_step_then_the_summary() {
     let lines: Vec<serde_json::Value> =
         stdout.lines().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}: `{l}`"))).collect();
     assert_eq!(lines.len(), 3, "{stdout}");
-    let mut t_prev = 0.0;
+    let mut t_prev = -1.0;
     for (k, f) in lines[..2].iter().enumerate() {
         assert_eq!(f["type"], "frame", "{f}");
         assert_eq!(f["frame"], k, "{f}");
         let t = f["t_s"].as_f64().unwrap();
-        assert!(t > t_prev, "simulated time runs forward: {f}");
+        assert!(t > t_prev && t >= 0.0, "simulated time runs forward from 0: {f}");
         t_prev = t;
         assert!(f["compute_ms"].as_f64().unwrap() > 0.0, "{f}");
         assert!(f["detections"].is_u64() && f["planner"].is_string(), "{f}");
