@@ -34,7 +34,7 @@ pub enum Command {
     Forward(cmd::forward::Args),
     /// Per-layer error of a network against a reference file of named activations.
     Parity(cmd::parity::Args),
-    /// YOLOv5 on images: print detections (class, confidence, box), write JSON and annotated PNGs.
+    /// YOLOv5 on images, folders or patterns: print detections, write JSON, annotated PNGs and YOLO labels.
     Detect(cmd::detect::Args),
     /// Keypoints and orientation of boxes in a picture (HRNet / MEBOW on the GPU), optionally drawn.
     Keypoints(cmd::keypoints::Args),
