@@ -193,11 +193,47 @@ impl CameraMount {
 /// height = 0.55   # λ, metres
 /// pitch = 0.10    # radians, positive looks down
 /// ```
+///
+/// Instead of the six intrinsics, `[camera]` may name a ROS `sensor_msgs/CameraInfo` YAML
+/// calibration (path relative to the TOML file; see [`crate::camera_info`]), since a
+/// CameraInfo has no mount:
+///
+/// ```toml
+/// [camera]
+/// ros_camera_info = "camera_info.yaml"
+/// use = "projection_matrix"   # optional, rectified frames only: P instead of K, D ignored
+/// ```
+///
+/// Giving both forms is an error. [`CameraSetup::to_toml_string`] always writes the six
+/// numbers, so a saved setup stands alone.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSetup {
     pub camera: Camera,
     pub mount: CameraMount,
+}
+
+/// `[camera]` as written: the six intrinsics or a CameraInfo file (checked in
+/// [`CameraSetup::from_toml_str`]).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCamera {
+    fx: Option<f64>,
+    fy: Option<f64>,
+    cx: Option<f64>,
+    cy: Option<f64>,
+    width: Option<u32>,
+    height: Option<u32>,
+    ros_camera_info: Option<String>,
+    #[serde(rename = "use")]
+    intrinsics: Option<crate::camera_info::IntrinsicsFrom>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSetup {
+    camera: RawCamera,
+    mount: CameraMount,
 }
 
 impl CameraSetup {
@@ -216,16 +252,78 @@ impl CameraSetup {
         self.mount.validate()
     }
 
-    /// Parses TOML text; `path` is only used in messages.
+    /// Parses TOML text. `path` names the file in messages and, when `[camera]` has
+    /// `ros_camera_info`, is where that relative path starts (the CameraInfo is read then).
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self> {
-        let s: CameraSetup =
-            toml::from_str(text).map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
-        s.validate().map_err(|e| Error::Parse { path: path.to_path_buf(), msg: e.to_string() })?;
+        let parse = |msg: String| Error::Parse { path: path.to_path_buf(), msg };
+        let raw: RawSetup = toml::from_str(text).map_err(|e| parse(e.to_string()))?;
+        let c = raw.camera;
+        let inline = [
+            ("fx", c.fx.is_some()),
+            ("fy", c.fy.is_some()),
+            ("cx", c.cx.is_some()),
+            ("cy", c.cy.is_some()),
+            ("width", c.width.is_some()),
+            ("height", c.height.is_some()),
+        ];
+        let camera = match &c.ros_camera_info {
+            Some(file) => {
+                let given: Vec<&str> = inline.iter().filter(|(_, g)| *g).map(|(k, _)| *k).collect();
+                if !given.is_empty() {
+                    return Err(parse(format!(
+                        "`[camera]` has both `ros_camera_info` and {}: give either the CameraInfo file or \
+                         fx, fy, cx, cy, width and height, not both",
+                        given.iter().map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ")
+                    )));
+                }
+                let yaml = path.parent().unwrap_or(Path::new("")).join(file);
+                crate::camera_info::CameraInfo::load(&yaml)
+                    .and_then(|info| info.to_camera(c.intrinsics.unwrap_or_default()))
+                    .map_err(|e| parse(format!("`camera.ros_camera_info`: {e}")))?
+            }
+            None => {
+                if c.intrinsics.is_some() {
+                    return Err(parse("`camera.use` only applies with `camera.ros_camera_info`".into()));
+                }
+                if let Some((k, _)) = inline.iter().find(|(_, g)| !*g) {
+                    return Err(parse(format!(
+                        "missing `camera.{k}` (give fx, fy, cx, cy, width and height, or \
+                         `ros_camera_info = \"calib.yaml\"` to read a ROS CameraInfo)"
+                    )));
+                }
+                Camera {
+                    fx: c.fx.unwrap_or_default(),
+                    fy: c.fy.unwrap_or_default(),
+                    cx: c.cx.unwrap_or_default(),
+                    cy: c.cy.unwrap_or_default(),
+                    width: c.width.unwrap_or_default(),
+                    height: c.height.unwrap_or_default(),
+                }
+            }
+        };
+        let s = CameraSetup { camera, mount: raw.mount };
+        s.validate().map_err(|e| parse(e.to_string()))?;
         Ok(s)
     }
 
-    /// Loads and validates a camera TOML file.
+    /// Loads and validates a camera TOML file. A `.yaml`/`.yml` file (a ROS CameraInfo) is
+    /// refused with the TOML to write around it, since a CameraInfo has no mount.
     pub fn load(path: &Path) -> Result<Self> {
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase();
+        if ext == "yaml" || ext == "yml" {
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            return Err(Error::Parse {
+                path: path.to_path_buf(),
+                msg: format!(
+                    "the camera file is TOML, not YAML: a ROS CameraInfo has the intrinsics but not \
+                     where the camera sits on the robot. Write a camera.toml next to it:\n\n\
+                     [camera]\nros_camera_info = \"{name}\"\n\n\
+                     [mount]\nheight = 0.55   # optical centre above the ground, m\n\
+                     pitch = 0.1     # down-tilt, rad (positive looks down)\n\n\
+                     and pass that instead (configs/camera_ros.toml is an example)"
+                ),
+            });
+        }
         Self::from_toml_str(&read_text(path)?, path)
     }
 
@@ -301,5 +399,56 @@ mod tests {
         let bad = text.replace("fx = 607.3", "fx = -1.0");
         let err = CameraSetup::from_toml_str(&bad, Path::new("cam.toml")).unwrap_err().to_string();
         assert!(err.contains("cam.toml") && err.contains("camera.fx"), "{err}");
+    }
+
+    fn configs() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+    }
+
+    #[test]
+    fn camera_toml_may_name_a_ros_camera_info() {
+        let ros = CameraSetup::load(&configs().join("camera_ros.toml")).unwrap();
+        assert_eq!(ros, CameraSetup::load(&configs().join("camera.toml")).unwrap());
+        // What is saved stands alone, with the six numbers.
+        let back = CameraSetup::from_toml_str(&ros.to_toml_string(), Path::new("saved.toml")).unwrap();
+        assert_eq!(back, ros);
+        // The rectified intrinsics (P), through the TOML.
+        let dir = std::env::temp_dir().join(format!("hpps-camera-ros-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("calib")).unwrap();
+        let info = std::fs::read_to_string(configs().join("camera_info.yaml")).unwrap();
+        let distorted = info
+            .replace("[0.000000, 0.000000, 0.000000, 0.000000, 0.000000]", "[-0.05, 0.07, 0.0, 0.0, 0.0]")
+            .replace("[607.300000, 0.000000, 320.600000, 0.000000, 0.000000", "[590.0, 0.0, 322.0, 0.0, 0.0");
+        std::fs::write(dir.join("calib/ost.yaml"), distorted).unwrap();
+        let mount = "[mount]\nheight = 0.55\npitch = 0.1\n";
+        let toml = |camera: &str| {
+            let p = dir.join("cam.toml");
+            std::fs::write(&p, format!("[camera]\n{camera}\n{mount}")).unwrap();
+            CameraSetup::load(&p)
+        };
+        let e = toml("ros_camera_info = \"calib/ost.yaml\"").unwrap_err().to_string();
+        assert!(e.contains("cam.toml") && e.contains("ros_camera_info") && e.contains("ost.yaml"), "{e}");
+        assert!(e.contains("does not undistort") && e.contains("use = \"projection_matrix\""), "{e}");
+        let s = toml("ros_camera_info = \"calib/ost.yaml\"\nuse = \"projection_matrix\"").unwrap();
+        assert_eq!((s.camera.fx, s.camera.cx, s.camera.fy), (590.0, 322.0, 607.6));
+        // Mixing both forms, `use` alone, a wrong `use`, a missing intrinsic.
+        let e = toml("ros_camera_info = \"calib/ost.yaml\"\nfx = 600.0\nwidth = 640").unwrap_err().to_string();
+        assert!(e.contains("both `ros_camera_info` and `fx`, `width`"), "{e}");
+        let e = toml("fx = 1.0\nfy = 1.0\ncx = 1.0\ncy = 1.0\nwidth = 2\nheight = 2\nuse = \"camera_matrix\"");
+        assert!(e.unwrap_err().to_string().contains("only applies with `camera.ros_camera_info`"));
+        let e = toml("ros_camera_info = \"calib/ost.yaml\"\nuse = \"p\"").unwrap_err().to_string();
+        assert!(e.contains("projection_matrix"), "{e}");
+        let e = toml("fx = 1.0\nfy = 1.0\ncx = 1.0\nwidth = 2\nheight = 2").unwrap_err().to_string();
+        assert!(e.contains("missing `camera.cy`") && e.contains("ros_camera_info"), "{e}");
+        let e = toml("ros_camera_info = \"nowhere.yaml\"").unwrap_err().to_string();
+        assert!(e.contains("nowhere.yaml"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_yaml_camera_file_is_refused_with_the_toml_to_write() {
+        let e = CameraSetup::load(&configs().join("camera_info.yaml")).unwrap_err().to_string();
+        assert!(e.contains("camera_info.yaml") && e.contains("not YAML"), "{e}");
+        assert!(e.contains("ros_camera_info = \"camera_info.yaml\"") && e.contains("[mount]"), "{e}");
     }
 }
