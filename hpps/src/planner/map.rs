@@ -66,25 +66,18 @@ impl OccupancyMap {
         m
     }
 
-    /// Loads a `map_server` YAML file and the PGM/PNG image it names.
+    /// Loads a `map_server` YAML file and the PGM/PNG image it names, each pixel thresholded
+    /// by the file's `mode` ([`MapYaml::classify`]).
     pub fn load(yaml_path: &Path) -> Result<Self> {
         let text = crate::error::read_text(yaml_path)?;
         let meta = MapYaml::parse(&text, yaml_path)?;
         let img_path = yaml_path.parent().unwrap_or(Path::new(".")).join(&meta.image);
-        let (w, h, pix) = read_gray(&img_path)?;
+        let (w, h, pix) = read_map_image(&img_path)?;
         let mut cells = vec![Cell::Free; w * h];
         for r in 0..h {
             for c in 0..w {
-                let g = pix[r * w + c] as f64 / 255.0;
-                let p = if meta.negate { g } else { 1.0 - g };
-                let cell = if p > meta.occupied_thresh {
-                    Cell::Occupied
-                } else if p < meta.free_thresh {
-                    Cell::Free
-                } else {
-                    Cell::Unknown
-                };
-                cells[(h - 1 - r) * w + c] = cell; // image top row = highest y
+                let [luma, alpha] = pix[r * w + c];
+                cells[(h - 1 - r) * w + c] = meta.classify(luma, alpha); // image top row = highest y
             }
         }
         Ok(Self::from_cells(w, h, meta.resolution, [meta.origin[0], meta.origin[1]], cells))
@@ -260,83 +253,71 @@ fn edt_1d(f: &[f64], d: &mut [f64]) {
     }
 }
 
-/// Reads an 8-bit greyscale image: PGM (P2/P5, read here) or anything the
-/// `image` crate decodes (PNG), converted to luma.
-fn read_gray(path: &Path) -> Result<(usize, usize, Vec<u8>)> {
+/// Largest map image read, in pixels: 64 megapixels, the limit the command-line tools put on
+/// every picture (`hpps_cli::annotate::MAX_PIXELS`). A few bytes of PGM header can declare a
+/// far larger image, which would take gigabytes before the data turned out to be missing.
+pub const MAX_MAP_PIXELS: u64 = 64 << 20;
+
+/// Reads a map image as luminance and alpha (255 where the image has none), row 0 at the
+/// top: PGM/PPM/PAM (binary or ASCII, any maxval, 8 or 16 bits, scaled to 0..=255) or
+/// anything else the `image` crate decodes (PNG), recognised by content.
+fn read_map_image(path: &Path) -> Result<(usize, usize, Vec<[u8; 2]>)> {
+    use image::{DynamicImage, ImageDecoder};
     let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
-    if bytes.starts_with(b"P5") || bytes.starts_with(b"P2") {
-        return parse_pgm(&bytes).map_err(|msg| Error::Parse { path: path.to_path_buf(), msg });
+    let bad = |e: &dyn std::fmt::Display| Error::Parse {
+        path: path.to_path_buf(),
+        msg: format!("cannot decode map image: {e}"),
+    };
+    let check_size = |(w, h): (u32, u32)| {
+        if w as u64 * h as u64 > MAX_MAP_PIXELS {
+            return Err(Error::Parse {
+                path: path.to_path_buf(),
+                msg: format!(
+                    "the map image declares {w}x{h} pixels; maps are read up to {} megapixels",
+                    MAX_MAP_PIXELS >> 20
+                ),
+            });
+        }
+        Ok(())
+    };
+    let pnm = bytes.len() >= 2 && bytes[0] == b'P' && (b'1'..=b'7').contains(&bytes[1]);
+    let img = if pnm {
+        let dec = image::codecs::pnm::PnmDecoder::new(std::io::Cursor::new(&bytes)).map_err(|e| bad(&e))?;
+        check_size(dec.dimensions())?;
+        let maxval = dec.header().maximal_sample();
+        let mut img = DynamicImage::from_decoder(dec).map_err(|e| bad(&e))?;
+        scale_to_maxval(&mut img, maxval);
+        img
+    } else {
+        let reader = || image::ImageReader::new(std::io::Cursor::new(&bytes)).with_guessed_format();
+        let dims = reader().map_err(|e| bad(&e))?.into_dimensions().map_err(|e| bad(&e))?;
+        check_size(dims)?;
+        reader().map_err(|e| bad(&e))?.decode().map_err(|e| bad(&e))?
+    };
+    let la = img.to_luma_alpha8();
+    let (w, h) = (la.width() as usize, la.height() as usize);
+    if w == 0 || h == 0 {
+        return Err(bad(&"the image is empty"));
     }
-    let img = image::load_from_memory(&bytes)
-        .map_err(|e| Error::Parse {
-            path: path.to_path_buf(),
-            msg: format!("cannot decode map image: {e}"),
-        })?
-        .to_luma8();
-    Ok((img.width() as usize, img.height() as usize, img.into_raw()))
+    Ok((w, h, la.pixels().map(|p| p.0).collect()))
 }
 
-fn parse_pgm(b: &[u8]) -> std::result::Result<(usize, usize, Vec<u8>), String> {
-    let binary = b.starts_with(b"P5");
-    let mut pos = 2;
-    let mut header = [0usize; 3];
-    for (k, slot) in header.iter_mut().enumerate() {
-        loop {
-            while pos < b.len() && b[pos].is_ascii_whitespace() {
-                pos += 1;
-            }
-            if pos < b.len() && b[pos] == b'#' {
-                while pos < b.len() && b[pos] != b'\n' {
-                    pos += 1;
-                }
-                continue;
-            }
-            break;
-        }
-        let start = pos;
-        while pos < b.len() && b[pos].is_ascii_digit() {
-            pos += 1;
-        }
-        let name = ["width", "height", "maxval"][k];
-        *slot = std::str::from_utf8(&b[start..pos])
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| format!("PGM header: bad {name}"))?;
-    }
-    let [w, h, maxval] = header;
-    if w == 0 || h == 0 || maxval == 0 || maxval > 65535 {
-        return Err(format!("PGM header: unsupported size {w}×{h} or maxval {maxval}"));
-    }
-    let scale = |v: usize| ((v.min(maxval) * 255 + maxval / 2) / maxval) as u8;
-    let n = w.checked_mul(h).filter(|&n| n <= 1 << 28).ok_or_else(|| format!("PGM header: {w}×{h} is too large"))?;
-    if binary {
-        pos += 1; // single whitespace after maxval
-        let bpp = if maxval > 255 { 2 } else { 1 };
-        let data = b.get(pos..pos + n * bpp).ok_or_else(|| format!("PGM data truncated: need {} bytes", n * bpp))?;
-        Ok((
-            w,
-            h,
-            (0..n)
-                .map(|k| {
-                    scale(if bpp == 1 {
-                        data[k] as usize
-                    } else {
-                        (data[2 * k] as usize) << 8 | data[2 * k + 1] as usize
-                    })
-                })
-                .collect(),
-        ))
-    } else {
-        let text = std::str::from_utf8(&b[pos..]).map_err(|_| "PGM (P2) data is not text".to_string())?;
-        let vals: Vec<u8> = text
-            .split_ascii_whitespace()
-            .take(n)
-            .map(|t| t.parse::<usize>().map(scale).map_err(|_| format!("PGM value `{t}` is not a number")))
-            .collect::<std::result::Result<_, _>>()?;
-        if vals.len() < n {
-            return Err(format!("PGM data truncated: {} of {n} values", vals.len()));
-        }
-        Ok((w, h, vals))
+/// Stretches PNM samples of maxval `m` to the full 8- or 16-bit range (the decoder keeps the
+/// raw values): ⌊(min(s, m) · full + m/2) / m⌋, so maxval 15 white is 255 like maxval 255 white.
+fn scale_to_maxval(img: &mut image::DynamicImage, m: u32) {
+    use image::DynamicImage as D;
+    let m = m.max(1) as u64;
+    let scale = |s: u64, full: u64| (s.min(m) * full + m / 2) / m;
+    match img {
+        D::ImageLuma8(b) if m != 255 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 255) as u8),
+        D::ImageLumaA8(b) if m != 255 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 255) as u8),
+        D::ImageRgb8(b) if m != 255 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 255) as u8),
+        D::ImageRgba8(b) if m != 255 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 255) as u8),
+        D::ImageLuma16(b) if m != 65535 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 65535) as u16),
+        D::ImageLumaA16(b) if m != 65535 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 65535) as u16),
+        D::ImageRgb16(b) if m != 65535 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 65535) as u16),
+        D::ImageRgba16(b) if m != 65535 => b.iter_mut().for_each(|s| *s = scale(*s as u64, 65535) as u16),
+        _ => {}
     }
 }
 
@@ -359,14 +340,80 @@ mod tests {
         assert!(m.connected([1.0, 3.0], [1.0, 5.0], 0.3));
     }
 
+    /// Writes `map.yaml` (the given text) and its image in a fresh folder and loads it.
+    fn load_with(tag: &str, yaml: &str, image_name: &str, image: &[u8]) -> (Result<OccupancyMap>, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("hpps-map-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join(image_name), image).unwrap();
+        std::fs::write(dir.join("map.yaml"), yaml).unwrap();
+        let r = OccupancyMap::load(&dir.join("map.yaml"));
+        std::fs::remove_dir_all(&dir).ok();
+        (r, dir.join(image_name))
+    }
+
+    fn yaml(image: &str, extra: &str) -> String {
+        format!("image: {image}\nresolution: 1.0\norigin: [0.0, 0.0, 0.0]\n{extra}")
+    }
+
+    use std::path::PathBuf;
+    use Cell::{Free, Occupied as Occ, Unknown as Unk};
+
     #[test]
     fn pgm_rows_flip_to_world_y() {
-        // 2×2, top row black (occupied), bottom row white (free).
-        let mut pgm = b"P5\n# c\n2 2\n255\n".to_vec();
-        pgm.extend_from_slice(&[0, 0, 255, 255]);
-        let (w, h, pix) = parse_pgm(&pgm).unwrap();
-        assert_eq!((w, h), (2, 2));
-        assert_eq!(pix, vec![0, 0, 255, 255]);
-        assert!(parse_pgm(b"P5\n2 2\n255\n\x00").unwrap_err().contains("truncated"));
+        // 2×2, top row black (occupied), bottom row white (free): 8-bit binary, 16-bit binary,
+        // and ASCII with a small maxval, all through the `image` crate's PNM decoder.
+        let mut p5 = b"P5\n# c\n2 2\n255\n".to_vec();
+        p5.extend_from_slice(&[0, 0, 255, 255]);
+        let mut p5_16 = b"P5\n2 2\n65535\n".to_vec();
+        p5_16.extend_from_slice(&[0, 0, 0, 0, 255, 255, 255, 255]);
+        let mut p5_1000 = b"P5\n2 2\n1000\n".to_vec();
+        p5_1000.extend_from_slice(&[0, 3, 0, 0, 3, 232, 3, 232]); // 3, 0, 1000, 1000
+        let p2 = b"P2\n2 2\n15\n0 0\n15 15\n".to_vec();
+        for (k, img) in [p5, p5_16, p5_1000, p2].iter().enumerate() {
+            let (m, _) = load_with(&format!("flip{k}"), &yaml("m.pgm", ""), "m.pgm", img);
+            let m = m.unwrap();
+            assert_eq!((m.width, m.height), (2, 2));
+            assert_eq!(m.cells(), &[Free, Free, Occ, Occ], "image {k}");
+            assert_eq!(m.cell(0.5, 1.5), Occ);
+            assert_eq!(m.cell(0.5, 0.5), Free);
+        }
+    }
+
+    #[test]
+    fn bad_pgm_names_the_file_and_huge_headers_are_refused() {
+        let (r, img) = load_with("trunc", &yaml("m.pgm", ""), "m.pgm", b"P5\n2 2\n255\n\x00");
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains(&img.display().to_string()) && e.contains("cannot decode map image"), "{e}");
+        let (r, _) = load_with("ascii", &yaml("m.pgm", ""), "m.pgm", b"P2\n2 2\n255\n0 0 x 0\n");
+        assert!(r.unwrap_err().to_string().contains("cannot decode map image"));
+        let (r, img) = load_with("huge", &yaml("m.pgm", ""), "m.pgm", b"P5\n100000 100000\n255\n\x00");
+        let e = r.unwrap_err().to_string();
+        assert!(e.contains(&img.display().to_string()) && e.contains("64 megapixels"), "{e}");
+        let (r, _) = load_with("missing", &yaml("other.pgm", ""), "m.pgm", b"");
+        assert!(r.unwrap_err().to_string().contains("other.pgm"));
+    }
+
+    #[test]
+    fn modes_follow_map_server() {
+        // One row: black, white, black but transparent, mid grey, white but transparent.
+        let px: [[u8; 2]; 5] = [[0, 255], [254, 255], [0, 0], [128, 255], [254, 0]];
+        let img = image::GrayAlphaImage::from_fn(5, 1, |x, _| image::LumaA(px[x as usize]));
+        let mut png = std::io::Cursor::new(vec![]);
+        img.write_to(&mut png, image::ImageFormat::Png).unwrap();
+        let png = png.into_inner();
+        let cells =
+            |tag: &str, extra: &str| load_with(tag, &yaml("m.png", extra), "m.png", &png).0.unwrap().cells().to_vec();
+        assert_eq!(cells("tri", ""), [Occ, Free, Occ, Unk, Free]);
+        assert_eq!(cells("tri2", "mode: trinary\n"), [Occ, Free, Occ, Unk, Free]);
+        assert_eq!(cells("scale", "mode: scale\n"), [Occ, Free, Unk, Unk, Unk]);
+        assert_eq!(cells("neg", "negate: 1\n"), [Free, Occ, Free, Unk, Occ]);
+        // Raw: the value is the occupancy in percent, over 100 unknown.
+        let mut pgm = b"P5\n8 1\n255\n".to_vec();
+        pgm.extend_from_slice(&[0, 10, 50, 70, 100, 101, 255, 19]);
+        let (m, _) = load_with("raw", &yaml("m.pgm", "mode: raw\n"), "m.pgm", &pgm);
+        assert_eq!(m.unwrap().cells(), &[Free, Free, Unk, Occ, Occ, Unk, Unk, Free]);
+        let meta = MapYaml::parse(&yaml("m.pgm", "mode: raw\nnegate: 1\n"), Path::new("m.yaml")).unwrap();
+        assert_eq!(meta.classify(255, 255), Free); // negated: 255 - 255 = 0 %
+        assert_eq!(meta.classify(0, 255), Unk); // 255: unknown
     }
 }
