@@ -63,8 +63,20 @@ fn image(data: &[u8], dir: &Path) -> Result<(), String> {
     Ok(())
 }
 
-fn camera(data: &[u8], _: &Path) -> Result<(), String> {
-    let s = hpps::CameraSetup::from_toml_str(&text(data), Path::new("camera.toml")).map_err(e)?;
+/// The camera TOML, optionally with the ROS CameraInfo YAML it may name: the input is
+/// `toml NUL yaml`, written as `camera.toml` and `calib.yaml`. The YAML part also goes straight
+/// through `Camera::from_camera_info` and both conversions of `CameraInfo`.
+fn camera(data: &[u8], dir: &Path) -> Result<(), String> {
+    let cut = data.iter().position(|&b| b == 0).unwrap_or(data.len());
+    let yaml = data.get(cut + 1..).unwrap_or_default();
+    if let Ok(info) = hpps::CameraInfo::parse(&text(yaml), Path::new("calib.yaml")) {
+        let _ = info.to_camera(hpps::IntrinsicsFrom::CameraMatrix);
+        let _ = info.to_camera(hpps::IntrinsicsFrom::ProjectionMatrix);
+    }
+    let _ = hpps::Camera::from_camera_info(&text(yaml), Path::new("calib.yaml"));
+    write(dir, "calib.yaml", yaml);
+    let p = write(dir, "camera.toml", &data[..cut]);
+    let s = hpps::CameraSetup::from_toml_str(&text(&data[..cut]), &p).map_err(e)?;
     // What loads must save and load back to the same numbers.
     let back = hpps::CameraSetup::from_toml_str(&s.to_toml_string(), Path::new("saved.toml"));
     assert!(back.as_ref().is_ok_and(|b| *b == s), "camera does not round-trip: {back:?}");

@@ -176,6 +176,17 @@ fn write_seeds(root: &Path) {
     // TOML, JSON, YAML and PGM.
     put("camera", "camera.toml", &read("configs/camera.toml"));
     put("camera", "example.toml", hpps::CameraSetup::example().to_toml_string().as_bytes());
+    let mut c = b"[camera]\nros_camera_info = \"calib.yaml\"\nuse = \"projection_matrix\"\n\n[mount]\nheight = 0.55\npitch = 0.1\n\0".to_vec();
+    c.extend(read("configs/camera_info.yaml"));
+    put("camera", "ros_camera_info.bin", &c);
+    put(
+        "camera",
+        "ros_camera_info_block.bin",
+        b"[camera]\nros_camera_info = \"calib.yaml\"\n\n[mount]\nheight = 0.55\n\0\
+          image_width: 640\nimage_height: 480\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data:\n  - 607.3\n  - 0\n  \
+          - 320.6\n  - 0\n  - 607.6\n  - 241.2\n  - 0\n  - 0\n  - 1\ndistortion_model: plumb_bob\n\
+          distortion_coefficients: {rows: 1, cols: 5,\n  data: [0, 0, 0, 0, 0]}\n",
+    );
     put("trolley", "trolley.toml", &read("configs/trolley.toml"));
     put("trolley", "default.toml", hpps::TrolleyModel::default().to_toml_string().as_bytes());
     for s in ["static-hall", "crossing-crowd", "crowd-trolley"] {
@@ -208,5 +219,11 @@ fn write_seeds(root: &Path) {
     m.push(0);
     m.extend(b"P2\n4 3\n255\n0 0 0 0\n0 254 254 0\n0 0 0 0\n");
     put("map", "ascii_pgm.bin", &m);
+    put(
+        "map",
+        "block_origin_raw.bin",
+        b"image: map.pgm\nresolution: 0.5\norigin:\n- 0.0\n- 0.0\n- 0.0\nmode: raw\nnegate: 0\n\0\
+          P2\n4 3\n100\n0 0 0 0\n100 50 255 0\n0 0 0 0\n",
+    );
     println!("seed corpora written under {}", root.display());
 }
