@@ -316,3 +316,54 @@ fn parse_flow(s: &str, at: usize, line_at: &dyn Fn(usize) -> usize, path: &Path)
         i += 1; // the comma
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(t: &str) -> Result<Vec<Entry>> {
+        parse(t, Path::new("t.yaml"))
+    }
+
+    fn scalar(s: &str, line: usize) -> (String, usize) {
+        (s.to_string(), line)
+    }
+
+    #[test]
+    fn the_subset() {
+        let doc = p("---\n# head\na: 'x # not a comment'  # a comment\nurl: http://h:1/p\nb#c: 2\nl: [1, 2, ]\n\
+                     m:\n  n: {k: v, d: [3,\n      4]}\n  e:\nz: \"q\"\n...\nignored: [\n")
+        .unwrap();
+        let keys: Vec<&str> = doc.iter().map(|e| e.key.as_str()).collect();
+        assert_eq!(keys, ["a", "url", "b#c", "l", "m", "z"]);
+        assert_eq!(doc[0].value, Value::Scalar("x # not a comment".into()));
+        assert_eq!(doc[1].value, Value::Scalar("http://h:1/p".into()));
+        assert_eq!(doc[3].value, Value::List(vec![scalar("1", 6), scalar("2", 6)]));
+        let Value::Map(m) = &doc[4].value else { panic!("{:?}", doc[4]) };
+        let Value::Map(n) = &m[0].value else { panic!("{:?}", m[0]) };
+        assert_eq!(n[1].value, Value::List(vec![scalar("3", 8), scalar("4", 9)]));
+        assert_eq!(m[1].value, Value::Scalar(String::new()));
+        assert_eq!(doc[5].value, Value::Scalar("q".into()));
+        assert!(p("").unwrap().is_empty());
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        for (t, want) in [
+            ("a: 1\n  b: 2\n", "line 2: unexpected indentation at `b: 2` (`a` on line 1 already has its value)"),
+            ("a: 1\n- 2\n", "line 2: a list item"),
+            ("a: [1, [2]]\n", "line 1: nested lists"),
+            ("a: {b 1}\n", "line 1: expected `key: value` in"),
+            ("a: [1, 2\nb: 3\n", "line 1: `[` is not closed"),
+            ("a: [1]]\n", "line 1: unexpected `]`"),
+            ("a:\n  - [1]\n", "line 2: list items must be plain values"),
+            ("a:\n  - 1\n  b: 2\n", "line 3: unexpected indentation"),
+            ("just text\n", "line 1: expected `key: value`"),
+            ("a: 1\na: 2\n", "line 2: duplicate key `a` (first on line 1)"),
+            ("a: [1,,2]\n", "line 1: empty list item"),
+        ] {
+            let e = p(t).unwrap_err().to_string();
+            assert!(e.starts_with("t.yaml: ") && e.contains(want), "{t:?}: {e}");
+        }
+    }
+}
