@@ -218,6 +218,13 @@ impl CameraInfo {
         let zero = |v: f64, scale: f64| v.abs() <= 1e-9 * scale.abs().max(1.0);
         let pinhole = |key: &str, line: usize, m: [[f64; 4]; 3]| -> Result<(f64, f64, f64, f64)> {
             let [[fx, s, cx, _], [a, fy, cy, _], [b, c, one, _]] = m;
+            if m.iter().flatten().all(|&v| v == 0.0) {
+                return Err(err(
+                    path,
+                    line,
+                    format!("`{key}` is all zeros: the camera is not calibrated (ROS publishes zeros then)"),
+                ));
+            }
             if !zero(s, fx) {
                 return Err(err(
                     path,
@@ -397,6 +404,9 @@ projection_matrix: {rows: 3, cols: 4,
         let t = FLOW.replace("[607.3, 0, 320.6,", "[607.3, 0.5, 320.6,");
         let e = Camera::from_camera_info(&t, p()).unwrap_err().to_string();
         assert!(e.contains("line 4") && e.contains("skew"), "{e}");
+        let t = FLOW.replace("[607.3, 0, 320.6, 0, 607.6, 241.2, 0, 0, 1]", "[0, 0, 0, 0, 0, 0, 0, 0, 0]");
+        let e = Camera::from_camera_info(&t, p()).unwrap_err().to_string();
+        assert!(e.contains("line 4") && e.contains("not calibrated"), "{e}");
         let t = FLOW.replace("0, 0, 1]", "0, 0, 2]");
         let e = Camera::from_camera_info(&t, p()).unwrap_err().to_string();
         assert!(e.contains("not a pinhole matrix"), "{e}");
