@@ -76,7 +76,9 @@ fn camera(data: &[u8], dir: &Path) -> Result<(), String> {
     let _ = hpps::Camera::from_camera_info(&text(yaml), Path::new("calib.yaml"));
     write(dir, "calib.yaml", yaml);
     let p = write(dir, "camera.toml", &data[..cut]);
-    let s = hpps::CameraSetup::from_toml_str(&text(&data[..cut]), &p).map_err(e)?;
+    // Without the scratch folder in messages, so the outcome's first 80 characters tell errors apart.
+    let short = |x: hpps::Error| e(x).replace(&format!("{}/", dir.display()), "");
+    let s = hpps::CameraSetup::from_toml_str(&text(&data[..cut]), &p).map_err(short)?;
     // What loads must save and load back to the same numbers.
     let back = hpps::CameraSetup::from_toml_str(&s.to_toml_string(), Path::new("saved.toml"));
     assert!(back.as_ref().is_ok_and(|b| *b == s), "camera does not round-trip: {back:?}");
