@@ -3,10 +3,14 @@
 // consecutive pixels. For adapters without usable subgroups, and the baseline that tuned
 // GPU variants are measured against.
 
-@compute @workgroup_size(64, 1, 1)
+// Invocations per workgroup: set by the host (runtime/src/ops/conv2d.rs, `DIRECT_WG`),
+// whose tile of WG x 4 pixels sizes the dispatch grid.
+override WG: u32;
+
+@compute @workgroup_size(WG, 1, 1)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tile = wg.x + wg.z * p.tiles_x;
-    let q0 = (tile * 64u + lid.x) * 4u;
+    let q0 = (tile * WG + lid.x) * 4u;
     let total = p.n * p.oh * p.ow;
     if (q0 >= total) { return; }
     let ocb = wg.y;

@@ -10,6 +10,10 @@ struct P {
     anchors: array<vec4<f32>, 2>, // (w0, h0, w1, h1), (w2, h2, -, -) in pixels
 }
 
+// Invocations per workgroup: set by the host (runtime/src/ops/detect.rs, `WG`), which sizes the
+// dispatch grid with the same number.
+override WG: u32;
+
 @group(0) @binding(0) var<storage, read_write> x: array<f32>;
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: P;
@@ -23,9 +27,9 @@ fn anchor(a: u32) -> vec2<f32> {
 // One invocation per (image, anchor, cell), looping over its `no` outputs: the index
 // arithmetic (integer division is a per-lane loop on llvmpipe) is done once per row, not
 // once per value; lanes read neighbouring cells, so the loads stay contiguous.
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn detect(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     let cells = p.ny * p.nx;
     if (i >= p.n * p.na * cells) { return; }
     let cell = i % cells;

@@ -13,6 +13,10 @@ struct P {
     bh: u32, bw: u32, tiles_x: u32, _p0: u32,
 }
 
+// Invocations per workgroup: set by the host (runtime/src/ops/elementwise.rs, `WG`), which sizes the
+// dispatch grid with the same number.
+override WG: u32;
+
 @group(0) @binding(0) var<storage, read_write> a: array<f32>;
 @group(0) @binding(1) var<storage, read_write> b: array<f32>;
 @group(0) @binding(2) var<storage, read_write> y: array<f32>;
@@ -21,7 +25,7 @@ struct P {
 struct Run { ok: bool, n: u32, c: u32, yy: u32, x0: u32, len: u32 }
 
 fn run(wg: vec3<u32>, lid: vec3<u32>) -> Run {
-    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     let w4 = (p.w + 3u) / 4u;
     var r: Run;
     r.ok = i < p.n * p.c * p.h * w4;
@@ -49,7 +53,7 @@ fn up_row(r: Run, ctot: u32, coff: u32) -> u32 {
 }
 
 // y = a[y/f, x/f]  (a has size bh x bw)
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn upsample(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let r = run(wg, lid);
     if (!r.ok) { return; }
@@ -62,7 +66,7 @@ fn upsample(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) 
 }
 
 // y = act(a + b[y/f, x/f])  (b has size bh x bw)
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn add_act(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let r = run(wg, lid);
     if (!r.ok) { return; }
@@ -76,7 +80,7 @@ fn add_act(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l
 }
 
 // y = act(a)
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn unary(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let r = run(wg, lid);
     if (!r.ok) { return; }

@@ -8,6 +8,10 @@ struct P {
     y_coff: u32, tiles_x: u32, _p0: u32, _p1: u32,
 }
 
+// Invocations per workgroup: set by the host (runtime/src/ops/pool.rs, `WG`), which sizes the
+// dispatch grid with the same number.
+override WG: u32;
+
 @group(0) @binding(0) var<storage, read_write> x: array<f32>;
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: P;
@@ -16,9 +20,9 @@ struct P {
 // loaded once and offered to the (up to 4) windows that contain it: 3s + k loads per row
 // instead of 4k (8 instead of 20 for YOLOv5's SPPF, k 5 s 1), and the (n, c, y) index
 // arithmetic once per run.
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn maxpool(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     let ow4 = (p.ow + 3u) / 4u;
     if (i >= p.n * p.c * p.oh * ow4) { return; }
     let row = i / ow4;
@@ -56,9 +60,9 @@ fn maxpool(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) l
 }
 
 // y[n, c] (stored as [n, y_ctot] rows) = mean over h x w of x[n, c].
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn global_avg(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     if (i >= p.n * p.c) { return; }
     let c = i % p.c;
     let n = i / p.c;

@@ -18,6 +18,10 @@ struct P {
     inv_std: vec4<f32>,
 }
 
+// Invocations per workgroup: set by the host (runtime/src/ops/preprocess.rs, `WG`), which sizes the
+// dispatch grid with the same number.
+override WG: u32;
+
 @group(0) @binding(0) var<storage, read> src: array<u32>;
 @group(0) @binding(1) var<storage, read_write> y: array<f32>;
 @group(0) @binding(2) var<uniform> p: P;
@@ -36,9 +40,9 @@ fn store3(n: u32, xx: u32, yy: u32, v: vec3<f32>) {
     y[o + 2u * plane] = v.z;
 }
 
-@compute @workgroup_size(256, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn letterbox(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 256u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     if (i >= p.out_w * p.out_h) { return; }
     let xx = i % p.out_w;
     let yy = i / p.out_w;
@@ -66,9 +70,9 @@ fn texel0(ix: i32, iy: i32) -> vec3<f32> {
     return texel(ix, iy);
 }
 
-@compute @workgroup_size(256, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn affine_crop(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let i = (wg.x + wg.z * p.tiles_x) * 256u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     let plane = p.out_w * p.out_h;
     if (i >= plane * p.count) { return; }
     let c = i / plane;

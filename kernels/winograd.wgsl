@@ -19,6 +19,10 @@
 //                                          transform's neighbouring invocations (tiles)
 //                                          read neighbouring vec4s
 
+// Invocations per workgroup of all three entries: set by the host (runtime/src/ops/winograd.rs,
+// `WG`), which sizes the dispatch grids with the same number.
+override WG: u32;
+
 @group(0) @binding(6) var<storage, read_write> tv: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> tm: array<vec4<f32>>;
 
@@ -87,11 +91,11 @@ fn tile_v(t: u32, c: u32, tl: Tiles) -> V4 {
 
 // One invocation: 4 consecutive tiles x 1 channel -> 16 vec4 stores; neighbouring
 // invocations store to neighbouring vec4s.
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn wino_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tl = tiles();
     let tpad4 = tl.pad / 4u;
-    let i = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let i = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     if (i >= tpad4 * p.cin) { return; }
     // i is the store index: (block of 32 tiles, channel, group of 4 tiles in the block).
     let blk = i / (p.cin * 8u);
@@ -151,13 +155,14 @@ fn wino_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id
 // Portable GEMM: no subgroups, no shared memory. One invocation = 8 tiles x 4 output
 // channels of one transform element; a workgroup of 64 covers 512 tiles, wg.y is the
 // channel block (the weight load is uniform over the workgroup).
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tl = tiles();
-    let nblk = (tl.pad + 511u) / 512u;
+    let per_wg = WG * 8u;
+    let nblk = (tl.pad + per_wg - 1u) / per_wg;
     let gi = wg.x + wg.z * p.tiles_x;
     let e = gi / nblk;
-    let q = (gi - e * nblk) * 512u + lid.x * 8u;
+    let q = (gi - e * nblk) * per_wg + lid.x * 8u;
     if (e >= 16u || q >= tl.pad) { return; }
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y;
@@ -195,10 +200,10 @@ fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id)
 }
 
 // One invocation = one 2x2 output tile x 4 output channels: 16 vec4 loads.
-@compute @workgroup_size(64, 1, 1)
+@compute @workgroup_size(WG, 1, 1)
 fn wino_output(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tl = tiles();
-    let t = (wg.x + wg.z * p.tiles_x) * 64u + lid.x;
+    let t = (wg.x + wg.z * p.tiles_x) * WG + lid.x;
     if (t >= tl.count) { return; }
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y;

@@ -7,22 +7,7 @@ use hpps_cli::runtime::ops::{Kernel, PARAMS};
 #[test]
 fn every_kernel_parses_and_validates() {
     for k in Kernel::all() {
-        let src = k.source();
-        let module =
-            naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
-        // pack/unpack2x16float: wgpu grants this on every Vulkan device (a downlevel flag).
-        let mut caps = naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32;
-        if k.needs_subgroups() {
-            caps |= naga::valid::Capabilities::SUBGROUP;
-        }
-        if k.needs_f16() {
-            caps |= naga::valid::Capabilities::SHADER_FLOAT16;
-        }
-        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
-        v.subgroup_stages(naga::valid::ShaderStages::COMPUTE);
-        v.subgroup_operations(naga::valid::SubgroupOperationSet::all());
-        let info = v.validate(&module).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
-        let _ = info;
+        let (module, _) = parse_and_validate(k);
         for entry in k.entry_points() {
             assert!(module.entry_points.iter().any(|e| e.name == *entry), "{}: no entry point {entry}", k.name());
         }
@@ -54,6 +39,73 @@ fn every_wgsl_file_is_part_of_a_kernel() {
             let text = std::fs::read_to_string(&path).expect("readable");
             assert!(all.contains(&text), "{} is not included in any Kernel", path.display());
         }
+    }
+}
+
+fn parse_and_validate(k: Kernel) -> (naga::Module, naga::valid::ModuleInfo) {
+    let src = k.source();
+    let module =
+        naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
+    let mut caps = naga::valid::Capabilities::SHADER_FLOAT16_IN_FLOAT32;
+    if k.needs_subgroups() {
+        caps |= naga::valid::Capabilities::SUBGROUP;
+    }
+    if k.needs_f16() {
+        caps |= naga::valid::Capabilities::SHADER_FLOAT16;
+    }
+    let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps);
+    v.subgroup_stages(naga::valid::ShaderStages::COMPUTE);
+    v.subgroup_operations(naga::valid::SubgroupOperationSet::all());
+    let info = v.validate(&module).unwrap_or_else(|e| panic!("{}: {}", k.name(), e.emit_to_string(&src)));
+    (module, info)
+}
+
+/// Every `override` a shader declares gets its value from the host, and the host sets
+/// nothing the shader does not declare: a renamed or forgotten constant fails here.
+#[test]
+fn every_wgsl_override_has_a_host_value() {
+    let mut seen = 0;
+    for k in Kernel::all() {
+        let (module, _) = parse_and_validate(k);
+        let mut wgsl: Vec<String> = module.overrides.iter().filter_map(|(_, o)| o.name.clone()).collect();
+        let mut host: Vec<String> = k.module.overrides.iter().map(|(n, _)| n.to_string()).collect();
+        wgsl.sort();
+        host.sort();
+        assert_eq!(wgsl, host, "{}: WGSL overrides vs ShaderModule::overrides", k.name());
+        seen += host.len();
+    }
+    assert!(seen >= 8, "only {seen} overrides: the workgroup sizes are meant to come from the host");
+}
+
+/// With the host's values, every entry point that uses `WG` gets a workgroup of exactly that
+/// many invocations, as wgpu resolves it (naga's pipeline-constant pass).
+#[test]
+fn host_constants_become_the_workgroup_size() {
+    for k in Kernel::all().into_iter().filter(|k| !k.module.overrides.is_empty()) {
+        let (module, info) = parse_and_validate(k);
+        let mut constants = naga::back::PipelineConstants::default();
+        for &(name, v) in k.module.overrides {
+            constants.insert(name.to_string(), f64::from(v));
+        }
+        let (resolved, _) = naga::back::pipeline_constants::process_overrides(&module, &info, None, &constants)
+            .unwrap_or_else(|e| panic!("{}: {e}", k.name()));
+        let wg = k.module.overrides.iter().find(|(n, _)| *n == "WG").map(|&(_, v)| v);
+        let mut checked = 0;
+        for ep in resolved.entry_points.iter() {
+            let uses_wg = module.entry_points.iter().any(|e| e.name == ep.name && e.workgroup_size_overrides.is_some());
+            if uses_wg {
+                assert_eq!(Some(ep.workgroup_size[0]), wg, "{}::{}", k.name(), ep.name);
+                checked += 1;
+            }
+        }
+        assert!(checked > 0, "{}: no entry point takes its workgroup size from the host", k.name());
+        // Without the host's values the pipeline cannot be built at all (no silent default).
+        let empty = naga::back::PipelineConstants::default();
+        assert!(
+            naga::back::pipeline_constants::process_overrides(&module, &info, None, &empty).is_err(),
+            "{}: compiles without its host constants",
+            k.name()
+        );
     }
 }
 

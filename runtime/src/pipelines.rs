@@ -28,12 +28,13 @@ impl PipelineCache {
                 })
                 .clone()
         };
+        let constants: Vec<(&str, f64)> = kernel.module.overrides.iter().map(|&(k, v)| (k, f64::from(v))).collect();
         let pipe = Arc::new(device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry),
             layout: None,
             module: &module,
             entry_point: Some(entry),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
             cache: None,
         }));
         pipes.insert((kernel, entry), pipe.clone());

@@ -15,7 +15,11 @@ pub const DIRECT: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: true,
     f16_arith: true,
+    overrides: &[("WG", DIRECT_WG as u32)],
 };
+
+/// Invocations per workgroup of the direct kernel; each makes 4 pixels x 4 channels.
+const DIRECT_WG: usize = 64;
 
 pub const SUBGROUP: ShaderModule = ShaderModule {
     name: "conv2d_subgroup",
@@ -24,6 +28,7 @@ pub const SUBGROUP: ShaderModule = ShaderModule {
     needs_subgroups: true,
     conv_weights: true,
     f16_arith: false,
+    overrides: &[],
 };
 
 pub const TILED: ShaderModule = ShaderModule {
@@ -33,6 +38,7 @@ pub const TILED: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: true,
     f16_arith: true,
+    overrides: &[],
 };
 
 /// Binding slots of conv2d.wgsl (and of the Winograd kernels, which share it).
@@ -68,7 +74,7 @@ params! {
 /// shaders' workgroup shapes: 64 invocations x 4 px x 4 oc; 8 lanes x 4 px x 32 oc; ...).
 const fn tile(algo: ConvAlgo) -> (usize, usize) {
     match algo {
-        ConvAlgo::Direct => (256, 4),
+        ConvAlgo::Direct => (DIRECT_WG * 4, 4),
         ConvAlgo::Subgroup | ConvAlgo::Gemm1x1 => (32, 32),
         // One workgroup covers all (at most 16) output channels.
         ConvAlgo::Narrow => (64, usize::MAX),

@@ -14,6 +14,7 @@ pub const MODULE: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: false,
     f16_arith: false,
+    overrides: &[("WG", WG as u32)],
 };
 
 pub mod slot {

@@ -12,6 +12,8 @@ pub const MODULE: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: false,
     f16_arith: false,
+    // The 64-invocation reduction and its shared arrays are internal to the shader.
+    overrides: &[],
 };
 
 pub mod slot {

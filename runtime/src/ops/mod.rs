@@ -85,6 +85,9 @@ pub struct ShaderModule {
     pub conv_weights: bool,
     /// Whether it has an f16-arithmetic form (subgroup broadcasts carry f32 values).
     pub f16_arith: bool,
+    /// Values of the WGSL `override` declarations, from the host constants that size the
+    /// dispatch grids, so shader and host cannot disagree (checked by tests/wgsl_validate.rs).
+    pub overrides: &'static [(&'static str, u32)],
 }
 
 /// A compilable module: a shader module with, for convolutions, its weight format.

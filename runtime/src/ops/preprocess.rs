@@ -10,6 +10,7 @@ pub const MODULE: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: false,
     f16_arith: false,
+    overrides: &[("WG", WG)],
 };
 
 pub mod slot {

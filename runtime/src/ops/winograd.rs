@@ -22,6 +22,7 @@ pub const PORTABLE: ShaderModule = ShaderModule {
     needs_subgroups: false,
     conv_weights: true,
     f16_arith: false,
+    overrides: &[("WG", WG as u32)],
 };
 
 /// The subgroup-broadcast GEMM (the transforms come from [`PORTABLE`]).
@@ -32,15 +33,16 @@ pub const SUBGROUP: ShaderModule = ShaderModule {
     needs_subgroups: true,
     conv_weights: true,
     f16_arith: false,
+    overrides: &[("WG", WG as u32)],
 };
 
 /// Tiles are padded to a multiple of this so every GEMM load is a whole in-bounds vec4 (the
 /// kernels derive the same numbers from the params).
 const TILE_PAD: usize = 32;
-/// Tiles per workgroup of the portable GEMM (64 invocations x 8 tiles).
-const PORTABLE_GEMM_TILES: usize = 512;
-/// Invocations per workgroup of the transforms.
-const TRANSFORM_WG: usize = 64;
+/// Invocations per workgroup of the transforms and the portable GEMM.
+const WG: usize = 64;
+/// Tiles per workgroup of the portable GEMM (8 per invocation).
+const PORTABLE_GEMM_TILES: usize = WG * 8;
 
 pub(crate) fn padded_tiles(count: usize) -> usize {
     count.div_ceil(TILE_PAD) * TILE_PAD
@@ -97,7 +99,7 @@ pub(crate) fn lower(g: &mut Graph, op: &ConvOp, algo: ConvAlgo) -> Vec<Dispatch>
     let portable = Kernel::of(&PORTABLE);
     let label = &op.label;
 
-    let (gx, gz, tx) = fold((pad / 4 * cin).div_ceil(TRANSFORM_WG));
+    let (gx, gz, tx) = fold((pad / 4 * cin).div_ceil(WG));
     let input = Dispatch {
         kernel: portable,
         entry: "wino_input",
@@ -135,7 +137,7 @@ pub(crate) fn lower(g: &mut Graph, op: &ConvOp, algo: ConvAlgo) -> Vec<Dispatch>
         flops: op.flops,
     };
 
-    let (gx, gz, tx) = fold(count.div_ceil(TRANSFORM_WG));
+    let (gx, gz, tx) = fold(count.div_ceil(WG));
     let mut reads = vec![m];
     reads.extend(op.res);
     let output = Dispatch {
