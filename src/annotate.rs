@@ -26,7 +26,7 @@ fn reader(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::
     let r = r.with_guessed_format().map_err(|e| fail(&e))?;
     if r.format().is_none() {
         return Err(CliError(format!(
-            "{}: not an image this tool reads (PNG, JPEG, BMP or GIF, recognised by content)",
+            "{}: not an image this tool reads (PNG, JPEG, BMP, GIF or PNM, recognised by content)",
             path.display()
         )));
     }
