@@ -18,11 +18,17 @@ use std::path::Path;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Camera {
+    /// Focal length along u, pixels.
     pub fx: f64,
+    /// Focal length along v, pixels.
     pub fy: f64,
+    /// Principal point, u (pixel centres at integer coordinates).
     pub cx: f64,
+    /// Principal point, v.
     pub cy: f64,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
 }
 
@@ -209,7 +215,9 @@ impl CameraMount {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSetup {
+    /// Intrinsics and image size (`[camera]`).
     pub camera: Camera,
+    /// Pose of the camera on the robot (`[mount]`).
     pub mount: CameraMount,
 }
 

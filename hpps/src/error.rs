@@ -8,22 +8,42 @@ pub enum Error {
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
+        /// The file at fault.
         path: PathBuf,
+        /// The underlying I/O error.
         #[source]
         source: std::io::Error,
     },
     /// An output file exists and `--force` was not given.
     #[error("{path} already exists; pass --force to overwrite it")]
-    Exists { path: PathBuf },
+    Exists {
+        /// The existing file.
+        path: PathBuf,
+    },
     /// A file could be read but not parsed (TOML/JSON syntax or a wrong type).
     #[error("{path}: {msg}")]
-    Parse { path: PathBuf, msg: String },
+    Parse {
+        /// The file at fault.
+        path: PathBuf,
+        /// What is wrong (the parser's message or a check's).
+        msg: String,
+    },
     /// A value is outside its valid range; `field` names it (e.g. `camera.fx`).
     #[error("invalid {field}: {msg}")]
-    Invalid { field: String, msg: String },
+    Invalid {
+        /// Which value, by its key in the input (`mount.height`).
+        field: String,
+        /// What is wrong with it.
+        msg: String,
+    },
     /// A PNG could not be encoded.
     #[error("{path}: cannot write image: {msg}")]
-    Image { path: PathBuf, msg: String },
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// The encoder's message.
+        msg: String,
+    },
 }
 
 /// Result alias used across the crate.

@@ -66,6 +66,7 @@ pub struct Mmaf {
 }
 
 impl Mmaf {
+    /// A filter with an empty window (a window of 0 counts as 1).
     pub fn new(params: MmafParams) -> Self {
         let params = MmafParams { window: params.window.max(1), ..params };
         Mmaf {
@@ -106,6 +107,7 @@ impl Mmaf {
         self.push_inner(f64::NAN, obs, Some(cov))
     }
 
+    /// The parameters in use (window at least 1).
     pub fn params(&self) -> MmafParams {
         self.params
     }
@@ -177,6 +179,7 @@ impl Mmaf {
         self.window.len()
     }
 
+    /// Whether no observation has been pushed since the start or the last [`Mmaf::clear`].
     pub fn is_empty(&self) -> bool {
         self.window.is_empty()
     }
@@ -186,6 +189,7 @@ impl Mmaf {
         self.window.back().copied()
     }
 
+    /// Empties the window; the parameters and max age are kept.
     pub fn clear(&mut self) {
         self.window.clear();
         self.times.clear();
@@ -263,6 +267,7 @@ pub struct WorldFilter {
 }
 
 impl WorldFilter {
+    /// A world-frame filter with an empty window.
     pub fn new(params: MmafParams) -> Self {
         WorldFilter { mmaf: Mmaf::new(params) }
     }
@@ -283,6 +288,7 @@ impl WorldFilter {
         self.mmaf.estimate().map(|w| robot_world.between(&w))
     }
 
+    /// The underlying filter, over world-frame poses.
     pub fn mmaf(&self) -> &Mmaf {
         &self.mmaf
     }

@@ -38,16 +38,22 @@ use serde::{Deserialize, Serialize};
 /// coordinates) and detector confidence in [0, 1].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KeypointObs {
+    /// Index into the trolley model's keypoints.
     pub id: usize,
+    /// Column, pixels (u right).
     pub u: f64,
+    /// Row, pixels (v down).
     pub v: f64,
+    /// Detector confidence in [0, 1]; the keypoint's weight in the centre estimate.
     pub conf: f64,
 }
 
 impl KeypointObs {
+    /// A keypoint from its id, pixel and confidence.
     pub fn new(id: usize, u: f64, v: f64, conf: f64) -> Self {
         KeypointObs { id, u, v, conf }
     }
+    /// (u, v) as a vector.
     pub fn pixel(&self) -> DVec2 {
         DVec2::new(self.u, self.v)
     }
@@ -62,17 +68,29 @@ pub enum Rejection {
     /// u, v or conf is NaN or infinite.
     NotFinite,
     /// Confidence below `GeometryParams::min_conf`.
-    LowConfidence { conf: f64 },
+    LowConfidence {
+        /// The keypoint's confidence.
+        conf: f64,
+    },
     /// The same id appeared earlier with a higher confidence.
     Duplicate,
     /// |N·ρ̂| below `min_ray_plane_cos`: the ray grazes the plane at height ζ.
-    ParallelToPlane { cos: f64 },
+    ParallelToPlane {
+        /// |N·ρ̂|.
+        cos: f64,
+    },
     /// The ray meets the plane behind the camera (s ≤ 0).
     BehindCamera,
     /// |λ − ζ| below `min_height_gap`: the keypoint is at about the camera's height.
-    NearCameraHeight { gap: f64 },
+    NearCameraHeight {
+        /// |λ − ζ|, metres.
+        gap: f64,
+    },
     /// The intersection is farther than `max_range`.
-    BeyondRange { range: f64 },
+    BeyondRange {
+        /// Distance from the camera to the intersection, metres.
+        range: f64,
+    },
 }
 
 impl std::fmt::Display for Rejection {
@@ -163,15 +181,20 @@ pub enum YawFrame {
 /// A yaw measurement with its 1σ uncertainty, radians.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct YawInput {
+    /// Yaw, radians, CCW, in the convention `frame` names.
     pub yaw: f64,
+    /// 1σ of `yaw`, radians.
     pub sigma: f64,
+    /// What `yaw` is relative to.
     pub frame: YawFrame,
 }
 
 /// The outcome for one input keypoint: the 3D point (robot base frame) or why not.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KeypointOutcome {
+    /// The input keypoint's id.
     pub id: usize,
+    /// The keypoint's 3D point at its model height (robot base frame, metres), or why it was not used.
     pub result: Result<DVec3, Rejection>,
 }
 
@@ -199,9 +222,11 @@ pub struct TrolleyEstimate {
 }
 
 impl TrolleyEstimate {
+    /// 1σ of x, metres.
     pub fn sigma_x(&self) -> f64 {
         self.cov_xy[0][0].max(0.0).sqrt()
     }
+    /// 1σ of y, metres.
     pub fn sigma_y(&self) -> f64 {
         self.cov_xy[1][1].max(0.0).sqrt()
     }
@@ -217,7 +242,9 @@ impl TrolleyEstimate {
 /// per-keypoint outcomes (in input order).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Located {
+    /// The pose; `None` when every keypoint was rejected.
     pub estimate: Option<TrolleyEstimate>,
+    /// One outcome per input keypoint, in input order.
     pub keypoints: Vec<KeypointOutcome>,
 }
 

@@ -51,9 +51,13 @@ pub const MAX_YAW_DEG: f64 = 720.0;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KpEntry {
+    /// Index into the trolley model's keypoints.
     pub id: usize,
+    /// Column, pixels (u right).
     pub u: f64,
+    /// Row, pixels (v down).
     pub v: f64,
+    /// Confidence in [0, 1], the keypoint's weight; 1 when missing.
     #[serde(default = "one")]
     pub conf: f64,
 }
@@ -62,13 +66,19 @@ pub struct KpEntry {
 #[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct KpFile {
+    /// The detected keypoints.
     pub keypoints: Vec<KpEntry>,
+    /// The orientation network's B-bin distribution (B ≥ 2, bin j centred on j·360/B degrees,
+    /// viewing-ray convention); exclusive with `yaw_deg`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<Vec<f64>>,
+    /// Trolley yaw, degrees, CCW, in the convention of `yaw_frame`; exclusive with `orientation`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_deg: Option<f64>,
+    /// What `yaw_deg` is relative to; `robot` when missing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_frame: Option<YawFrame>,
+    /// 1σ of `yaw_deg`, degrees; 5 when missing.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub yaw_sigma_deg: Option<f64>,
     /// When the keypoints were observed, seconds (copied to the output header).
@@ -77,16 +87,22 @@ pub struct KpFile {
     /// What `hpps keypoints --json` writes beside the keypoints; not used here.
     #[serde(default, rename = "box", skip_serializing)]
     pub detection_box: Option<serde_json::Value>,
+    /// Centre of the keypoint network's crop, pixels; ignored.
     #[serde(default, skip_serializing)]
     pub center: Option<serde_json::Value>,
+    /// Size of that crop, in units of 200 px (HRNet's convention); ignored.
     #[serde(default, skip_serializing)]
     pub scale: Option<serde_json::Value>,
+    /// Argmax bin of `orientation`; ignored (the bins are decoded here).
     #[serde(default, skip_serializing)]
     pub orientation_bin: Option<serde_json::Value>,
+    /// Probability of that bin; ignored.
     #[serde(default, skip_serializing)]
     pub orientation_prob: Option<serde_json::Value>,
+    /// Centre of that bin, degrees; ignored.
     #[serde(default, skip_serializing)]
     pub orientation_deg: Option<serde_json::Value>,
+    /// The refined yaw `hpps keypoints` decoded, degrees; ignored.
     #[serde(default, skip_serializing)]
     pub orientation_refined_deg: Option<serde_json::Value>,
 }
@@ -94,8 +110,11 @@ pub struct KpFile {
 /// A rejected keypoint in the output.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RejectedKp {
+    /// The keypoint's id.
     pub id: usize,
+    /// Why it was rejected, in words.
     pub reason: String,
+    /// The same reason, machine-readable.
     pub detail: Rejection,
 }
 
@@ -104,16 +123,23 @@ pub struct RejectedKp {
 pub struct LocateOutput {
     /// Always `"base_footprint"` (REP-105: x forward, y left, z up; yaw CCW).
     pub frame: String,
+    /// Trolley centre x, metres.
     pub x: f64,
+    /// Trolley centre y, metres.
     pub y: f64,
     /// Yaw θ, radians, (−π, π].
     pub theta: f64,
+    /// `theta` in degrees.
     pub theta_deg: f64,
+    /// 1σ of `x`, metres.
     pub sigma_x: f64,
+    /// 1σ of `y`, metres.
     pub sigma_y: f64,
+    /// 1σ of `theta`, radians.
     pub sigma_theta: f64,
     /// Ids used for the position.
     pub used: Vec<usize>,
+    /// The keypoints not used, with the reason.
     pub rejected: Vec<RejectedKp>,
     /// RMS disagreement between single-keypoint centre estimates, metres.
     pub spread: f64,

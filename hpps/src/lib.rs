@@ -12,6 +12,7 @@
 //! [`filter::WorldFilter`] / [`tracker::Tracker`] refine it over time in the odometry
 //! frame. [`kpfile`] is the `hpps locate` input; [`rng`] is a small seeded PRNG; [`output`]
 //! is how every command writes files (checked up front, atomic, never a user's file lost).
+#![warn(missing_docs)]
 pub mod camera;
 pub mod camera_info;
 pub mod error;

@@ -14,14 +14,18 @@ use std::path::Path;
 /// One odometry sample: the robot pose in the `odom` frame at `stamp` seconds.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OdometrySample {
+    /// Time, seconds.
     pub stamp: f64,
+    /// Robot base (`base_footprint`) pose in the `odom` frame.
     pub pose: Pose2,
 }
 
 /// One frame's stamp.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FrameStamp {
+    /// Image file name, e.g. `000012.png`.
     pub frame: String,
+    /// Time the frame was taken, seconds.
     pub stamp: f64,
 }
 

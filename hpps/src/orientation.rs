@@ -33,7 +33,10 @@ pub enum Refine {
     /// `half_window` bins re-centred on the mean; σ is the
     /// circular standard deviation √(−2 ln R̄) of the *whole* distribution (at most π), so a
     /// flat or two-peaked (front/rear) output says it is unsure.
-    CircularMean { half_window: usize },
+    CircularMean {
+        /// Half-width of the window, bins.
+        half_window: usize,
+    },
 }
 
 impl Refine {

@@ -328,6 +328,7 @@ impl OutputDir {
         Ok(dir)
     }
 
+    /// The folder the files go in.
     pub fn root(&self) -> &Path {
         &self.root
     }

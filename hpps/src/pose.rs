@@ -43,14 +43,19 @@ pub fn circular_mean(angles: impl IntoIterator<Item = (f64, f64)>) -> Option<f64
 /// gives world←trolley.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Pose2 {
+    /// Metres.
     pub x: f64,
+    /// Metres.
     pub y: f64,
+    /// Heading, radians, CCW from +x.
     pub theta: f64,
 }
 
 impl Pose2 {
+    /// The origin, heading along +x: the pose of a frame in itself.
     pub const IDENTITY: Pose2 = Pose2 { x: 0.0, y: 0.0, theta: 0.0 };
 
+    /// A pose from its position (metres) and heading (radians).
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         Pose2 { x, y, theta }
     }

@@ -41,6 +41,7 @@ impl Default for TrackerParams {
 /// One tracked trolley.
 #[derive(Clone, Debug)]
 pub struct Track {
+    /// Track number, unique for the tracker's lifetime (from 1).
     pub id: u32,
     /// Filtered pose, world frame.
     pub pose: Pose2,
@@ -71,6 +72,7 @@ pub struct Tracker {
 }
 
 impl Tracker {
+    /// A tracker with no tracks.
     pub fn new(params: TrackerParams) -> Self {
         Tracker { params, tracks: vec![], next_id: 1, target: None }
     }

@@ -38,6 +38,7 @@ pub struct ModelKeypoint {
 }
 
 impl ModelKeypoint {
+    /// A keypoint at (x, y, ζ) metres in the trolley frame.
     pub fn new(name: &str, x: f64, y: f64, zeta: f64) -> Self {
         ModelKeypoint { name: name.to_string(), x, y, zeta }
     }
@@ -52,8 +53,11 @@ impl ModelKeypoint {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BodySize {
+    /// Along the trolley's x axis (handle to front), metres.
     pub length: f64,
+    /// Along the trolley's y axis, metres.
     pub width: f64,
+    /// Along z, metres.
     pub height: f64,
 }
 
@@ -61,7 +65,9 @@ pub struct BodySize {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrolleyModel {
+    /// Size of the body.
     pub body: BodySize,
+    /// The keypoints; the index is the keypoint id (the network's channel order).
     pub keypoints: Vec<ModelKeypoint>,
 }
 

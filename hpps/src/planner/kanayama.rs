@@ -10,8 +10,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrackerGains {
+    /// k_x, 1/s: speed correction per metre of along-track error.
     pub kx: f64,
+    /// k_y, 1/m²: turn-rate correction for cross-track error (scaled by v_r).
     pub ky: f64,
+    /// k_θ, 1/m: turn-rate correction for heading error (scaled by v_r).
     pub ktheta: f64,
 }
 

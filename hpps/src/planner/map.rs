@@ -8,8 +8,11 @@ use std::path::Path;
 /// Cell states after thresholding.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Cell {
+    /// Occupancy probability below the map's `free_thresh`.
     Free,
+    /// Occupancy probability above the map's `occupied_thresh`.
     Occupied,
+    /// Between the two thresholds; the planner treats it as an obstacle.
     Unknown,
 }
 
@@ -18,7 +21,9 @@ pub enum Cell {
 /// Unknown cells and everything outside the map count as obstacles.
 #[derive(Clone, Debug)]
 pub struct OccupancyMap {
+    /// Columns, cells.
     pub width: usize,
+    /// Rows, cells.
     pub height: usize,
     /// Metres per cell.
     pub resolution: f64,

@@ -12,12 +12,15 @@ use crate::pose::Pose2;
 
 /// A planner and the trajectory it last committed to.
 pub struct Navigator {
+    /// The planner run every planning cycle.
     pub planner: Planner,
+    /// Gains of the Kanayama law that follows the trajectory between cycles.
     pub gains: TrackerGains,
     trajectory: Vec<TrajPoint>,
 }
 
 impl Navigator {
+    /// A navigator with no trajectory yet; `seed` makes the plans reproducible.
     pub fn new(
         kind: PlannerKind,
         params: PlannerParams,

@@ -14,6 +14,7 @@ pub enum PlannerKind {
 }
 
 impl PlannerKind {
+    /// Display name, as the papers write it.
     pub fn name(&self) -> &'static str {
         match self {
             PlannerKind::RiskRrt => "Risk-RRT",

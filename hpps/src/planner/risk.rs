@@ -70,18 +70,26 @@ impl Default for RiskParams {
 /// A tracked pedestrian: position and velocity at the observation time.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PedestrianTrack {
+    /// Position x at the observation time, metres.
     pub x: f64,
+    /// Position y at the observation time, metres.
     pub y: f64,
+    /// Velocity along x, m/s.
     pub vx: f64,
+    /// Velocity along y, m/s.
     pub vy: f64,
+    /// Radius of the pedestrian's disc, metres.
     pub radius: f64,
 }
 
 /// A rectangular static obstacle (e.g. the target trolley at its estimated pose).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoxObstacle {
+    /// Centre and yaw of the box.
     pub pose: Pose2,
+    /// Half the extent along the box's own x axis, metres.
     pub half_length: f64,
+    /// Half the extent along the box's own y axis, metres.
     pub half_width: f64,
 }
 
@@ -98,12 +106,17 @@ impl BoxObstacle {
 /// The concrete risk field used by the simulator and the CLI.
 #[derive(Clone, Debug)]
 pub struct SceneRisk<'a> {
+    /// The static map, with its clearance field.
     pub map: &'a OccupancyMap,
+    /// Static rectangular obstacles on top of the map.
     pub boxes: Vec<BoxObstacle>,
+    /// Pedestrians, predicted at constant velocity from `now`.
     pub pedestrians: Vec<PedestrianTrack>,
     /// Time at which the pedestrian tracks were observed.
     pub now: f64,
+    /// Radius of the robot's disc, metres.
     pub robot_radius: f64,
+    /// Shape and numbers of the risk model.
     pub params: RiskParams,
 }
 

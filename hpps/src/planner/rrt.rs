@@ -17,18 +17,26 @@ use crate::rng::Rng;
 /// The robot's measured state at the start of a cycle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RobotState {
+    /// Pose in the map frame.
     pub pose: Pose2,
+    /// Forward speed, m/s.
     pub v: f64,
+    /// Turn rate, rad/s, CCW.
     pub w: f64,
+    /// Absolute time, seconds.
     pub t: f64,
 }
 
 /// One step of a planned trajectory: the state at time `t`, reached with twist `(v, w)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TrajPoint {
+    /// Absolute time, seconds.
     pub t: f64,
+    /// Pose at `t`, map frame.
     pub pose: Pose2,
+    /// Forward speed that led here, m/s.
     pub v: f64,
+    /// Turn rate that led here, rad/s, CCW.
     pub w: f64,
 }
 
@@ -50,6 +58,7 @@ pub enum PlanStatus {
 /// Result of one cycle.
 #[derive(Clone, Debug)]
 pub struct Plan {
+    /// What the cycle found.
     pub status: PlanStatus,
     /// Root first; empty unless `status` is `Following`.
     pub trajectory: Vec<TrajPoint>,
@@ -126,12 +135,15 @@ impl Planner {
         })
     }
 
+    /// Which planner this is.
     pub fn kind(&self) -> PlannerKind {
         self.kind
     }
+    /// The tunables it was built with.
     pub fn params(&self) -> &PlannerParams {
         &self.params
     }
+    /// The robot's velocity, acceleration and body limits.
     pub fn limits(&self) -> &RobotLimits {
         &self.limits
     }
@@ -147,6 +159,7 @@ impl Planner {
     pub fn heuristic(&self) -> Option<&Heuristic> {
         self.heuristic.as_ref()
     }
+    /// The current goal, if one was set.
     pub fn goal(&self) -> Option<Pose2> {
         self.goal
     }

@@ -9,25 +9,35 @@ use crate::rng::Rng;
 /// A geometric sub-tree node.
 #[derive(Clone, Copy, Debug)]
 pub struct SubNode {
+    /// Position (x, y), metres.
     pub p: [f64; 2],
+    /// Index of the parent in [`Forest::nodes`]; `u32::MAX` for a sub-tree's root.
     pub parent: u32,
+    /// Index of the owning sub-tree in [`Forest::trees`].
     pub tree: u32,
 }
 
 /// Book-keeping for one sub-tree.
 #[derive(Clone, Copy, Debug)]
 pub struct SubTree {
+    /// False once the sub-tree is deleted or merged into another.
     pub alive: bool,
+    /// Whether this is the goal tree (rooted at the goal).
     pub is_goal: bool,
+    /// Index of its root in [`Forest::nodes`].
     pub root: u32,
+    /// Number of nodes.
     pub size: usize,
 }
 
 /// All sub-trees in one arena. Deleted trees are marked dead and compacted lazily.
 #[derive(Clone, Debug, Default)]
 pub struct Forest {
+    /// Every sub-tree's nodes, dead ones included until compaction.
     pub nodes: Vec<SubNode>,
+    /// Every sub-tree, indexed by [`SubNode::tree`].
     pub trees: Vec<SubTree>,
+    /// Index of the goal tree in `trees`, if there is one.
     pub goal_tree: Option<u32>,
 }
 

@@ -10,11 +10,17 @@ pub const NONE: u32 = u32::MAX;
 /// `(v, w)` from its parent for one time step.
 #[derive(Clone, Debug)]
 pub struct Node {
+    /// Pose reached at `t`.
     pub pose: Pose2,
+    /// Forward speed applied from the parent, m/s.
     pub v: f64,
+    /// Turn rate applied from the parent, rad/s, CCW.
     pub w: f64,
+    /// Absolute time, seconds.
     pub t: f64,
+    /// Index of the parent node; [`NONE`] for the root.
     pub parent: u32,
+    /// Steps from the root (0 for the root).
     pub depth: u32,
     /// Risk of this node alone (end and mid-step pose).
     pub own_risk: f64,
@@ -68,6 +74,7 @@ pub fn motion_dir(p: &Pose2, v: f64) -> [f64; 2] {
 /// Arena of nodes; index 0 is the root.
 #[derive(Clone, Debug, Default)]
 pub struct Tree {
+    /// The nodes, each stored after its parent.
     pub nodes: Vec<Node>,
 }
 
@@ -77,10 +84,12 @@ impl Tree {
         Tree { nodes: vec![root] }
     }
 
+    /// Number of nodes, the root included.
     pub fn len(&self) -> usize {
         self.nodes.len()
     }
 
+    /// Whether there is no node, not even a root.
     pub fn is_empty(&self) -> bool {
         self.nodes.is_empty()
     }
