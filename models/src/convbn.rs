@@ -9,10 +9,15 @@ use hpps_runtime::{Act, BatchNorm, Conv2d, Error, Result};
 /// it implies; [`ConvBn::load`] reads and folds one.
 #[derive(Clone, Copy, Debug)]
 pub struct ConvBn {
+    /// Input channels the weight must have.
     pub cin: usize,
+    /// Kernel size (square), checked against the weight.
     pub k: usize,
+    /// Stride, both axes.
     pub stride: usize,
+    /// Zero padding, pixels on each side.
     pub pad: usize,
+    /// Activation applied after the folded BatchNorm.
     pub act: Act,
     /// BatchNorm eps (not stored in a state_dict).
     pub eps: f64,

@@ -19,15 +19,20 @@ pub const BOX_PADDING: f32 = 1.25;
 /// One decoded joint, in original image pixels; `conf` is the heatmap peak value.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Keypoint {
+    /// Column, original image pixels.
     pub x: f32,
+    /// Row, original image pixels.
     pub y: f32,
+    /// Heatmap peak value.
     pub conf: f32,
 }
 
 /// The result for one box.
 #[derive(Clone, Debug)]
 pub struct Pose {
+    /// The network-input crop made from the box.
     pub crop: Crop,
+    /// One per joint, in the network's channel order.
     pub keypoints: Vec<Keypoint>,
     /// Softmax over the bins (bin j = j·360/B degrees), when an orientation net is loaded.
     pub orientation: Option<Vec<f32>>,
@@ -104,6 +109,7 @@ impl PoseEstimator {
         Ok(self)
     }
 
+    /// Keypoints per box.
     pub fn joints(&self) -> usize {
         self.keypoint_model.joints()
     }
@@ -116,6 +122,7 @@ impl PoseEstimator {
         }
     }
 
+    /// What was loaded: the keypoint model and, if separate, the orientation model.
     pub fn describe(&self) -> String {
         match &self.orientation_model {
             Some(o) => format!("keypoints: {}\norientation: {}", self.keypoint_model.describe(), o.describe()),

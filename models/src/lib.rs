@@ -2,6 +2,7 @@
 //! [`yolov5`] (detector), [`hrnet`] (keypoints) and [`mebow`] (orientation, HRNet
 //! backbone plus a ResNet head). All implement [`Network`], the raw-tensor interface used by
 //! `hpps forward` and `hpps parity`.
+#![warn(missing_docs)]
 pub mod convbn;
 pub mod hrnet;
 pub mod keypoints;

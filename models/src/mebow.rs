@@ -54,8 +54,9 @@ impl TapConcat {
 pub struct OrientationHead {
     /// (`hoe_layer{L}`, its blocks), L = 2, 3, ... as long as the file has them.
     pub layers: Vec<(String, Vec<Block>)>,
-    /// `hoe_fc.weight` [bins, c], `hoe_fc.bias` [bins].
+    /// `hoe_fc.weight` [bins, c], row-major.
     pub fc_weight: Vec<f32>,
+    /// `hoe_fc.bias`, one per bin.
     pub fc_bias: Vec<f32>,
     /// Input channels (the concatenated taps).
     pub cin: usize,
@@ -86,6 +87,7 @@ impl OrientationHead {
         Ok(OrientationHead { layers, fc_weight, fc_bias, cin })
     }
 
+    /// Orientation bins (B; bin j is centred on j·360/B degrees).
     pub fn bins(&self) -> usize {
         self.fc_bias.len()
     }
@@ -104,6 +106,7 @@ impl OrientationHead {
         Ok((g.softmax("hoe_softmax", logits), taps))
     }
 
+    /// One line: input channels, each layer's width and the bins.
     pub fn describe(&self) -> String {
         let widths: Vec<String> = self.layers.iter().map(|(_, b)| layer_cout(b).to_string()).collect();
         format!("orientation head: {} -> [{}] -> {} bins", self.cin, widths.join("/"), self.bins())

@@ -13,8 +13,11 @@ use hpps_runtime::{Error, HostTensor, Result};
 /// Thresholds, YOLOv5's defaults by `Default`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NmsConfig {
+    /// Confidence threshold in [0, 1], applied to the objectness and then to obj × class score.
     pub conf: f32,
+    /// IoU above which a box is suppressed by a kept one, in [0, 1].
     pub iou: f32,
+    /// Most boxes kept per image.
     pub max_det: usize,
     /// Candidates kept for NMS after sorting (ultralytics `max_nms`).
     pub max_nms: usize,
@@ -35,6 +38,7 @@ impl Default for NmsConfig {
 }
 
 impl NmsConfig {
+    /// Fails unless both thresholds are in [0, 1] and `max_det` ≥ 1.
     pub fn check(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.conf) {
             return Err(Error::invalid(format!("confidence threshold {} is outside 0..1", self.conf)));
@@ -52,15 +56,22 @@ impl NmsConfig {
 /// One box: corners, confidence (obj × class score) and class index.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Detection {
+    /// Left edge, pixels.
     pub x0: f32,
+    /// Top edge, pixels.
     pub y0: f32,
+    /// Right edge, pixels.
     pub x1: f32,
+    /// Bottom edge, pixels.
     pub y1: f32,
+    /// Objectness × best class score.
     pub conf: f32,
+    /// Index of the best class (into the model's class names).
     pub class: usize,
 }
 
 impl Detection {
+    /// Area in square pixels (0 for an inverted box).
     pub fn area(&self) -> f64 {
         ((self.x1 - self.x0) as f64).max(0.0) * ((self.y1 - self.y0) as f64).max(0.0)
     }

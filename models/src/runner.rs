@@ -12,6 +12,8 @@ use std::sync::Arc;
 /// Builds the graph for an input shape; `intermediates` adds the named activations as outputs.
 pub type BuildFn = Box<dyn Fn(Shape, bool) -> Result<Graph>>;
 
+/// Runs a network's graph on input batches of any shape: compiles and caches one
+/// [`Executable`] per shape and splits batches that do not fit the device.
 pub struct Runner {
     gpu: Arc<Gpu>,
     build: BuildFn,
@@ -20,10 +22,12 @@ pub struct Runner {
 }
 
 impl Runner {
+    /// A runner for graphs from `build`, whose input tensor is named `input`.
     pub fn new(gpu: &Arc<Gpu>, input: &'static str, build: BuildFn) -> Runner {
         Runner { gpu: gpu.clone(), build, cache: HashMap::new(), input }
     }
 
+    /// The device it runs on.
     pub fn gpu(&self) -> &Arc<Gpu> {
         &self.gpu
     }

@@ -19,7 +19,9 @@ pub enum TransitionBranch {
 /// `transition{t}`: the inputs of a stage's branches from the previous stage's outputs.
 #[derive(Clone, Debug)]
 pub struct Transition {
+    /// Tensor prefix (`transition1`, ...), also the dispatch label.
     pub name: String,
+    /// One entry per branch of the next stage.
     pub branches: Vec<TransitionBranch>,
     /// Channels of each branch it outputs.
     pub out_channels: Vec<usize>,
@@ -82,10 +84,13 @@ impl Transition {
 /// One term T_ij of the fuse sum for output branch i.
 #[derive(Clone, Debug)]
 pub enum FuseTerm {
+    /// i = j: branch i as it is.
     Identity,
     /// j > i: 1x1 conv + BN at branch j's resolution, then nearest upsample by `factor`.
     Up {
+        /// The 1x1 conv, BN folded.
         conv: Conv2d,
+        /// 2^(j − i): branch j's resolution over branch i's.
         factor: usize,
     },
     /// j < i: stride-2 3x3 conv + BN chain; ReLU between links, none after the last.
@@ -96,7 +101,9 @@ pub enum FuseTerm {
 /// the ReLU of the sum over all branches brought to its resolution).
 #[derive(Clone, Debug)]
 pub struct HrModule {
+    /// Tensor prefix (`stage2.0`, ...), also the dispatch label.
     pub name: String,
+    /// The blocks of each branch, highest resolution first.
     pub branches: Vec<Vec<Block>>,
     /// fuse[i][j]; empty for a single-branch module (its outputs are the branches).
     pub fuse: Vec<Vec<FuseTerm>>,
@@ -242,7 +249,9 @@ impl HrModule {
 /// `stage{s}`: the transition into it and its modules.
 #[derive(Clone, Debug)]
 pub struct Stage {
+    /// `transition{s-1}`, into this stage's branches.
     pub transition: Transition,
+    /// The stage's `HighResolutionModule`s, in order.
     pub modules: Vec<HrModule>,
     /// Output channels of each branch of the last module.
     pub out_channels: Vec<usize>,
@@ -251,15 +260,21 @@ pub struct Stage {
 /// An HRNet pose network (without any orientation head).
 #[derive(Clone, Debug)]
 pub struct Backbone {
+    /// Stem conv 1 (3x3 stride 2, BN `bn1` folded, ReLU).
     pub conv1: Conv2d,
+    /// Stem conv 2 (3x3 stride 2, BN `bn2` folded, ReLU).
     pub conv2: Conv2d,
+    /// `layer1`'s blocks.
     pub layer1: Vec<Block>,
+    /// `stage2`, `stage3`, ... in order.
     pub stages: Vec<Stage>,
+    /// `final_layer`: conv with bias (usually 1x1) from branch 0 to one heatmap per joint.
     pub final_layer: Conv2d,
 }
 
 /// Tensors of a built backbone.
 pub struct BackboneOut {
+    /// [n, joints, H/4, W/4].
     pub heatmaps: TensorId,
     /// Golden-named activations: `stem`, `layer1`, `stage{s}.{b}`.
     pub taps: Vec<(String, TensorId)>,
@@ -336,6 +351,7 @@ impl Backbone {
         Ok(Backbone { conv1, conv2, layer1, stages, final_layer })
     }
 
+    /// Keypoints (heatmap channels) the network outputs.
     pub fn joints(&self) -> usize {
         self.final_layer.cout()
     }

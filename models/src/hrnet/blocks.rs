@@ -17,8 +17,26 @@ pub fn conv_bn(conv: &Prefix, bn: &Prefix, cin: usize, k: usize, stride: usize, 
 /// A ResNet block as HRNet and MEBOW use them; the residual joins before the final ReLU.
 #[derive(Clone, Debug)]
 pub enum Block {
-    Basic { conv1: Conv2d, conv2: Conv2d, down: Option<Conv2d> },
-    Bottleneck { conv1: Conv2d, conv2: Conv2d, conv3: Conv2d, down: Option<Conv2d> },
+    /// BASIC: two 3x3 convs (the first strided).
+    Basic {
+        /// `conv1`/`bn1`, ReLU.
+        conv1: Conv2d,
+        /// `conv2`/`bn2`; ReLU after the residual.
+        conv2: Conv2d,
+        /// `downsample`, a 1x1 conv + BN on the residual path, when channels or stride change.
+        down: Option<Conv2d>,
+    },
+    /// BOTTLENECK: 1x1, 3x3 (strided), 1x1 convs.
+    Bottleneck {
+        /// `conv1`/`bn1`, 1x1, ReLU.
+        conv1: Conv2d,
+        /// `conv2`/`bn2`, 3x3, ReLU.
+        conv2: Conv2d,
+        /// `conv3`/`bn3`, 1x1; ReLU after the residual.
+        conv3: Conv2d,
+        /// `downsample`, a 1x1 conv + BN on the residual path, when channels or stride change.
+        down: Option<Conv2d>,
+    },
 }
 
 impl Block {
@@ -60,6 +78,7 @@ impl Block {
         })
     }
 
+    /// Output channels of the block.
     pub fn cout(&self) -> usize {
         match self {
             Block::Basic { conv2, .. } => conv2.cout(),
@@ -67,6 +86,7 @@ impl Block {
         }
     }
 
+    /// Record on `x` under `label` (`layer1.0`, ...), writing into `out` when given.
     pub fn record(&self, g: &mut Graph, label: &str, x: TensorId, out: Option<TensorId>) -> Result<TensorId> {
         let (body, last, down) = match self {
             Block::Basic { conv1, conv2, down } => (vec![conv1], conv2, down),
@@ -99,10 +119,12 @@ pub fn load_layer(w: &Prefix, cin: usize, stride: usize) -> Result<Vec<Block>> {
     Ok(blocks)
 }
 
+/// Output channels of a layer (0 for an empty one).
 pub fn layer_cout(blocks: &[Block]) -> usize {
     blocks.last().map(Block::cout).unwrap_or(0)
 }
 
+/// Record the blocks in order on `x`, labelled `{label}.{i}`.
 pub fn record_layer(g: &mut Graph, label: &str, blocks: &[Block], mut x: TensorId) -> Result<TensorId> {
     for (i, b) in blocks.iter().enumerate() {
         x = b.record(g, &format!("{label}.{i}"), x, None)?;

@@ -21,16 +21,22 @@ use std::sync::Arc;
 /// [n, 4, 1, 1] = cx, cy, sx, sy), then the intermediates.
 #[derive(Clone, Copy, Debug)]
 pub struct GraphOptions {
+    /// Also output the golden-named activations (`stem`, `layer1`, `stage{s}.{b}`, `hoe_layer{L}`).
     pub intermediates: bool,
+    /// Output `heatmaps` [n, joints, H/4, W/4].
     pub heatmaps: bool,
+    /// Output `orientation`; the model needs its head.
     pub orientation: bool,
+    /// Decode the heatmaps on the GPU into `keypoints` (x, y, conf) in original pixels.
     pub decode: bool,
 }
 
 /// An HRNet, with MEBOW's orientation head when the file has one and it was asked for.
 #[derive(Clone, Debug)]
 pub struct PoseModel {
+    /// Stem, layer1, stages and the heatmap conv.
     pub backbone: Backbone,
+    /// MEBOW's orientation head, when loaded.
     pub head: Option<OrientationHead>,
 }
 
@@ -51,14 +57,17 @@ impl PoseModel {
         w.names().iter().any(|n| n.starts_with("hoe_"))
     }
 
+    /// Keypoints (heatmap channels) per crop.
     pub fn joints(&self) -> usize {
         self.backbone.joints()
     }
 
+    /// Orientation bins, when the head is loaded.
     pub fn bins(&self) -> Option<usize> {
         self.head.as_ref().map(OrientationHead::bins)
     }
 
+    /// One line: the backbone's widths, and the head's when loaded.
     pub fn describe(&self) -> String {
         match &self.head {
             Some(h) => format!("{}; {}", self.backbone.describe(), h.describe()),
@@ -129,6 +138,8 @@ pub struct PoseNetwork {
 }
 
 impl PoseNetwork {
+    /// Read the model from `w` (see [`PoseModel::load`]) for a network of kind "mebow" when
+    /// `orientation`, "hrnet" otherwise.
     pub fn load(gpu: &Arc<Gpu>, w: &Weights, orientation: bool) -> Result<PoseNetwork> {
         let model = Arc::new(PoseModel::load(w, orientation)?);
         let m = model.clone();
@@ -143,6 +154,7 @@ impl PoseNetwork {
         Ok(PoseNetwork { model, runner, orientation })
     }
 
+    /// The model the graphs are built from.
     pub fn model(&self) -> &Arc<PoseModel> {
         &self.model
     }

@@ -4,9 +4,12 @@
 use hpps::rng::Rng;
 use hpps_runtime::HostTensor;
 
+/// Residual block type of a stage, as HRNet's `BLOCK` setting.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BlockKind {
+    /// Two 3x3 convs (expansion 1).
     Basic,
+    /// 1x1, 3x3, 1x1 convs (expansion 4).
     Bottleneck,
 }
 
@@ -19,22 +22,33 @@ impl BlockKind {
     }
 }
 
+/// One stage of a [`Spec`], as HRNet's `STAGE{s}` settings.
 #[derive(Clone, Debug)]
 pub struct StageSpec {
+    /// `NUM_MODULES`: `HighResolutionModule`s in the stage.
     pub modules: usize,
+    /// `BLOCK`: the branches' block type.
     pub block: BlockKind,
+    /// `NUM_BLOCKS`: blocks per branch.
     pub blocks: Vec<usize>,
+    /// `NUM_CHANNELS`: planes per branch, before the block's expansion.
     pub channels: Vec<usize>,
 }
 
 /// An HRNet configuration, optionally with a MEBOW head (`hoe_planes`, `bins`).
 #[derive(Clone, Debug)]
 pub struct Spec {
+    /// Stem width (`conv1`, `conv2`).
     pub stem: usize,
+    /// `layer1`'s bottleneck planes (output 4× this).
     pub layer1_planes: usize,
+    /// Bottlenecks in `layer1`.
     pub layer1_blocks: usize,
+    /// `stage2`, `stage3`, ... in order.
     pub stages: Vec<StageSpec>,
+    /// Heatmap channels of `final_layer`.
     pub joints: usize,
+    /// MEBOW head: (output planes of `hoe_layer2`, `hoe_layer3`, ..., orientation bins).
     pub hoe: Option<(Vec<usize>, usize)>,
 }
 

@@ -6,15 +6,35 @@
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Layer {
     /// Conv+BN+SiLU with yaml channels `c`, kernel `k`, stride `s` (padding k/2, the stem 2).
-    Conv { c: usize, k: usize, s: usize },
+    Conv {
+        /// Output channels (yaml).
+        c: usize,
+        /// Kernel size.
+        k: usize,
+        /// Stride.
+        s: usize,
+    },
     /// C3 with yaml channels `c` and yaml repeats `n`.
-    C3 { c: usize, n: usize, shortcut: bool },
+    C3 {
+        /// Output channels (yaml).
+        c: usize,
+        /// Bottleneck repeats (yaml).
+        n: usize,
+        /// Whether the bottlenecks add their input (backbone: yes, head: no).
+        shortcut: bool,
+    },
     /// SPPF with yaml channels `c` (pool 5).
-    Sppf { c: usize },
+    Sppf {
+        /// Output channels (yaml).
+        c: usize,
+    },
     /// Nearest ×2 upsample of the previous layer.
     Upsample,
     /// Concat of the previous layer (first) and layer `other`.
-    Concat { other: usize },
+    Concat {
+        /// Index of the second input.
+        other: usize,
+    },
 }
 
 /// Layers 0..=23 (layer 24 is Detect on 17, 20, 23).
@@ -47,6 +67,7 @@ pub const LAYERS: [Layer; 24] = [
 
 /// The layers Detect reads (P3, P4, P5) and their strides.
 pub const HEADS: [usize; 3] = [17, 20, 23];
+/// Their strides, input pixels per output cell.
 pub const STRIDES: [usize; 3] = [8, 16, 32];
 /// The index of Detect in the Sequential: its tensors are `model.24.*`.
 pub const DETECT: usize = 24;

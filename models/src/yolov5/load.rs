@@ -10,15 +10,20 @@ use hpps_runtime::{Error, Graph, Result, TensorId, Weights};
 /// One entry of the `nn.Sequential` `model`, its BatchNorms folded.
 #[derive(Clone, Debug)]
 pub enum Block {
+    /// A `Conv` layer.
     Conv(Conv),
+    /// A `C3` layer.
     C3(C3),
+    /// The `SPPF` layer.
     Sppf(Sppf),
     /// Nearest x2 upsample of the previous layer.
     Upsample {
+        /// Dispatch label, `model.{i}`.
         name: String,
     },
     /// Concat of the previous layer (first) and layer `other`.
     Concat {
+        /// Index of the second input.
         other: usize,
     },
 }
@@ -58,24 +63,31 @@ impl Block {
 /// Everything the graph needs, read from one weights file.
 #[derive(Clone, Debug)]
 pub struct Model {
+    /// Layers 0..=23, in order.
     pub blocks: Vec<Block>,
     /// Output channels of layers 0..=23.
     pub channels: Vec<usize>,
+    /// The Detect layer, `model.24`.
     pub detect: Detect,
+    /// Number of classes.
     pub nc: usize,
+    /// Class names (from the metadata `names`, else `class<i>`), `nc` of them.
     pub names: Vec<String>,
     /// Bottlenecks per C3 layer, in layer order (2, 4, 6, 8, 13, 17, 20, 23).
     pub repeats: Vec<usize>,
     /// The depth and width multiples that reproduce these repeats and channels, when one of
     /// the official values does.
     pub depth_multiple: Option<f64>,
+    /// The matching official width multiple, under the same condition.
     pub width_multiple: Option<f64>,
 }
 
 impl Model {
+    /// Outputs per anchor: 5 + `nc` (box, objectness, class scores).
     pub fn no(&self) -> usize {
         self.nc + 5
     }
+    /// Anchors per level.
     pub fn na(&self) -> usize {
         self.detect.na()
     }

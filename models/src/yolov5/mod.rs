@@ -24,10 +24,13 @@ use std::sync::Arc;
 /// Detections of one image, in original image pixels, and where the letterbox put it.
 #[derive(Clone, Debug)]
 pub struct ImageDetections {
+    /// How the image was scaled and padded into the network input.
     pub letterbox: Letterbox,
+    /// After NMS, in original image pixels.
     pub detections: Vec<Detection>,
 }
 
+/// The YOLOv5 detector on a GPU: the model read from its weights and its compiled graphs.
 pub struct Yolov5 {
     model: Arc<Model>,
     runner: Runner,
@@ -35,6 +38,8 @@ pub struct Yolov5 {
 }
 
 impl Yolov5 {
+    /// Read the model from `weights` (see [`load::load`]); graphs are compiled per input
+    /// shape on first use.
     pub fn new(gpu: &Arc<Gpu>, weights: &Weights) -> Result<Yolov5> {
         let model = Arc::new(load::load(weights)?);
         let variant = gpu.conv_variant();
@@ -43,6 +48,7 @@ impl Yolov5 {
         Ok(Yolov5 { model, runner, pre: Preprocessor::new(gpu) })
     }
 
+    /// The model read from the weights.
     pub fn model(&self) -> &Model {
         &self.model
     }

@@ -10,7 +10,9 @@ use hpps_runtime::{Act, Conv2d, Error, Graph, Residual, Result, Shape, TensorId}
 /// `Conv`: Conv2d + BatchNorm (eps 1e-3) + SiLU, folded.
 #[derive(Clone, Debug)]
 pub struct Conv {
+    /// Tensor prefix (`model.0`, `model.2.cv1`, ...), also the dispatch label.
     pub name: String,
+    /// The conv with its BatchNorm folded.
     pub conv: Conv2d,
 }
 
@@ -22,6 +24,7 @@ impl Conv {
         Ok(Conv { name: w.prefix().to_string(), conv })
     }
 
+    /// Output channels.
     pub fn cout(&self) -> usize {
         self.conv.cout()
     }
@@ -49,8 +52,11 @@ impl Conv {
 /// `Bottleneck(c_, c_, shortcut, e=1.0)`: 1x1 then 3x3, plus the input when `shortcut`.
 #[derive(Clone, Debug)]
 pub struct Bottleneck {
+    /// The 1x1 conv.
     pub cv1: Conv,
+    /// The 3x3 conv.
     pub cv2: Conv,
+    /// Whether the input is added to the output (backbone C3s: yes; head C3s: no).
     pub shortcut: bool,
 }
 
@@ -65,10 +71,12 @@ impl Bottleneck {
         Ok(Bottleneck { cv1, cv2, shortcut })
     }
 
+    /// Parameters as PyTorch counts them.
     pub fn parameters(&self) -> usize {
         self.cv1.parameters() + self.cv2.parameters()
     }
 
+    /// Record on `x`, writing into `out` when given.
     pub fn forward(&self, g: &mut Graph, x: TensorId, out: Option<TensorId>) -> Result<TensorId> {
         let u = self.cv1.forward(g, x, None)?;
         if self.shortcut {
@@ -83,14 +91,20 @@ impl Bottleneck {
 /// holds (`m.0`, `m.1`, ...: the depth multiple is read, not assumed).
 #[derive(Clone, Debug)]
 pub struct C3 {
+    /// Tensor prefix (`model.2`, ...).
     pub name: String,
+    /// 1x1 conv into the bottleneck chain.
     pub cv1: Conv,
+    /// 1x1 conv, the bypass half of the concatenation.
     pub cv2: Conv,
+    /// 1x1 conv on the concatenation.
     pub cv3: Conv,
+    /// The bottlenecks, `m.0`, `m.1`, ...
     pub m: Vec<Bottleneck>,
 }
 
 impl C3 {
+    /// The C3 at `w` on `cin` input channels; `shortcut` for every bottleneck.
     pub fn load(w: Prefix, cin: usize, shortcut: bool) -> Result<C3> {
         let cv1 = Conv::load(w.pp("cv1"), cin, 1, 1, 0)?;
         let c_ = cv1.cout();
@@ -109,10 +123,12 @@ impl C3 {
         Ok(C3 { name: w.prefix().to_string(), cv1, cv2, cv3, m })
     }
 
+    /// Output channels.
     pub fn cout(&self) -> usize {
         self.cv3.cout()
     }
 
+    /// Parameters as PyTorch counts them.
     pub fn parameters(&self) -> usize {
         let m: usize = self.m.iter().map(Bottleneck::parameters).sum();
         self.cv1.parameters() + self.cv2.parameters() + self.cv3.parameters() + m
@@ -140,26 +156,33 @@ impl C3 {
 /// stride-1 max-pool; every term writes its slot of one allocation.
 #[derive(Clone, Debug)]
 pub struct Sppf {
+    /// Tensor prefix (`model.9`), also the pools' label.
     pub name: String,
+    /// 1x1 conv before the pools.
     pub cv1: Conv,
+    /// 1x1 conv on the concatenation of its output and the three pools.
     pub cv2: Conv,
 }
 
 impl Sppf {
+    /// The SPPF at `w` on `cin` input channels.
     pub fn load(w: Prefix, cin: usize) -> Result<Sppf> {
         let cv1 = Conv::load(w.pp("cv1"), cin, 1, 1, 0)?;
         let cv2 = Conv::load(w.pp("cv2"), 4 * cv1.cout(), 1, 1, 0)?;
         Ok(Sppf { name: w.prefix().to_string(), cv1, cv2 })
     }
 
+    /// Output channels.
     pub fn cout(&self) -> usize {
         self.cv2.cout()
     }
 
+    /// Parameters as PyTorch counts them.
     pub fn parameters(&self) -> usize {
         self.cv1.parameters() + self.cv2.parameters()
     }
 
+    /// Record on `x`, writing into `out` when given.
     pub fn forward(&self, g: &mut Graph, x: TensorId, out: Option<TensorId>) -> Result<TensorId> {
         let xs = g.shape(x);
         let c_ = self.cv1.cout();
@@ -179,7 +202,9 @@ impl Sppf {
 /// the level's anchors and stride into `pred` [N, A, 5 + nc].
 #[derive(Clone, Debug)]
 pub struct Detect {
+    /// Tensor prefix (`model.24`).
     pub name: String,
+    /// One 1x1 conv with bias per level (`m.0`, `m.1`, `m.2`).
     pub heads: Vec<Conv2d>,
     /// Anchors per level in input pixels (`anchors` x stride).
     pub anchors_px: Vec<Vec<(f32, f32)>>,
@@ -236,6 +261,7 @@ impl Detect {
         Ok(Detect { name: w.prefix().to_string(), heads, anchors_px })
     }
 
+    /// Anchors per level.
     pub fn na(&self) -> usize {
         self.anchors_px[0].len()
     }
@@ -245,6 +271,7 @@ impl Detect {
         self.heads[0].cout() / self.na()
     }
 
+    /// Parameters as PyTorch counts them (weights and biases).
     pub fn parameters(&self) -> usize {
         self.heads.iter().map(|h| h.weight.numel() + h.cout()).sum()
     }
