@@ -20,7 +20,9 @@ use hpps::pose::Pose2;
 /// A camera pose from PnP: p_cam = R·p_model + t.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PnpPose {
+    /// Rotation, model frame to camera frame.
     pub r: DMat3,
+    /// Translation: the model origin in the camera frame, metres.
     pub t: DVec3,
     /// Mean reprojection error over the input points, pixels.
     pub reproj_err: f64,

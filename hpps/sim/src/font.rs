@@ -1,9 +1,13 @@
 //! A minimal built-in 5×7 bitmap font for plot labels: digits, upper-case letters
 //! (lower case is drawn as upper case) and common punctuation. Unknown characters
 //! are drawn as a small box, so a missing glyph is visible rather than silent.
+//!
+//! An internal helper, not part of this crate's API: public (and hidden from the docs)
+//! only because the CLI's image annotation draws its labels with it too.
 
-/// Glyph width and height in font pixels.
+/// Glyph width in font pixels.
 pub const GLYPH_W: usize = 5;
+/// Glyph height in font pixels.
 pub const GLYPH_H: usize = 7;
 
 /// 7 rows of 5 columns, '#' = ink.

@@ -3,10 +3,12 @@
 //! localisation evaluation ([`eval`]) with Xiao's EPnP baseline ([`epnp`]), and PNG
 //! plots ([`plot`]). Nothing here is needed on a robot; the dependency runs one way
 //! (this crate uses `hpps`, never the reverse).
+#![warn(missing_docs)]
 pub mod epnp;
 pub mod eval;
+#[doc(hidden)]
 pub mod font;
-pub mod linalg;
+mod linalg;
 pub mod plot;
 pub mod sim;
 pub mod synth;

@@ -1,7 +1,7 @@
 //! A tiny PNG plot writer for evaluation and simulation figures: line and scatter
 //! series with axes, ticks, tick labels, a title and a colour legend, drawn with
-//! the built-in bitmap font of [`crate::font`]. Enough for "x against frame" and
-//! "trajectory" figures, nothing more.
+//! the built-in 5×7 bitmap font of the crate-internal `font` module. Enough for "x against
+//! frame" and "trajectory" figures, nothing more.
 //!
 //! ```no_run
 //! use hpps_sim::plot::Figure;
@@ -31,8 +31,11 @@ pub enum Style {
 /// One named series.
 #[derive(Clone, Debug)]
 pub struct Series {
+    /// Legend label.
     pub name: String,
+    /// Data points `(x, y)`; non-finite points are skipped and break a line.
     pub points: Vec<(f64, f64)>,
+    /// Line or scatter.
     pub style: Style,
     /// RGB colour; `None` takes the next colour of the default palette.
     pub color: Option<[u8; 3]>,
@@ -53,11 +56,17 @@ pub const PALETTE: [[u8; 3]; 8] = [
 /// A single plot: title, axis labels, series, optional fixed ranges.
 #[derive(Clone, Debug, Default)]
 pub struct Figure {
+    /// Title above the plot area.
     pub title: String,
+    /// Label under the x axis.
     pub x_label: String,
+    /// Label beside the y axis.
     pub y_label: String,
+    /// Series in drawing and legend order.
     pub series: Vec<Series>,
+    /// Fixed x range `(lo, hi)`; `None` fits the data with a small margin.
     pub x_range: Option<(f64, f64)>,
+    /// Fixed y range `(lo, hi)`; `None` fits the data with a small margin.
     pub y_range: Option<(f64, f64)>,
     /// Same metres per pixel on both axes (for trajectories).
     pub equal_aspect: bool,
@@ -68,13 +77,16 @@ const BLACK: Rgb<u8> = Rgb([0, 0, 0]);
 const GRID: Rgb<u8> = Rgb([225, 225, 225]);
 
 impl Figure {
+    /// An empty figure with this title.
     pub fn new(title: impl Into<String>) -> Self {
         Figure { title: title.into(), ..Default::default() }
     }
+    /// Sets the x-axis label.
     pub fn x_label(mut self, s: impl Into<String>) -> Self {
         self.x_label = s.into();
         self
     }
+    /// Sets the y-axis label.
     pub fn y_label(mut self, s: impl Into<String>) -> Self {
         self.y_label = s.into();
         self
@@ -104,14 +116,17 @@ impl Figure {
             color,
         });
     }
+    /// Fixes the x range to `[lo, hi]` instead of fitting the data.
     pub fn x_range(mut self, lo: f64, hi: f64) -> Self {
         self.x_range = Some((lo, hi));
         self
     }
+    /// Fixes the y range to `[lo, hi]` instead of fitting the data.
     pub fn y_range(mut self, lo: f64, hi: f64) -> Self {
         self.y_range = Some((lo, hi));
         self
     }
+    /// Same units per pixel on both axes when `on` (for trajectories).
     pub fn equal_aspect(mut self, on: bool) -> Self {
         self.equal_aspect = on;
         self

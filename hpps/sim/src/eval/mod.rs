@@ -21,8 +21,11 @@ use std::path::{Path, PathBuf};
 /// Evaluation settings.
 #[derive(Clone, Debug)]
 pub struct EvalConfig {
+    /// The synthetic sequences: camera, trolley model, motion and noise.
     pub sequence: SequenceConfig,
+    /// HPPS geometry settings (minimum keypoint confidence included, shared with EPnP).
     pub geometry: GeometryParams,
+    /// Window and outlier threshold of the MMAF variant.
     pub mmaf: MmafParams,
     /// Observations older than this (seconds) leave the MMAF window.
     pub mmaf_max_age: f64,
@@ -42,7 +45,9 @@ impl Default for EvalConfig {
 /// Per-frame poses of one method (`None`: no pose that frame).
 #[derive(Clone, Debug)]
 pub struct MethodRun {
+    /// Method label, as in the table and plot legends.
     pub name: &'static str,
+    /// One entry per frame of the sequence, in the robot base frame.
     pub poses: Vec<Option<Pose2>>,
 }
 
@@ -51,12 +56,16 @@ pub struct MethodRun {
 pub struct Stats {
     /// Mean and standard deviation of |x|, |y| (m) and |θ| (rad) errors over frames with a pose.
     pub mean: [f64; 3],
+    /// Population standard deviation of the same errors, same units.
     pub std: [f64; 3],
+    /// Frames where the method gave a pose.
     pub with_pose: usize,
+    /// Frames in the sequence.
     pub frames: usize,
 }
 
 impl Stats {
+    /// Share of frames with a pose, in [0, 1] (0 for an empty sequence).
     pub fn share(&self) -> f64 {
         if self.frames == 0 {
             0.0
@@ -69,7 +78,9 @@ impl Stats {
 /// Results for one condition.
 #[derive(Clone, Debug)]
 pub struct ConditionResult {
+    /// The sequence the methods ran on, ground truth included.
     pub sequence: Sequence,
+    /// Xiao (EPnP), raw HPPS and HPPS + MMAF, in that order.
     pub methods: Vec<MethodRun>,
     /// Frames with at least one truly visible target keypoint (before detector dropout).
     pub frames_with_visible: usize,

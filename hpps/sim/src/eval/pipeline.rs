@@ -18,6 +18,7 @@ use std::fmt::Write as _;
 /// Visibility buckets of the paper's keypoint table (visible fraction of the trolley).
 pub const BUCKETS: [&str; 3] = ["< 40 %", "40-80 %", "> 80 %"];
 
+/// Index into [`BUCKETS`] for a visible fraction in [0, 1].
 pub fn bucket(visible_fraction: f64) -> usize {
     if visible_fraction < 0.4 {
         0
@@ -31,8 +32,11 @@ pub fn bucket(visible_fraction: f64) -> usize {
 /// One detection as the caller's detector reported it (pixel edges).
 #[derive(Clone, Copy, Debug)]
 pub struct NetDetection {
+    /// Class index: 0 idle trolley, 1 occupied.
     pub class: usize,
+    /// Detector confidence.
     pub conf: f64,
+    /// Box `[x0, y0, x1, y1]` in pixels, pixel-edge convention.
     pub bbox: [f64; 4],
 }
 
@@ -45,8 +49,9 @@ pub struct NetTrolley {
     pub orientation: Vec<f64>,
     /// Decoded viewing-ray yaw, radians.
     pub yaw: Option<f64>,
-    /// Robot-frame pose of the pipeline (after relabeling) and of plain geometry without it.
+    /// Robot-frame pose of the pipeline (after relabeling).
     pub pose: Option<Pose2>,
+    /// Robot-frame pose of plain geometry, without relabeling.
     pub pose_plain: Option<Pose2>,
     /// What relabeling did (`None` when it was off).
     pub relabel: Option<hpps::relabel::Relabeling>,
@@ -55,6 +60,7 @@ pub struct NetTrolley {
 /// The networks' output on one frame.
 #[derive(Clone, Debug, Default)]
 pub struct NetFrame {
+    /// Every detection of the frame, for the detector's AP.
     pub detections: Vec<NetDetection>,
     /// The idle detection matched to the evaluated trolley (IoU ≥ 0.3 with its visible box).
     pub target: Option<NetTrolley>,
@@ -62,11 +68,14 @@ pub struct NetFrame {
 
 /// A rendered frame with its truth: the evaluated trolley is `labels.trolleys[target]`.
 pub struct TruthFrame {
+    /// The rendered image with its labels.
     pub rendered: Rendered,
+    /// Index of the evaluated trolley in `rendered.labels.trolleys`.
     pub target: usize,
 }
 
 impl TruthFrame {
+    /// The evaluated trolley's label.
     pub fn target_label(&self) -> &TrolleyLabel {
         &self.rendered.labels.trolleys[self.target]
     }
@@ -142,6 +151,7 @@ pub fn render_approach_frame(cfg: &SynthConfig, seq: &ApproachSequence, k: usize
     TruthFrame { rendered, target }
 }
 
+/// Intersection over union of two `[x0, y0, x1, y1]` boxes (0 when both are empty).
 pub fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
@@ -169,14 +179,17 @@ pub struct KeypointCounts {
 /// Orientation errors of one bucket (degrees).
 #[derive(Clone, Debug, Default)]
 pub struct OrientationErrors {
+    /// Absolute yaw error of each matched frame, degrees.
     pub errors_deg: Vec<f64>,
 }
 
 impl OrientationErrors {
+    /// Mean absolute error, degrees (NaN when empty).
     pub fn ade(&self) -> f64 {
         mean(&self.errors_deg)
     }
 
+    /// Share of errors at most `deg` degrees (NaN when empty).
     pub fn acc(&self, deg: f64) -> f64 {
         if self.errors_deg.is_empty() {
             return f64::NAN;
@@ -205,7 +218,9 @@ fn std(v: &[f64]) -> f64 {
 /// and the number of labelled trolleys.
 #[derive(Clone, Debug, Default)]
 pub struct DetectionTally {
+    /// Per class: each detection's confidence and whether it was a true positive at each of the 10 IoU thresholds.
     pub dets: [Vec<(f64, [bool; 10])>; 2],
+    /// Per class: labelled trolleys with a visible box.
     pub gt: [usize; 2],
 }
 
@@ -275,10 +290,12 @@ impl DetectionTally {
             / 101.0
     }
 
+    /// AP of class `c` at IoU 0.5 (NaN without labelled trolleys of that class).
     pub fn map50(&self, c: usize) -> f64 {
         self.ap(c, 0)
     }
 
+    /// AP of class `c` averaged over IoU 0.50:0.05:0.95, COCO's mAP50-95.
     pub fn map50_95(&self, c: usize) -> f64 {
         (0..10).map(|t| self.ap(c, t)).sum::<f64>() / 10.0
     }
@@ -287,20 +304,27 @@ impl DetectionTally {
 /// Everything measured on the evaluated trolleys.
 #[derive(Clone, Debug, Default)]
 pub struct PerceptionTally {
+    /// Keypoint hits per visibility bucket ([`BUCKETS`]).
     pub keypoints: [KeypointCounts; 3],
+    /// Orientation errors per visibility bucket.
     pub orientation: [OrientationErrors; 3],
+    /// Detector AP bookkeeping over the labelled trolleys of every frame.
     pub detection: DetectionTally,
-    /// Evaluated trolleys (with a visible box) and how many got a matched detection.
+    /// Per visibility bucket: evaluated trolleys (with a visible box).
     pub targets: [usize; 3],
+    /// Per visibility bucket: evaluated trolleys with a matched detection.
     pub matched: [usize; 3],
-    /// Frames where relabeling changed the answer, and the position error with and without
-    /// it on those frames (metres).
+    /// Frames where relabeling changed the answer.
     pub relabelled: usize,
-    /// Of those: frames with a mirror pair swapped, with the yaw flipped, with a keypoint dropped.
+    /// Of those: frames with a mirror pair swapped.
     pub swapped: usize,
+    /// Of those: frames with the yaw flipped.
     pub flipped: usize,
+    /// Of those: frames with a keypoint dropped.
     pub dropped: usize,
+    /// Position error with relabeling on those frames, metres (where both poses exist).
     pub relabel_err: Vec<f64>,
+    /// Position error without relabeling on the same frames, metres.
     pub plain_err: Vec<f64>,
 }
 
@@ -347,6 +371,8 @@ impl PerceptionTally {
         }
     }
 
+    /// The printed perception tables (detector, keypoints, orientation, relabeling);
+    /// `names` are the detector's class names.
     pub fn format(&self, names: &[String]) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "Detector (all rendered frames; AP 101-point, IoU with the labelled visible boxes):");
@@ -433,6 +459,7 @@ impl PerceptionTally {
         s
     }
 
+    /// The same numbers as JSON (NaN as `null`).
     pub fn to_json(&self, names: &[String]) -> serde_json::Value {
         let det: Vec<serde_json::Value> = (0..2)
             .map(|c| {
@@ -499,9 +526,13 @@ pub fn sequence_from_net(condition: Condition, truths: &[Pose2], visible: &[usiz
 /// position and yaw errors of the per-frame estimate and of the tracked (MMAF) one.
 #[derive(Clone, Copy, Debug)]
 pub struct ApproachRow {
+    /// Distance from the robot base to the target trolley's centre, metres.
     pub distance: f64,
+    /// Whether any target keypoint was visible (v = 2).
     pub visible: bool,
+    /// Per-frame estimate's error (position m, |yaw| rad); `None` without a pose.
     pub raw: Option<(f64, f64)>,
+    /// Tracked (MMAF) estimate's error (position m, |yaw| rad); `None` without a track.
     pub filtered: Option<(f64, f64)>,
 }
 
@@ -560,6 +591,7 @@ fn approach_thirds(rows: &[ApproachRow]) -> Vec<(String, Vec<ApproachRow>)> {
     out
 }
 
+/// The approach table as JSON, same parts as [`format_approach`] (NaN as `null`).
 pub fn approach_json(rows: &[ApproachRow]) -> serde_json::Value {
     let parts: Vec<serde_json::Value> = approach_thirds(rows)
         .into_iter()

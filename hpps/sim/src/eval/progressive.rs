@@ -21,6 +21,7 @@ pub const BUCKETS: [(f64, f64); 3] = [(5.0, 8.0), (3.5, 5.0), (2.0, 3.5)];
 /// Mean position and yaw error per range bucket for one method.
 #[derive(Clone, Debug)]
 pub struct BucketErrors {
+    /// Method label, as in the report.
     pub name: &'static str,
     /// (mean position error m, mean |θ| error rad, frames) per bucket.
     pub buckets: Vec<(f64, f64, usize)>,

@@ -16,12 +16,16 @@ use std::f64::consts::PI;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Condition {
+    /// The target trolley alone in view (self-occlusion only).
     NoOcclusion,
+    /// A pillar, a luggage stack and a sign board on and beside the trolley's loop.
     StaticObstacles,
+    /// An occupied trolley (with luggage) parked in the way, which Xiao's detector may take for the target.
     OccupiedTrolley,
 }
 
 impl Condition {
+    /// Every condition, in table order.
     pub const ALL: [Condition; 3] = [Condition::NoOcclusion, Condition::StaticObstacles, Condition::OccupiedTrolley];
 
     /// Row label, as in the paper's table.
@@ -68,8 +72,9 @@ pub struct NoiseModel {
     pub orient_sigma_occluded_deg: f64,
     /// Probability of a front/back flip (+180°) of the orientation output.
     pub orient_flip: f64,
-    /// Number of orientation bins and the width (1σ, degrees) of the output peak.
+    /// Number of orientation bins over the full circle.
     pub bins: usize,
+    /// Width (1σ, degrees) of the orientation output peak.
     pub bin_sigma_deg: f64,
     /// Probability that Xiao's detector, which cannot tell idle from occupied,
     /// locks onto the occupied trolley in a frame where it sees ≥ 4 of its keypoints.
@@ -128,10 +133,13 @@ impl NoiseModel {
 /// An opaque box standing on the ground, axis-aligned in its own pose's frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Obstacle {
+    /// Centre of the footprint on the ground and the box's heading (world frame).
     pub pose: Pose2,
-    /// Half extents along its x and y, and its height, metres.
+    /// Half extent along its own x, metres.
     pub half_x: f64,
+    /// Half extent along its own y, metres.
     pub half_y: f64,
+    /// Height above the ground, metres.
     pub height: f64,
 }
 
@@ -203,8 +211,11 @@ pub struct Frame {
 /// A generated sequence.
 #[derive(Clone, Debug)]
 pub struct Sequence {
+    /// The condition the sequence was generated for.
     pub condition: Condition,
+    /// One entry per frame, `1 / fps` seconds apart.
     pub frames: Vec<Frame>,
+    /// The condition's opaque boxes (the occupied trolley's body included).
     pub obstacles: Vec<Obstacle>,
     /// The occupied trolley's pose, if any.
     pub occupied: Option<Pose2>,
@@ -239,13 +250,19 @@ pub fn loop_pose(s: f64) -> Pose2 {
 /// Sequence settings.
 #[derive(Clone, Debug)]
 pub struct SequenceConfig {
+    /// The static camera (its mount defines the robot base = world frame).
     pub setup: CameraSetup,
+    /// The trolley and its keypoints.
     pub model: TrolleyModel,
+    /// Detector and orientation-network noise.
     pub noise: NoiseModel,
+    /// Number of frames.
     pub frames: usize,
+    /// Frame rate, frames per second.
     pub fps: f64,
     /// Trolley speed along the loop, m/s.
     pub speed: f64,
+    /// Seed of the noise draws; each condition derives its own stream from it.
     pub seed: u64,
 }
 

@@ -33,9 +33,13 @@ use hpps::rng::Rng;
 /// episode, plus white noise on every control-tick increment (standard deviations).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OdometrySpec {
+    /// Scale error of the distance travelled (relative, 1σ).
     pub scale: f64,
+    /// Yaw drift per metre driven (rad/m, 1σ).
     pub yaw_per_metre: f64,
+    /// White noise on each tick's translation (m, 1σ).
     pub step_translation: f64,
+    /// White noise on each tick's rotation (rad, 1σ).
     pub step_yaw: f64,
 }
 
@@ -62,17 +66,27 @@ pub enum Latency {
 /// Settings of one approach.
 #[derive(Clone, Debug)]
 pub struct LoopConfig {
+    /// Planner settings, its cycle `dt` included.
     pub planner: PlannerParams,
+    /// Which planner drives.
     pub kind: PlannerKind,
+    /// Robot body and speed and acceleration limits.
     pub limits: RobotLimits,
+    /// Pedestrian risk settings of the planner.
     pub risk: RiskParams,
+    /// Kanayama tracker gains.
     pub gains: TrackerGains,
+    /// Control (tracker, physics, odometry) period, s of simulated time.
     pub control_dt: f64,
     /// Camera frames per second of simulated time.
     pub perception_hz: f64,
+    /// When a perception result arrives after its image.
     pub latency: Latency,
+    /// Wheel odometry error.
     pub odometry: OdometrySpec,
+    /// How pedestrians reach the planner (noise, latency, misses, range).
     pub tracking: TrackingSpec,
+    /// The world-frame MMAF that refines the trolley estimate.
     pub mmaf: MmafParams,
     /// Handle edge → robot centre at the grasp pose (m).
     pub standoff: f64,
@@ -116,13 +130,16 @@ impl Default for LoopConfig {
 /// each in the robot base frame, and the compute time it took.
 #[derive(Clone, Debug, Default)]
 pub struct Seen {
+    /// Idle trolley poses in the robot base frame at capture time.
     pub idle: Vec<Pose2>,
+    /// Compute time of the perception step, ms (used with [`Latency::Measured`]).
     pub compute_ms: f64,
 }
 
 /// How the approach ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum LoopOutcome {
+    /// Not over yet.
     Running,
     /// Stopped at the goal within `dock_tol` of the true grasp pose.
     Docked,
@@ -139,6 +156,7 @@ pub enum LoopOutcome {
 }
 
 impl LoopOutcome {
+    /// Name for reports (kebab-case).
     pub fn name(&self) -> &'static str {
         match self {
             LoopOutcome::Running => "running",
@@ -162,33 +180,53 @@ struct Pending {
 /// The whole episode's state; drive it with [`ApproachLoop::camera_due`],
 /// [`ApproachLoop::deliver`] and [`ApproachLoop::tick`].
 pub struct ApproachLoop {
+    /// The episode's settings.
     pub cfg: LoopConfig,
+    /// Renderer settings (camera, trolley model, sensor noise).
     pub synth: SynthConfig,
     /// The static scene (people are re-placed from `peds` for every frame).
     pub scene: Scene,
+    /// The robot's map: the room with pillars and barriers as obstacles (world frame, 5 cm cells).
     pub map: OccupancyMap,
+    /// True pose of the idle target trolley (world frame).
     pub target_truth: Pose2,
+    /// True grasp pose of the target, which docking is judged against.
     pub grasp_truth: Pose2,
     /// Obstacles the robot knows from its map: the occupied trolley.
     pub known_boxes: Vec<hpps::planner::BoxObstacle>,
+    /// Simulated time, s.
     pub t: f64,
+    /// True robot pose (world frame).
     pub pose: Pose2,
+    /// The robot pose as odometry has it (odometry frame).
     pub odom: Pose2,
+    /// Current linear speed, m/s.
     pub v: f64,
+    /// Current angular speed, rad/s (CCW positive).
     pub w: f64,
+    /// Simulated pedestrians (world frame).
     pub peds: Vec<Pedestrian>,
     /// Scene person index of each pedestrian.
     ped_person: Vec<usize>,
+    /// The plan→track cycle.
     pub nav: Navigator,
+    /// The world-frame MMAF over the located trolleys (odometry frame).
     pub filter: WorldFilter,
     /// Current trolley estimate (odometry frame), once there is one.
     pub estimate: Option<Pose2>,
+    /// The latest planning cycle's result.
     pub last_plan: Option<Plan>,
+    /// [`LoopOutcome::Running`] until the episode ends.
     pub outcome: LoopOutcome,
+    /// Distance driven, m.
     pub path_length: f64,
+    /// Camera frames delivered.
     pub frames: usize,
+    /// Frames whose result updated the estimate.
     pub frames_located: usize,
+    /// Simulated latency of each delivered frame, ms.
     pub latencies_ms: Vec<f64>,
+    /// Closest gap between the robot body and any pedestrian so far, m.
     pub min_ped_gap: f64,
     tracker: PedTracker,
     pending: Option<Pending>,
@@ -312,6 +350,7 @@ impl ApproachLoop {
         })
     }
 
+    /// Whether the episode has ended.
     pub fn done(&self) -> bool {
         self.outcome != LoopOutcome::Running
     }

@@ -18,12 +18,17 @@ use std::time::Instant;
 /// Everything an episode needs besides the scenario.
 #[derive(Clone, Debug)]
 pub struct SimConfig {
+    /// Planner settings, its cycle `dt` included.
     pub planner: PlannerParams,
+    /// Robot body and speed and acceleration limits.
     pub limits: RobotLimits,
+    /// Pedestrian risk settings of the planner.
     pub risk: RiskParams,
+    /// Kanayama tracker gains.
     pub gains: TrackerGains,
     /// Control (tracker and physics) period, s; the planner runs every `planner.dt`.
     pub control_dt: f64,
+    /// The trolley model (body for collisions, handle for the grasp pose).
     pub trolley: TrolleyModel,
     /// Extra tolerance on the *true* grasp pose beyond the planner's goal tolerances
     /// (the planner only knows the estimate): metres and radians.
@@ -75,6 +80,7 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Name as in the `sim-plan` table (kebab-case).
     pub fn name(&self) -> &'static str {
         match self {
             Outcome::Success => "success",
@@ -90,6 +96,7 @@ impl Outcome {
 /// Result and measurements of one episode.
 #[derive(Clone, Debug)]
 pub struct Episode {
+    /// How the episode ended.
     pub outcome: Outcome,
     /// Simulated time until the episode ended, s.
     pub exec_time: f64,
@@ -99,7 +106,7 @@ pub struct Episode {
     pub cycle_ms: Vec<f64>,
     /// Closest gap between the robot body and any pedestrian, m.
     pub min_ped_gap: f64,
-    /// Final position and heading error against the true grasp pose.
+    /// Final position (m) and heading (rad) error against the true grasp pose.
     pub final_error: (f64, f64),
     /// Cycles that ended without a safe trajectory (the robot braked).
     pub brake_cycles: usize,
@@ -110,8 +117,9 @@ pub struct Episode {
     /// Per planning cycle (if `record`): time, robot pose, speed, plan status
     /// and whether the tree was kept (re-rooted).
     pub cycle_log: Vec<(f64, Pose2, f64, PlanStatus, bool)>,
-    /// True trolley pose and grasp pose.
+    /// True trolley pose (map frame).
     pub trolley: Pose2,
+    /// True grasp pose, derived from the true trolley pose.
     pub grasp: Pose2,
 }
 

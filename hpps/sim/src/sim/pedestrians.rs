@@ -17,12 +17,19 @@ const B_WALL: f64 = 0.2;
 /// One pedestrian's state.
 #[derive(Clone, Debug)]
 pub struct Pedestrian {
+    /// Position in the map frame (m).
     pub p: [f64; 2],
+    /// Current velocity (m/s).
     pub v: [f64; 2],
+    /// Body radius (m).
     pub radius: f64,
+    /// Constant velocity or social force.
     pub model: PedModel,
+    /// Social model: visited in a loop (empty: stands, yielding when pushed).
     pub waypoints: Vec<[f64; 2]>,
+    /// Index of the waypoint it walks toward.
     pub next_wp: usize,
+    /// Social model: preferred walking speed (m/s).
     pub speed: f64,
     /// Seconds left standing before walking.
     pub wait: f64,
@@ -31,6 +38,7 @@ pub struct Pedestrian {
 }
 
 impl Pedestrian {
+    /// The start state of a pedestrian as written in the scenario file.
     pub fn from_spec(s: &PedSpec) -> Self {
         Pedestrian {
             p: s.position,

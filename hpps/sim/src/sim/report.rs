@@ -11,7 +11,9 @@ use std::path::Path;
 /// Statistics of one planner over many seeds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Summary {
+    /// Episodes run.
     pub runs: usize,
+    /// Episodes that ended at the true grasp pose.
     pub successes: usize,
     /// The moving robot touched someone or something.
     pub collisions: usize,
@@ -25,9 +27,11 @@ pub struct Summary {
     pub mean_exec_time: f64,
     /// Mean path length of successful runs, m (NaN if none).
     pub mean_path_length: f64,
-    /// Planning time per cycle over all cycles of all runs, ms.
+    /// Median planning time per cycle over all cycles of all runs, ms.
     pub cycle_median_ms: f64,
+    /// 95th percentile of the same, ms.
     pub cycle_p95_ms: f64,
+    /// Longest planning cycle, ms.
     pub cycle_max_ms: f64,
 }
 

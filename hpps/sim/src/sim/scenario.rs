@@ -25,6 +25,7 @@ pub struct PedSpec {
     /// Initial (constant model: fixed) velocity (m/s).
     #[serde(default)]
     pub velocity: [f64; 2],
+    /// How it moves (default: constant velocity).
     #[serde(default = "default_model")]
     pub model: PedModel,
     /// Social model: visited in a loop (empty: stand still, yielding only when pushed).
@@ -33,6 +34,7 @@ pub struct PedSpec {
     /// Social model: preferred walking speed (m/s).
     #[serde(default = "default_speed")]
     pub speed: f64,
+    /// Body radius for collisions and social forces (m).
     #[serde(default = "default_radius")]
     pub radius: f64,
     /// Stands still until this time (s), then walks (e.g. out from behind a pillar).
@@ -57,11 +59,17 @@ fn default_radius() -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PerceptionSpec {
+    /// σ of x and y at 0 m (m).
     pub sigma_pos_near: f64,
+    /// σ of x and y at `range` and beyond (m).
     pub sigma_pos_far: f64,
+    /// σ of the yaw at 0 m (rad).
     pub sigma_theta_near: f64,
+    /// σ of the yaw at `range` and beyond (rad).
     pub sigma_theta_far: f64,
+    /// Distance at which σ reaches its `far` value (m).
     pub range: f64,
+    /// AR(1) coefficient of the error per planning cycle, in [0, 1).
     pub correlation: f64,
 }
 
@@ -150,17 +158,29 @@ fn default_true() -> bool {
 /// A loaded, validated scenario.
 #[derive(Clone, Debug)]
 pub struct Scenario {
+    /// Used in the table and as the PNG name.
     pub name: String,
+    /// Free text; may be empty.
     pub description: String,
+    /// The map's YAML, resolved against the scenario file's folder.
     pub map_path: PathBuf,
+    /// The occupancy map, map frame in metres.
     pub map: OccupancyMap,
+    /// Seconds; still driving then counts as timed out.
     pub time_limit: f64,
+    /// Constant-velocity pedestrians leaving the map re-enter on the far side.
     pub wrap: bool,
+    /// Robot start pose in the map frame (before jitter).
     pub robot_start: Pose2,
+    /// True trolley pose: centre on the ground, yaw of its nose (map frame).
     pub trolley: Pose2,
+    /// Handle edge to robot centre at the grasp pose (m).
     pub standoff: f64,
+    /// Noise on the trolley pose the planner sees.
     pub perception: PerceptionSpec,
+    /// Per-seed randomisation of the starts.
     pub jitter: JitterSpec,
+    /// Pedestrians as written in the file (before jitter).
     pub pedestrians: Vec<PedSpec>,
 }
 

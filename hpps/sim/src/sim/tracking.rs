@@ -57,6 +57,7 @@ pub struct PedTracker {
 }
 
 impl PedTracker {
+    /// A tracker with no history; `seed` drives its noise and missed detections.
     pub fn new(spec: TrackingSpec, seed: u64) -> Self {
         PedTracker {
             spec,

@@ -171,10 +171,12 @@ impl ApproachSequence {
         Ok(ApproachSequence { scene, target, distractor, robot_poses, dt, walker })
     }
 
+    /// Number of frames.
     pub fn len(&self) -> usize {
         self.robot_poses.len()
     }
 
+    /// Whether there are no frames (never, for a sequence from [`ApproachSequence::new`]).
     pub fn is_empty(&self) -> bool {
         self.robot_poses.is_empty()
     }
@@ -230,6 +232,7 @@ impl Default for OdometryNoise {
 }
 
 impl OdometryNoise {
+    /// A one-line statement of the noise model for the sequence's README and logs.
     pub fn describe(&self) -> String {
         format!(
             "{} Hz; per sequence: translation scale N(1, {}^2), heading drift N(0, {}^2) rad/m; per increment: \

@@ -10,38 +10,55 @@ use glam::{DVec3, Vec2, Vec3};
 /// Contact shadow under an object: a soft ellipse on the floor.
 #[derive(Clone, Copy, Debug)]
 pub struct Blob {
+    /// Centre on the floor (world x, y), metres.
     pub centre: Vec2,
     /// Half axes along the blob's own x and y, metres.
     pub half: Vec2,
+    /// Heading of the blob's x axis, radians CCW from world +x.
     pub yaw: f32,
+    /// Darkening at the centre, 0 (none) to 1 (black).
     pub strength: f32,
 }
 
 /// Procedural room: axis-aligned box `x_range × y_range × [0, ceiling]`, world frame.
 #[derive(Clone, Debug)]
 pub struct Room {
+    /// Wall-to-wall extent along world x, metres.
     pub x_range: [f32; 2],
+    /// Wall-to-wall extent along world y, metres.
     pub y_range: [f32; 2],
+    /// Ceiling height (outdoors: facade height), metres.
     pub ceiling: f32,
+    /// Floor tile size (outdoors: lane width), metres.
     pub tile: f32,
+    /// Rotation of the tile grid, radians CCW.
     pub tile_rot: f32,
+    /// One end of the floor colour range (RGB, 0–1); each tile blends `floor_a` and `floor_b`.
     pub floor_a: Vec3,
+    /// The other end of the floor colour range.
     pub floor_b: Vec3,
+    /// Grout line colour.
     pub grout: Vec3,
+    /// Wall panel colour.
     pub wall: Vec3,
+    /// Window colour (the sky seen through it).
     pub glass: Vec3,
+    /// Height of the window band's lower edge, metres; the windows run up to 0.3 m below the ceiling.
     pub window_sill: f32,
+    /// Width of the wall panels between seams, metres.
     pub panel: f32,
+    /// Ceiling colour (outdoors: the zenith sky).
     pub ceiling_col: Vec3,
     /// Outdoors (kerbside, apron): asphalt with lane markings, building facades
     /// `ceiling` metres tall around, sky above, instead of a hall.
     pub outdoor: bool,
+    /// Contact shadows on the floor, filled in per scene.
     pub blobs: Vec<Blob>,
 }
 
 impl Room {
     /// A random airport hall around the robot start position (origin).
-    pub fn random(rng: &mut Rng) -> Room {
+    pub(crate) fn random(rng: &mut Rng) -> Room {
         let floors = [
             (Vec3::new(0.78, 0.76, 0.72), Vec3::new(0.70, 0.68, 0.64)), // beige stone
             (Vec3::new(0.62, 0.63, 0.65), Vec3::new(0.52, 0.53, 0.56)), // grey granite
@@ -78,7 +95,7 @@ impl Room {
     }
 
     /// A random outdoor scene (the paper's dataset has indoor and outdoor images).
-    pub fn random_outdoor(rng: &mut Rng) -> Room {
+    pub(crate) fn random_outdoor(rng: &mut Rng) -> Room {
         let mut r = Room::random(rng);
         r.outdoor = true;
         r.x_range = [rng.range(-25.0, -10.0), rng.range(25.0, 45.0)];

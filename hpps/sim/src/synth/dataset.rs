@@ -45,9 +45,13 @@ pub fn split_of(index: usize) -> &'static str {
 /// Counts per category, in the paper's terms, over the labelled trolleys.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct DatasetSummary {
+    /// Images written.
     pub images: usize,
+    /// Labelled trolleys over all images.
     pub trolleys: usize,
+    /// Of those, idle ones.
     pub idle: usize,
+    /// Of those, occupied ones.
     pub occupied: usize,
     /// Images with 0, 1, 2 and 3 labelled trolleys.
     pub images_by_count: [usize; 4],

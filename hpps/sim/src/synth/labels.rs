@@ -10,23 +10,29 @@ use hpps::geometry::{yaw_from_robot, YawFrame};
 use hpps::pose::Pose2;
 use serde::{Deserialize, Serialize};
 
-/// Keypoint visibility, COCO style.
+/// Keypoint visibility, COCO style. 0: outside the image or behind the camera.
 pub const KP_OUTSIDE: u8 = 0;
+/// 1: inside the image but hidden, by another object or by the trolley itself.
 pub const KP_OCCLUDED: u8 = 1;
+/// 2: visible.
 pub const KP_VISIBLE: u8 = 2;
 
 /// The paper's visibility levels (Tab. "trolley-detection"): < 40 %, 40–80 %, > 80 %.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum VisibilityLevel {
+    /// Less than 40 % visible.
     #[serde(rename = "lt40")]
     Low,
+    /// 40 % to 80 % visible.
     #[serde(rename = "40to80")]
     Medium,
+    /// More than 80 % visible.
     #[serde(rename = "gt80")]
     High,
 }
 
 impl VisibilityLevel {
+    /// The level of a visible fraction in [0, 1] (0.4 and 0.8 themselves are `Medium`).
     pub fn of(fraction: f64) -> Self {
         if fraction < 0.4 {
             VisibilityLevel::Low
@@ -42,9 +48,13 @@ impl VisibilityLevel {
 /// integers) even when the point is outside the image; `depth` is optical-axis z.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct KeypointLabel {
+    /// Keypoint name, as in the trolley model.
     pub name: String,
+    /// Column, pixels (pixel-centre convention).
     pub u: f64,
+    /// Row, pixels (pixel-centre convention).
     pub v: f64,
+    /// Distance along the optical axis, metres (≤ 0 behind the camera).
     pub depth: f64,
     /// 0 outside the image or behind the camera, 1 occluded, 2 visible.
     pub visibility: u8,
@@ -55,6 +65,7 @@ pub struct KeypointLabel {
 pub struct TrolleyLabel {
     /// Index into the scene's trolleys (stable across the frames of a sequence).
     pub index: usize,
+    /// Whether it carries luggage.
     pub occupied: bool,
     /// Pose in the robot base frame (REP-103): what HPPS estimates.
     pub pose_base: Pose2,
@@ -66,6 +77,7 @@ pub struct TrolleyLabel {
     pub yaw_relative: f64,
     /// Trolley centre (on the ground) in the camera optical frame, metres.
     pub centre_cam: [f64; 3],
+    /// The model keypoints, in the model's order.
     pub keypoints: Vec<KeypointLabel>,
     /// Tight box `[x_min, y_min, x_max, y_max]` around the visible pixels of the
     /// trolley and, when occupied, its luggage (pixel
@@ -74,11 +86,13 @@ pub struct TrolleyLabel {
     /// Tight box around the pixels the trolley covers when drawn alone, not clipped
     /// to the image; `None` if it projects to no pixel at all.
     pub bbox_full: Option<[f64; 4]>,
+    /// Pixels showing the trolley (luggage included) in the image.
     pub visible_pixels: u64,
     /// Pixels it covers drawn alone, counting those beyond the image border.
     pub full_pixels: u64,
     /// visible_pixels / full_pixels (0 when full_pixels is 0): occlusion and truncation.
     pub visible_fraction: f64,
+    /// Level of `visible_fraction`.
     pub visibility_level: VisibilityLevel,
     /// Whether it is big and visible enough to be a detection target (in YOLO labels).
     pub labelled: bool,
@@ -87,14 +101,19 @@ pub struct TrolleyLabel {
 /// Ground truth of one rendered image.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ImageLabels {
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
     /// Robot base pose in the world frame.
     pub robot_pose: Pose2,
+    /// Every trolley of the scene, labelled for detection or not.
     pub trolleys: Vec<TrolleyLabel>,
-    /// Labelled trolleys, idle ones and occupied ones (the paper's count categories).
+    /// Labelled trolleys (the paper's count categories).
     pub trolley_count: usize,
+    /// Labelled idle trolleys.
     pub idle_count: usize,
+    /// Labelled occupied trolleys.
     pub occupied_count: usize,
 }
 

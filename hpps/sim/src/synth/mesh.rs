@@ -6,16 +6,21 @@ use glam::{Mat3, Vec2, Vec3};
 /// How a surface is coloured beyond its base colour.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Pattern {
+    /// The base colour only.
     Solid,
     /// A square wire mesh: texels farther than `wire` from a grid line (pitch in uv
     /// units, metres) are holes and are not drawn.
     Grille {
+        /// Grid spacing, metres of uv.
         pitch: f32,
+        /// Half-width of a wire, metres of uv (widened to stay about 0.4 px thick).
         wire: f32,
     },
     /// Horizontal stripes of two tones (clothing, suitcases).
     Stripes {
+        /// Width of one stripe, metres of uv (along v).
         pitch: f32,
+        /// Brightness factor of every other stripe.
         tone: f32,
     },
     /// Light emitter: drawn at full brightness, no shading.
@@ -25,23 +30,30 @@ pub enum Pattern {
 /// One triangle in world coordinates with a flat normal and per-vertex uv (metres).
 #[derive(Clone, Copy, Debug)]
 pub struct Tri {
+    /// Vertices, world frame (or the object's own frame before [`Mesh::transform`]).
     pub p: [Vec3; 3],
+    /// Surface coordinates of the vertices, metres, for the patterns.
     pub uv: [Vec2; 3],
+    /// Base colour (RGB, 0–1).
     pub color: Vec3,
+    /// Surface pattern.
     pub pattern: Pattern,
 }
 
 /// A bag of triangles belonging to one labelled object.
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
+    /// The triangles, in drawing order.
     pub tris: Vec<Tri>,
 }
 
 impl Mesh {
+    /// An empty mesh.
     pub fn new() -> Self {
         Mesh { tris: Vec::new() }
     }
 
+    /// Moves the triangles of `other` into this mesh.
     pub fn append(&mut self, other: Mesh) {
         self.tris.extend(other.tris);
     }

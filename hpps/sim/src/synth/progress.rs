@@ -2,9 +2,13 @@
 //! `label [#####.....] 12/40 3.1 it/s ETA 9 s`. Redrawn in place with `\r` at most ten times a
 //! second, with a final newline on finish, and only when stderr is a terminal: in a log file
 //! or a pipe a `\r` redraw is noise, so there it draws nothing.
+//!
+//! An internal helper, not part of this crate's API: public (and hidden from the docs)
+//! only because the CLI's commands share it.
 use std::io::{IsTerminal, Write};
 use std::time::Instant;
 
+/// A progress bar on stderr; see the module documentation.
 pub struct Progress {
     label: String,
     start: Instant,

@@ -8,19 +8,29 @@ use glam::{Mat3, Vec3};
 /// Parameters of one person; `phase` sets the walking pose (0 = standing).
 #[derive(Clone, Copy, Debug)]
 pub struct PersonStyle {
+    /// Body height, metres.
     pub height: f32,
+    /// Width scale of the body (1 = average).
     pub girth: f32,
+    /// Shirt or jacket colour (RGB, 0–1).
     pub top: Vec3,
+    /// Trousers colour.
     pub bottom: Vec3,
+    /// Skin colour.
     pub skin: Vec3,
+    /// Hair colour.
     pub hair: Vec3,
+    /// Leg swing amplitude, radians (0 = standing still).
     pub stride: f32,
+    /// Gait phase, radians; advance it with time to animate a walk.
     pub phase: f32,
+    /// Backpack colour, if it wears one.
     pub backpack: Option<Vec3>,
 }
 
 impl PersonStyle {
-    pub fn random(rng: &mut Rng) -> Self {
+    /// A random person: height, build, clothing and skin colours, walking or standing.
+    pub(crate) fn random(rng: &mut Rng) -> Self {
         let tops = [
             Vec3::new(0.70, 0.10, 0.10),
             Vec3::new(0.10, 0.20, 0.50),
@@ -111,7 +121,7 @@ pub fn person_mesh(s: &PersonStyle) -> Mesh {
 }
 
 /// A pillar: square or round, floor to ceiling, with a dark skirting band.
-pub fn pillar_mesh(rng: &mut Rng, ceiling: f32) -> Mesh {
+pub(crate) fn pillar_mesh(rng: &mut Rng, ceiling: f32) -> Mesh {
     let mut m = Mesh::new();
     let colours = [
         Vec3::new(0.85, 0.84, 0.80),

@@ -14,8 +14,11 @@ const NEAR: f32 = 0.05;
 pub struct Light {
     /// Unit vector pointing towards the light, world frame.
     pub dir: Vec3,
+    /// Shading factor every surface gets, lit or not.
     pub ambient: f32,
+    /// Extra shading factor of the directional light at normal incidence (Lambert).
     pub diffuse: f32,
+    /// Colour multiplying all shading (colour temperature and exposure).
     pub tint: Vec3,
 }
 
@@ -35,16 +38,24 @@ impl Default for Light {
 /// much of a trolley the image border cuts off).
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// Image column of the window's first pixel.
     pub x0: i32,
+    /// Image row of the window's first pixel.
     pub y0: i32,
+    /// Window width, pixels.
     pub w: u32,
+    /// Window height, pixels.
     pub h: u32,
+    /// Colour per pixel (RGB, 0–1), row-major.
     pub color: Vec<Vec3>,
+    /// Optical-axis depth per pixel, metres (infinity where nothing is drawn).
     pub depth: Vec<f32>,
+    /// Object id per pixel ([`BACKGROUND`] where no object is drawn).
     pub id: Vec<u16>,
 }
 
 impl Frame {
+    /// A window cleared to black, infinite depth and [`BACKGROUND`].
     pub fn new(x0: i32, y0: i32, w: u32, h: u32) -> Self {
         let n = (w * h) as usize;
         Frame {

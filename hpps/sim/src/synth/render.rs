@@ -10,12 +10,15 @@ use image::RgbImage;
 
 /// One rendered image with its buffers and ground truth.
 pub struct Rendered {
+    /// The 8-bit RGB image, sensor noise included.
     pub image: RgbImage,
     /// Object id per pixel (row-major); trolley `i` is `scene::trolley_id(i)`, 0 the room.
     pub ids: Vec<u16>,
     /// Optical-axis depth per pixel, metres.
     pub depth: Vec<f32>,
+    /// Ground truth of every trolley in the image.
     pub labels: ImageLabels,
+    /// The camera the image was drawn through.
     pub view: View,
 }
 

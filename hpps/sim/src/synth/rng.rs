@@ -7,6 +7,7 @@
 pub struct Rng(hpps::rng::Rng);
 
 impl Rng {
+    /// The generator of `seed`.
     pub fn new(seed: u64) -> Self {
         Rng(hpps::rng::Rng::new(seed))
     }
@@ -19,6 +20,7 @@ impl Rng {
         r
     }
 
+    /// The next 64 raw bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0.next_u64()
     }
@@ -41,6 +43,7 @@ impl Rng {
         lo + (self.next_u64() % u64::from(hi - lo + 1)) as u32
     }
 
+    /// True with probability `p`.
     pub fn chance(&mut self, p: f32) -> bool {
         self.f32() < p
     }
@@ -52,6 +55,7 @@ impl Rng {
         (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos()
     }
 
+    /// A uniformly chosen element of `items` (panics when empty).
     pub fn pick<'a, T>(&mut self, items: &'a [T]) -> &'a T {
         &items[(self.next_u64() % items.len() as u64) as usize]
     }

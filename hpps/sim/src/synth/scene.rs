@@ -16,7 +16,9 @@ use hpps::trolley::TrolleyModel;
 /// What the renderer needs besides the scene: the robot's camera and the trolley model.
 #[derive(Clone, Debug)]
 pub struct SynthConfig {
+    /// Camera intrinsics and its mount on the robot base.
     pub setup: CameraSetup,
+    /// The trolley model the meshes and keypoint labels are built to.
     pub model: TrolleyModel,
     /// Standard deviation of per-pixel sensor noise, in [0, 1] colour units.
     pub noise: f32,
@@ -103,7 +105,9 @@ impl SynthConfig {
 pub struct TrolleyPlacement {
     /// Pose in the world frame (centre on the ground, yaw of the trolley's +x axis).
     pub pose: Pose2,
+    /// Whether it carries luggage (the detector's second class).
     pub occupied: bool,
+    /// Colours and panels.
     pub style: TrolleyStyle,
     /// Seed of the luggage an occupied trolley carries.
     pub luggage_seed: u64,
@@ -112,35 +116,55 @@ pub struct TrolleyPlacement {
 /// One person: ground position, heading, look.
 #[derive(Clone, Debug)]
 pub struct PersonPlacement {
+    /// Ground position x, world frame, metres.
     pub x: f32,
+    /// Ground position y, world frame, metres.
     pub y: f32,
+    /// Heading, radians CCW from world +x.
     pub yaw: f32,
+    /// Look and walking pose.
     pub style: PersonStyle,
 }
 
 /// A static prop (pillar or barrier) built from its seed.
 #[derive(Clone, Debug)]
 pub struct PropPlacement {
+    /// Ground position x, world frame, metres.
     pub x: f32,
+    /// Ground position y, world frame, metres.
     pub y: f32,
+    /// Heading of the prop's +x axis, radians CCW from world +x.
     pub yaw: f32,
+    /// Pillar or barrier.
     pub kind: PropKind,
+    /// Seed of its look (colours, size).
     pub seed: u64,
 }
 
+/// Which static prop.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PropKind {
+    /// A square or round pillar from the floor to the ceiling.
     Pillar,
-    Barrier { belt: f32 },
+    /// Two queue-barrier posts along the prop's +x with a belt between them.
+    Barrier {
+        /// Post-to-post distance, metres.
+        belt: f32,
+    },
 }
 
 /// Everything in one scene, in the world frame.
 #[derive(Clone, Debug)]
 pub struct Scene {
+    /// Floor, walls, ceiling (or the outdoor version).
     pub room: Room,
+    /// The lighting of every surface.
     pub light: Light,
+    /// Trolleys; trolley `i` has id-buffer value [`trolley_id`]`(i)`.
     pub trolleys: Vec<TrolleyPlacement>,
+    /// People (occluders).
     pub people: Vec<PersonPlacement>,
+    /// Pillars and barriers (occluders).
     pub props: Vec<PropPlacement>,
     /// Seed of the sensor noise.
     pub noise_seed: u64,
@@ -151,7 +175,9 @@ pub struct Scene {
 pub enum ObjectKind {
     /// Index into `Scene::trolleys`.
     Trolley(usize),
+    /// Index into `Scene::people`.
     Person(usize),
+    /// Index into `Scene::props`.
     Prop(usize),
 }
 
@@ -163,8 +189,11 @@ pub fn trolley_id(i: usize) -> u16 {
 
 /// A mesh with its id, ready for the rasteriser.
 pub struct Object {
+    /// Id-buffer value (see [`trolley_id`]).
     pub id: u16,
+    /// Which scene object it is.
     pub kind: ObjectKind,
+    /// Its triangles in the world frame.
     pub mesh: Mesh,
 }
 
@@ -438,7 +467,7 @@ impl Scene {
 
 /// Random indoor lighting: light direction, ambient/diffuse balance, colour temperature
 /// and exposure.
-pub fn random_light(rng: &mut Rng) -> Light {
+pub(crate) fn random_light(rng: &mut Rng) -> Light {
     let az = rng.range(0.0, std::f32::consts::TAU);
     let el = rng.range(0.5, 1.4);
     let warm = rng.range(-0.08, 0.08);

@@ -11,15 +11,21 @@ use hpps::trolley::TrolleyModel;
 /// Look of one trolley (colours, panels); geometry comes from the model.
 #[derive(Clone, Copy, Debug)]
 pub struct TrolleyStyle {
+    /// Frame and basket colour (RGB, 0–1).
     pub frame: Vec3,
+    /// Push-bar grip colour.
     pub grip: Vec3,
+    /// Wheel colour.
     pub wheel: Vec3,
+    /// Wire-grille deck (see-through) instead of a striped solid one.
     pub grille_deck: bool,
+    /// Colour of an advertising panel on the front, if it has one.
     pub ad_panel: Option<Vec3>,
 }
 
 impl TrolleyStyle {
-    pub fn random(rng: &mut Rng) -> Self {
+    /// A random look: frame, grip and panel colours from common airport trolleys.
+    pub(crate) fn random(rng: &mut Rng) -> Self {
         let frames = [
             Vec3::new(0.74, 0.75, 0.77),
             Vec3::new(0.66, 0.67, 0.70),
@@ -183,7 +189,7 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
 }
 
 /// Suitcases and bags for an occupied trolley, in the trolley frame.
-pub fn luggage_mesh(model: &TrolleyModel, rng: &mut Rng) -> Mesh {
+pub(crate) fn luggage_mesh(model: &TrolleyModel, rng: &mut Rng) -> Mesh {
     let hx = model.body.length as f32 / 2.0;
     let hy = model.body.width as f32 / 2.0;
     let colours = [

@@ -11,11 +11,17 @@ pub struct View {
     pub rot: DMat3,
     /// Camera centre in the world frame, metres.
     pub pos: DVec3,
+    /// Focal length along x, pixels.
     pub fx: f64,
+    /// Focal length along y, pixels.
     pub fy: f64,
+    /// Principal point x, image coordinates (pixel centres at integers).
     pub cx: f64,
+    /// Principal point y, image coordinates (pixel centres at integers).
     pub cy: f64,
+    /// Image width, pixels.
     pub width: u32,
+    /// Image height, pixels.
     pub height: u32,
 }
 
@@ -58,15 +64,21 @@ impl View {
     }
 }
 
+/// [`View`] in f32 for the rasteriser's inner loops (made by [`View::fast`]).
 #[derive(Clone, Copy, Debug)]
 pub struct FastView {
+    /// World to optical-frame rotation.
     pub rot: glam::Mat3,
+    /// Camera centre, world frame, metres.
     pub pos: Vec3,
+    /// Focal lengths `(fx, fy)`, pixels.
     pub f: Vec2,
+    /// Principal point `(cx, cy)`, image coordinates.
     pub c: Vec2,
 }
 
 impl FastView {
+    /// World point to optical-frame point (z is the depth).
     pub fn to_cam(&self, p: Vec3) -> Vec3 {
         self.rot * (p - self.pos)
     }
