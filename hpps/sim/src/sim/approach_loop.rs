@@ -210,7 +210,7 @@ pub struct ApproachLoop {
     ped_person: Vec<usize>,
     /// The plan→track cycle.
     pub nav: Navigator,
-    /// The world-frame MMAF over the located trolleys (odometry frame).
+    /// The MMAF over the located target, kept in the odometry frame.
     pub filter: WorldFilter,
     /// Current trolley estimate (odometry frame), once there is one.
     pub estimate: Option<Pose2>,
