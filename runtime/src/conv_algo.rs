@@ -4,6 +4,8 @@
 //! algorithm reads the same packed weights and parameters.
 use crate::options::{ConvPolicy, ConvVariant, Winograd};
 
+/// A way to compute one convolution layer; each names the WGSL kernel and entry point it
+/// dispatches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ConvAlgo {
     /// Portable: 4 oc x 4 px per invocation, no subgroups, no shared memory.
@@ -23,6 +25,7 @@ pub enum ConvAlgo {
 }
 
 impl ConvAlgo {
+    /// Every algorithm, the candidates an autotune times.
     pub const ALL: [ConvAlgo; 7] = [
         ConvAlgo::Direct,
         ConvAlgo::Subgroup,
@@ -33,6 +36,7 @@ impl ConvAlgo {
         ConvAlgo::WinogradSubgroup,
     ];
 
+    /// The name in the autotune cache and the benchmark tables.
     pub fn name(self) -> &'static str {
         match self {
             ConvAlgo::Direct => "direct",
@@ -45,6 +49,7 @@ impl ConvAlgo {
         }
     }
 
+    /// The algorithm whose [`name`](ConvAlgo::name) is `s`.
     pub fn parse(s: &str) -> Option<ConvAlgo> {
         ConvAlgo::ALL.into_iter().find(|a| a.name() == s)
     }
@@ -77,18 +82,31 @@ impl ConvAlgo {
 /// The shape of a convolution layer: what its speed depends on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct ConvKey {
+    /// Batch.
     pub n: u32,
+    /// Input channels (of the layer, not of the root it reads a view of).
     pub cin: u32,
+    /// Input height.
     pub h: u32,
+    /// Input width.
     pub w: u32,
+    /// Output channels.
     pub cout: u32,
+    /// Kernel height.
     pub kh: u32,
+    /// Kernel width.
     pub kw: u32,
+    /// Stride, vertical.
     pub sh: u32,
+    /// Stride, horizontal.
     pub sw: u32,
+    /// Zero padding, top and bottom.
     pub ph: u32,
+    /// Zero padding, left and right.
     pub pw: u32,
+    /// Dilation, vertical.
     pub dh: u32,
+    /// Dilation, horizontal.
     pub dw: u32,
 }
 
@@ -113,6 +131,7 @@ impl ConvKey {
         )
     }
 
+    /// The output (height, width).
     pub fn out_size(&self) -> (u32, u32) {
         let o = |i: u32, k: u32, s: u32, p: u32, d: u32| (i + 2 * p).saturating_sub(d * (k - 1) + 1) / s + 1;
         (o(self.h, self.kh, self.sh, self.ph, self.dh), o(self.w, self.kw, self.sw, self.pw, self.dw))

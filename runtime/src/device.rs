@@ -16,17 +16,29 @@ const WANTED_FEATURES: &[(wgpu::Features, &str)] = &[
 /// What `hpps devices` prints for one adapter.
 #[derive(Clone, Debug)]
 pub struct AdapterSummary {
+    /// The adapter's name, as the driver reports it (what `--adapter` matches).
     pub name: String,
+    /// The wgpu backend (always `Vulkan` in this build).
     pub backend: String,
+    /// `discrete`, `integrated`, `virtual`, `cpu` or `other`.
     pub device_type: String,
+    /// The driver's name.
     pub driver: String,
+    /// The driver's version string.
     pub driver_info: String,
+    /// Which of the features the runtime uses the adapter has: `f16`, `subgroups`, `timestamps`.
     pub features: Vec<&'static str>,
+    /// Subgroup size (min, max), in invocations.
     pub subgroup_size: (u32, u32),
+    /// `max_storage_buffer_binding_size`, bytes: the largest tensor root a kernel can bind.
     pub max_storage_binding: u64,
+    /// `max_buffer_size`, bytes.
     pub max_buffer: u64,
+    /// `max_compute_workgroups_per_dimension`.
     pub max_workgroups_per_dim: u32,
+    /// `max_compute_invocations_per_workgroup`.
     pub max_invocations: u32,
+    /// `max_compute_workgroup_storage_size`, bytes of shared memory per workgroup.
     pub max_workgroup_storage: u32,
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
@@ -56,6 +68,7 @@ impl AdapterSummary {
         }
     }
 
+    /// Whether this is a CPU Vulkan driver (lavapipe), for the slow-adapter warning.
     pub fn is_software(&self) -> bool {
         self.device_type == "cpu"
     }
@@ -160,10 +173,15 @@ pub fn list_adapters() -> Vec<AdapterSummary> {
 
 /// The opened device plus what the kernels need to know about it.
 pub struct Gpu {
+    /// The wgpu device every buffer and pipeline of the runtime is created on.
     pub device: wgpu::Device,
+    /// The device's queue: uploads, and one submit per forward pass.
     pub queue: wgpu::Queue,
+    /// The adapter the device was opened on.
     pub summary: AdapterSummary,
+    /// The features enabled on the device: those of `WANTED_FEATURES` the adapter has.
     pub features: wgpu::Features,
+    /// The device's limits, the adapter's own (the runtime asks for all it allows).
     pub limits: wgpu::Limits,
     /// Subgroup kernels assume an 8-lane workgroup is one subgroup; true when that holds.
     pub subgroup8: bool,
@@ -307,6 +325,7 @@ impl Gpu {
         }
     }
 
+    /// Whether the device has `Features::TIMESTAMP_QUERY`, which per-op timing needs.
     pub fn has_timestamps(&self) -> bool {
         self.features.contains(wgpu::Features::TIMESTAMP_QUERY)
     }

@@ -47,8 +47,11 @@ struct OutputCopy {
 /// GPU time of one op from timestamp queries.
 #[derive(Clone, Debug)]
 pub struct OpTiming {
+    /// The op's label, as the graph named it.
     pub label: String,
+    /// Time between the timestamps around its compute pass.
     pub seconds: f64,
+    /// Floating-point operations of the op (a multiply-add counts 2), for GFLOP/s.
     pub flops: f64,
 }
 
@@ -75,9 +78,11 @@ pub struct Executable {
     pub activation_bytes: u64,
     /// Bytes of the input buffers (the part of `activation_bytes` outside the arena).
     pub input_bytes: u64,
+    /// Bytes of the uploaded constants (weights, biases) some op binds.
     pub const_bytes: u64,
     /// Bytes of the largest set of tensors alive at once.
     pub peak_live_bytes: u64,
+    /// Floating-point operations of one run, the sum over its ops.
     pub flops: f64,
 }
 
@@ -182,6 +187,7 @@ impl Executable {
         Ok(exe)
     }
 
+    /// The device it was compiled for.
     pub fn gpu(&self) -> &Arc<Gpu> {
         &self.gpu
     }
@@ -244,6 +250,7 @@ impl Executable {
         self.inputs.get(name).copied().ok_or_else(|| Error::invalid(format!("the graph has no input `{name}`")))
     }
 
+    /// The shape of input `name` (NCHW).
     pub fn input_shape(&self, name: &str) -> Result<Shape> {
         Ok(self.tensor_shape[self.input_id(name)?.0])
     }
@@ -382,6 +389,7 @@ impl Executable {
         ))
     }
 
+    /// Dispatches per run (a Winograd convolution counts 3).
     pub fn num_ops(&self) -> usize {
         self.ops.len()
     }

@@ -47,6 +47,8 @@ impl Node {
     }
 }
 
+/// A network under construction: roots, tensor views of them, constants, and the ops in
+/// execution order, with the named inputs and outputs.
 pub struct Graph {
     pub(crate) roots: Vec<Root>,
     pub(crate) tensors: Vec<TensorInfo>,
@@ -71,10 +73,12 @@ impl Graph {
         }
     }
 
+    /// The conv kernel family it was built for.
     pub fn conv_variant(&self) -> ConvVariant {
         self.family
     }
 
+    /// The shape of tensor `t` (of the view, not of its root).
     pub fn shape(&self, t: TensorId) -> Shape {
         self.tensors[t.0].shape
     }

@@ -3,28 +3,37 @@
 //! executor turns them into GPU objects.
 use crate::ops::Kernel;
 
+/// A tensor of a [`crate::Graph`]: a channel view of one of its roots.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct TensorId(pub(crate) usize);
 
+/// An allocation of a [`crate::Graph`], which tensors are channel views of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RootId(pub(crate) usize);
 
 /// Shape of a tensor, NCHW. Vectors are [n, c, 1, 1].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shape {
+    /// Batch.
     pub n: usize,
+    /// Channels.
     pub c: usize,
+    /// Height.
     pub h: usize,
+    /// Width.
     pub w: usize,
 }
 
 impl Shape {
+    /// The shape `[n, c, h, w]`.
     pub fn new(n: usize, c: usize, h: usize, w: usize) -> Shape {
         Shape { n, c, h, w }
     }
+    /// Number of elements.
     pub fn numel(&self) -> usize {
         self.n * self.c * self.h * self.w
     }
+    /// `[n, c, h, w]`, as a [`crate::HostTensor`] shape.
     pub fn dims(&self) -> Vec<usize> {
         vec![self.n, self.c, self.h, self.w]
     }
@@ -111,9 +120,13 @@ pub struct Mirror {
     pub rust: &'static str,
     /// The kernel whose source declares the WGSL struct, and its name there.
     pub kernel: Kernel,
+    /// The WGSL struct's name.
     pub wgsl: &'static str,
+    /// The Rust fields, in declaration order (padding `_pN` included).
     pub fields: &'static [&'static str],
+    /// Byte offset of each field, as `offset_of!` gives it.
     pub offsets: &'static [usize],
+    /// Size of the Rust struct in bytes.
     pub size: usize,
 }
 

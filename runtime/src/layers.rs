@@ -6,13 +6,18 @@ use crate::weights::HostTensor;
 /// Activation fused into a kernel's epilogue. The codes match `kernels/act.wgsl`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Act {
+    /// No activation.
     Identity = 0,
+    /// max(x, 0).
     Relu = 1,
+    /// x * sigmoid(x), YOLOv5's activation.
     Silu = 2,
+    /// 1 / (1 + e^-x).
     Sigmoid = 3,
 }
 
 impl Act {
+    /// The activation of `v` in f64, as the CPU references compute it.
     pub fn apply(self, v: f64) -> f64 {
         match self {
             Act::Identity => v,
@@ -27,7 +32,9 @@ impl Act {
 /// after it (YOLOv5's Bottleneck `x + cv2(cv1(x))`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Residual {
+    /// y = act(conv(x) + r).
     BeforeAct = 1,
+    /// y = act(conv(x)) + r.
     AfterAct = 2,
 }
 
@@ -38,22 +45,33 @@ pub struct Conv2d {
     pub weight: HostTensor,
     /// [cout]
     pub bias: Vec<f32>,
+    /// (vertical, horizontal), in input pixels.
     pub stride: (usize, usize),
+    /// Zero padding (top and bottom, left and right).
     pub pad: (usize, usize),
+    /// (vertical, horizontal); [`Conv2d::new`] sets (1, 1).
     pub dilation: (usize, usize),
+    /// Fused into the epilogue.
     pub act: Act,
 }
 
 /// BatchNorm2d parameters as stored by PyTorch.
 pub struct BatchNorm {
+    /// Scale, PyTorch's `weight`. [c]
     pub gamma: Vec<f32>,
+    /// Shift, PyTorch's `bias`. [c]
     pub beta: Vec<f32>,
+    /// `running_mean`. [c]
     pub mean: Vec<f32>,
+    /// `running_var`. [c]
     pub var: Vec<f32>,
+    /// Added to the variance before the square root (PyTorch's default 1e-5, YOLOv5's 1e-3).
     pub eps: f64,
 }
 
 impl Conv2d {
+    /// A convolution with square `stride` and `pad`, dilation 1, and `bias` (zeros if
+    /// `None`); `weight` must be [cout, cin, kh, kw].
     pub fn new(weight: HostTensor, bias: Option<Vec<f32>>, stride: usize, pad: usize, act: Act) -> Result<Conv2d> {
         if weight.shape.len() != 4 {
             return Err(Error::invalid(format!("conv weight must be 4-D, got shape {:?}", weight.shape)));
@@ -73,12 +91,15 @@ impl Conv2d {
         })
     }
 
+    /// Output channels.
     pub fn cout(&self) -> usize {
         self.weight.shape[0]
     }
+    /// Input channels.
     pub fn cin(&self) -> usize {
         self.weight.shape[1]
     }
+    /// Kernel size (kh, kw).
     pub fn kernel(&self) -> (usize, usize) {
         (self.weight.shape[2], self.weight.shape[3])
     }
@@ -108,6 +129,7 @@ impl Conv2d {
         Ok(self)
     }
 
+    /// The output (height, width) for an input of `h` x `w`.
     pub fn out_size(&self, h: usize, w: usize) -> (usize, usize) {
         let (kh, kw) = self.kernel();
         let oh = (h + 2 * self.pad.0).saturating_sub(self.dilation.0 * (kh - 1) + 1) / self.stride.0 + 1;
@@ -130,12 +152,14 @@ impl Conv2d {
         out
     }
 
+    /// The bias zero-padded to a multiple of 4 channels, as the kernels read it.
     pub fn packed_bias(&self) -> Vec<f32> {
         let mut b = self.bias.clone();
         b.resize(self.cout().div_ceil(4) * 4, 0.0);
         b
     }
 
+    /// Floating-point operations (a multiply-add counts 2) for a batch of `n` outputs of `oh` x `ow`.
     pub fn flops(&self, n: usize, oh: usize, ow: usize) -> f64 {
         2.0 * (n * oh * ow) as f64 * self.weight.numel() as f64
     }

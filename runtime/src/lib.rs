@@ -12,6 +12,7 @@
 //! * [`Tuner`] is the optional autotune step between building a graph and compiling it.
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
 //! * [`reference`] holds plain f64 CPU versions of every kernel, for tests.
+#![warn(missing_docs)]
 mod arena;
 pub mod conv_algo;
 pub mod device;

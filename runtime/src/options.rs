@@ -17,6 +17,7 @@ pub enum Precision {
 }
 
 impl Precision {
+    /// The name as `--precision` spells it, for reports (`Gpu::describe`, bench JSON).
     pub fn name(self) -> &'static str {
         match self {
             Precision::F32 => "f32",
@@ -39,6 +40,7 @@ pub enum ConvVariant {
 }
 
 impl ConvVariant {
+    /// The name as `--conv` spells it.
     pub fn name(self) -> &'static str {
         match self {
             ConvVariant::Direct => "direct",
@@ -56,6 +58,7 @@ pub enum Winograd {
     Auto,
     /// Wherever it is legal (for A/B measurements and tests).
     Always,
+    /// Never: the single-dispatch kernels only.
     Never,
 }
 
@@ -64,6 +67,7 @@ pub enum Winograd {
 pub struct ConvPolicy {
     /// The kernel family; `None` lets the adapter decide (`conv_rule`).
     pub family: Option<ConvVariant>,
+    /// When 3x3 stride-1 layers use Winograd.
     pub winograd: Winograd,
     /// The subgroup family's 1x1 GEMM for 1x1 stride-1 layers.
     pub gemm1x1: bool,
@@ -87,6 +91,8 @@ impl Default for ConvPolicy {
 pub struct GpuOptions {
     /// A case-insensitive substring of the adapter name; `None` takes the best by type.
     pub adapter: Option<String>,
+    /// Precision of the convolutions of every executable compiled on the device.
     pub precision: Precision,
+    /// How convolution algorithms are chosen.
     pub conv: ConvPolicy,
 }

@@ -18,6 +18,7 @@ pub enum Place {
     Unused,
 }
 
+/// The memory plan of a graph: slot sizes, input buffers and where every root lives.
 #[derive(Clone, Debug)]
 pub struct MemoryPlan {
     /// Bytes of each slot.
@@ -33,6 +34,7 @@ pub struct MemoryPlan {
 }
 
 impl MemoryPlan {
+    /// Plan `graph`'s roots by liveness over its ops, in order.
     pub fn build(graph: &Graph) -> MemoryPlan {
         let nops = graph.nodes.len();
         let nroots = graph.roots.len();

@@ -14,12 +14,16 @@ use std::sync::Arc;
 /// An 8-bit RGBA image, row-major.
 #[derive(Clone, Debug)]
 pub struct Image {
+    /// Width in pixels.
     pub width: u32,
+    /// Height in pixels.
     pub height: u32,
+    /// width x height x 4 bytes, R, G, B, A per pixel.
     pub rgba: Vec<u8>,
 }
 
 impl Image {
+    /// An image from its RGBA bytes; an error when it is empty or the length is wrong.
     pub fn new(width: u32, height: u32, rgba: Vec<u8>) -> Result<Image> {
         if width == 0 || height == 0 {
             return Err(Error::invalid(format!("image is empty ({width}x{height})")));
@@ -47,10 +51,15 @@ impl Image {
 /// Where YOLOv5's letterbox put the image: input = original * ratio + (left, top).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Letterbox {
+    /// Scale from original to input pixels, the same on both axes.
     pub ratio: f32,
+    /// Padding columns left of the image, in input pixels.
     pub left: u32,
+    /// Padding rows above the image, in input pixels.
     pub top: u32,
+    /// Width of the scaled image inside the input.
     pub new_w: u32,
+    /// Height of the scaled image inside the input.
     pub new_h: u32,
 }
 
@@ -89,7 +98,9 @@ impl Letterbox {
 /// (scale in units of pixel_std = 200 px).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Crop {
+    /// Centre (x, y) in source image pixels.
     pub center: [f32; 2],
+    /// (width, height) of the crop / 200, padding included.
     pub scale: [f32; 2],
 }
 
@@ -118,7 +129,10 @@ impl Crop {
     }
 }
 
+/// Per-channel (R, G, B) mean of ImageNet, on pixels scaled to 0..1: HRNet's and MEBOW's
+/// input normalisation.
 pub const IMAGENET_MEAN: [f32; 3] = [0.485, 0.456, 0.406];
+/// Per-channel (R, G, B) standard deviation of ImageNet, on pixels scaled to 0..1.
 pub const IMAGENET_STD: [f32; 3] = [0.229, 0.224, 0.225];
 
 struct Pending {
@@ -148,6 +162,7 @@ fn ensure(gpu: &Gpu, slot: &mut Option<wgpu::Buffer>, bytes: u64, usage: wgpu::B
 }
 
 impl Preprocessor {
+    /// A preprocessor for `gpu`; buffers are made at the first prepare.
     pub fn new(gpu: &Arc<Gpu>) -> Preprocessor {
         Preprocessor {
             gpu: gpu.clone(),

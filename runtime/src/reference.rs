@@ -7,24 +7,31 @@ use crate::preprocess::{Crop, Image, Letterbox};
 /// A dense NCHW tensor in f64.
 #[derive(Clone, Debug)]
 pub struct Tensor {
+    /// Its shape.
     pub shape: Shape,
+    /// The values, NCHW order.
     pub data: Vec<f64>,
 }
 
 impl Tensor {
+    /// A tensor of `shape`; panics when `data` is not `shape.numel()` long.
     pub fn new(shape: Shape, data: Vec<f64>) -> Tensor {
         assert_eq!(shape.numel(), data.len());
         Tensor { shape, data }
     }
+    /// The value at batch `n`, channel `c`, row `y`, column `x`.
     pub fn at(&self, n: usize, c: usize, y: usize, x: usize) -> f64 {
         let s = self.shape;
         self.data[((n * s.c + c) * s.h + y) * s.w + x]
     }
+    /// The values as f32, for uploads and comparisons with GPU outputs.
     pub fn to_f32(&self) -> Vec<f32> {
         self.data.iter().map(|&v| v as f32).collect()
     }
 }
 
+/// [`crate::Graph::conv`]: convolution, bias, activation and an optional residual joined
+/// where [`Residual`] says; weights read in PyTorch's layout, not packed.
 pub fn conv2d(x: &Tensor, conv: &Conv2d, residual: Option<(&Tensor, Residual)>) -> Tensor {
     let s = x.shape;
     let (kh, kw) = conv.kernel();
@@ -65,6 +72,7 @@ pub fn conv2d(x: &Tensor, conv: &Conv2d, residual: Option<(&Tensor, Residual)>) 
     Tensor::new(Shape::new(s.n, cout, oh, ow), out)
 }
 
+/// [`crate::Graph::maxpool`]: `k` x `k` window, stride `s`, `pad` of -inf.
 pub fn maxpool(x: &Tensor, k: usize, s: usize, pad: usize) -> Tensor {
     let xs = x.shape;
     let oh = (xs.h + 2 * pad - k) / s + 1;
@@ -92,6 +100,7 @@ pub fn maxpool(x: &Tensor, k: usize, s: usize, pad: usize) -> Tensor {
     Tensor::new(Shape::new(xs.n, xs.c, oh, ow), out)
 }
 
+/// [`crate::Graph::upsample`]: nearest, by an integer factor `f`.
 pub fn upsample(x: &Tensor, f: usize) -> Tensor {
     let s = x.shape;
     let mut out = vec![];
@@ -107,15 +116,18 @@ pub fn upsample(x: &Tensor, f: usize) -> Tensor {
     Tensor::new(Shape::new(s.n, s.c, s.h * f, s.w * f), out)
 }
 
+/// [`crate::Graph::add_upsampled`]: act(a + upsample(b, f)); `f` = 1 is a plain add.
 pub fn add(a: &Tensor, b: &Tensor, f: usize, act: Act) -> Tensor {
     let up = upsample(b, f);
     Tensor::new(a.shape, a.data.iter().zip(&up.data).map(|(x, y)| act.apply(x + y)).collect())
 }
 
+/// [`crate::Graph::activation`].
 pub fn activation(x: &Tensor, act: Act) -> Tensor {
     Tensor::new(x.shape, x.data.iter().map(|&v| act.apply(v)).collect())
 }
 
+/// [`crate::Graph::global_avg`]: the mean over h x w of each (n, c).
 pub fn global_avg(x: &Tensor) -> Tensor {
     let s = x.shape;
     let hw = s.h * s.w;
@@ -123,6 +135,7 @@ pub fn global_avg(x: &Tensor) -> Tensor {
     Tensor::new(Shape::new(s.n, s.c, 1, 1), data)
 }
 
+/// [`crate::Graph::linear`]: weight [m, k] row-major, bias [m], over each batch row.
 pub fn linear(x: &Tensor, weight: &[f32], bias: &[f32], act: Act) -> Tensor {
     let n = x.shape.n;
     let k = x.data.len() / n;
@@ -140,6 +153,7 @@ pub fn linear(x: &Tensor, weight: &[f32], bias: &[f32], act: Act) -> Tensor {
     Tensor::new(Shape::new(n, m, 1, 1), out)
 }
 
+/// [`crate::Graph::softmax`]: over each batch row, max subtracted first.
 pub fn softmax(x: &Tensor) -> Tensor {
     let n = x.shape.n;
     let m = x.data.len() / n;

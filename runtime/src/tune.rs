@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 
 const FORMAT: &str = "hpps-autotune-1";
 
+/// The autotune table of one adapter and the cache file it is kept in.
 pub struct Tuner {
     /// The cache file; `None` keeps the choices in memory.
     path: Option<PathBuf>,
@@ -36,6 +37,7 @@ pub struct Tuner {
 /// What a tuner has done so far.
 #[derive(Clone, Debug, Default)]
 pub struct TuneStats {
+    /// The cache file, if the tuner has one.
     pub path: Option<PathBuf>,
     /// Layer shapes timed.
     pub measured: usize,
@@ -87,6 +89,7 @@ impl Tuner {
         t
     }
 
+    /// What it has done so far.
     pub fn stats(&self) -> &TuneStats {
         &self.stats
     }

@@ -21,19 +21,24 @@ pub struct Weights {
 /// A tensor converted to f32, row-major.
 #[derive(Clone, Debug)]
 pub struct HostTensor {
+    /// Dimensions, outermost first (NCHW for activations, [cout, cin, kh, kw] for conv weights).
     pub shape: Vec<usize>,
+    /// The values; as many as the product of `shape`.
     pub data: Vec<f32>,
 }
 
 impl HostTensor {
+    /// A tensor of `shape` holding `data` (checked in debug builds).
     pub fn new(shape: Vec<usize>, data: Vec<f32>) -> Self {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
         HostTensor { shape, data }
     }
+    /// A tensor of `shape` filled with zeros.
     pub fn zeros(shape: Vec<usize>) -> Self {
         let n = shape.iter().product();
         HostTensor { shape, data: vec![0.0; n] }
     }
+    /// Number of elements.
     pub fn numel(&self) -> usize {
         self.data.len()
     }
@@ -72,6 +77,8 @@ impl HostTensor {
 }
 
 impl Weights {
+    /// Map and validate the file at `path`: the header is parsed here, tensors are read
+    /// on request.
     pub fn open(path: impl AsRef<Path>) -> Result<Weights> {
         let path = path.as_ref().to_path_buf();
         if path.is_dir() {
@@ -110,15 +117,19 @@ impl Weights {
         })
     }
 
+    /// The file, as opened; every error names it.
     pub fn path(&self) -> &Path {
         &self.path
     }
+    /// Every tensor name in the file, sorted.
     pub fn names(&self) -> &[String] {
         &self.names
     }
+    /// The header's `__metadata__` string map (empty if it has none).
     pub fn metadata(&self) -> &BTreeMap<String, String> {
         &self.metadata
     }
+    /// Whether the file holds a tensor called `name`.
     pub fn contains(&self, name: &str) -> bool {
         self.names.binary_search_by(|n| n.as_str().cmp(name)).is_ok()
     }
@@ -135,6 +146,7 @@ impl Weights {
         Ok(view.shape().to_vec())
     }
 
+    /// The missing-tensor error for `name`, for loaders that need one of several tensors.
     pub fn missing(&self, name: &str) -> Error {
         Error::MissingTensor { path: self.path.clone(), name: name.to_string() }
     }
@@ -272,6 +284,7 @@ impl<'a> Prefix<'a> {
         &self.prefix
     }
 
+    /// The whole file.
     pub fn weights(&self) -> &'a Weights {
         self.weights
     }
@@ -285,6 +298,7 @@ impl<'a> Prefix<'a> {
         }
     }
 
+    /// [`Weights::contains`] of `leaf` under this prefix.
     pub fn contains(&self, leaf: &str) -> bool {
         self.weights.contains(&self.name(leaf))
     }
@@ -294,22 +308,27 @@ impl<'a> Prefix<'a> {
         self.weights.has_prefix(&format!("{}.", self.prefix))
     }
 
+    /// [`Weights::shape`] of `leaf` under this prefix.
     pub fn shape(&self, leaf: &str) -> Result<Vec<usize>> {
         self.weights.shape(&self.name(leaf))
     }
 
+    /// [`Weights::get`] of `leaf` under this prefix.
     pub fn get(&self, leaf: &str) -> Result<HostTensor> {
         self.weights.get(&self.name(leaf))
     }
 
+    /// [`Weights::get_shaped`] of `leaf` under this prefix.
     pub fn get_shaped(&self, leaf: &str, expected: &[usize]) -> Result<HostTensor> {
         self.weights.get_shaped(&self.name(leaf), expected)
     }
 
+    /// [`Weights::missing`] for `leaf` under this prefix.
     pub fn missing(&self, leaf: &str) -> Error {
         self.weights.missing(&self.name(leaf))
     }
 
+    /// [`Weights::shape_error`] for `leaf` under this prefix.
     pub fn shape_error(&self, leaf: &str, expected: &[usize], actual: &[usize]) -> Error {
         self.weights.shape_error(&self.name(leaf), expected, actual)
     }

@@ -8,7 +8,7 @@ use crate::ops::{act, Kernel, ShaderModule};
 
 pub(crate) const SRC: &str = include_str!("../../../kernels/conv2d.wgsl");
 
-pub const DIRECT: ShaderModule = ShaderModule {
+pub(crate) const DIRECT: ShaderModule = ShaderModule {
     name: "conv2d_direct",
     parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_direct.wgsl")],
     entries: &["main"],
@@ -21,7 +21,7 @@ pub const DIRECT: ShaderModule = ShaderModule {
 /// Invocations per workgroup of the direct kernel; each makes 4 pixels x 4 channels.
 const DIRECT_WG: usize = 64;
 
-pub const SUBGROUP: ShaderModule = ShaderModule {
+pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
     name: "conv2d_subgroup",
     parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_subgroup.wgsl")],
     entries: &["main", "gemm1x1", "narrow"],
@@ -31,7 +31,7 @@ pub const SUBGROUP: ShaderModule = ShaderModule {
     overrides: &[],
 };
 
-pub const TILED: ShaderModule = ShaderModule {
+pub(crate) const TILED: ShaderModule = ShaderModule {
     name: "conv2d_tiled",
     parts: &[act::SRC, SRC, include_str!("../../../kernels/conv2d_tiled.wgsl")],
     entries: &["main"],
@@ -42,7 +42,7 @@ pub const TILED: ShaderModule = ShaderModule {
 };
 
 /// Binding slots of conv2d.wgsl (and of the Winograd kernels, which share it).
-pub mod slot {
+pub(crate) mod slot {
     pub const X: u32 = 0;
     /// Packed weights: converted to f16 at compile for the f16 weight formats.
     pub const WEIGHTS: u32 = 1;
@@ -59,7 +59,7 @@ pub mod slot {
 params! {
     /// Mirror of `struct P` in kernels/conv2d.wgsl. `k` is the reduction length
     /// (cin x kh x kw; cin for the Winograd GEMM); views are (ctot, coff) pairs.
-    pub struct ConvParams = "P" in DIRECT {
+    pub(crate) struct ConvParams = "P" in DIRECT {
         n: u32, cin: u32, h: u32, w: u32,
         cout: u32, oh: u32, ow: u32, k: u32,
         kh: u32, kw: u32, sh: u32, sw: u32,

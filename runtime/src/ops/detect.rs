@@ -4,7 +4,7 @@ use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::ops::{Kernel, ShaderModule};
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "detect",
     parts: &[include_str!("../../../kernels/detect.wgsl")],
     entries: &["detect"],
@@ -14,7 +14,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[("WG", WG as u32)],
 };
 
-pub mod slot {
+/// Binding slots of kernels/detect.wgsl.
+pub(crate) mod slot {
+
     pub const X: u32 = 0;
     pub const PRED: u32 = 1;
     pub const PARAMS: u32 = 2;
@@ -25,7 +27,7 @@ pub const MAX_ANCHORS: usize = 4;
 
 params! {
     /// Mirror of `struct P` in kernels/detect.wgsl; anchors (w, h) pairs in input pixels.
-    pub struct DetectParams = "P" in MODULE {
+    pub(crate) struct DetectParams = "P" in MODULE {
         n: u32, na: u32, no: u32, ny: u32,
         nx: u32, a_total: u32, a_base: u32, stride: f32,
         x_ctot: u32, x_coff: u32, tiles_x: u32, _p0: u32,

@@ -7,7 +7,7 @@ use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::layers::Act;
 use crate::ops::{act, Kernel, ShaderModule};
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "elementwise",
     parts: &[act::SRC, include_str!("../../../kernels/elementwise.wgsl")],
     entries: &["upsample", "add_act", "unary"],
@@ -17,7 +17,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[("WG", WG as u32)],
 };
 
-pub mod slot {
+/// Binding slots of kernels/elementwise.wgsl.
+pub(crate) mod slot {
+
     pub const A: u32 = 0;
     pub const B: u32 = 1;
     pub const Y: u32 = 2;
@@ -27,7 +29,7 @@ pub mod slot {
 params! {
     /// Mirror of `struct P` in kernels/elementwise.wgsl: the output's shape, the views of
     /// a, b and y, the upsample factor of the read operand and its size (bh, bw).
-    pub struct ElementwiseParams = "P" in MODULE {
+    pub(crate) struct ElementwiseParams = "P" in MODULE {
         n: u32, c: u32, h: u32, w: u32,
         a_ctot: u32, a_coff: u32, b_ctot: u32, b_coff: u32,
         y_ctot: u32, y_coff: u32, f: u32, act: u32,

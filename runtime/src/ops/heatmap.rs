@@ -5,7 +5,7 @@ use crate::graph::Graph;
 use crate::ir::{params, Bind, Dispatch, Params, Shape, TensorId, MAX_GROUPS};
 use crate::ops::{Kernel, ShaderModule};
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "heatmap",
     parts: &[include_str!("../../../kernels/heatmap.wgsl")],
     entries: &["decode"],
@@ -16,7 +16,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[],
 };
 
-pub mod slot {
+/// Binding slots of kernels/heatmap.wgsl.
+pub(crate) mod slot {
+
     pub const HEATMAPS: u32 = 0;
     pub const CROPS: u32 = 1;
     pub const Y: u32 = 2;
@@ -25,7 +27,7 @@ pub mod slot {
 
 params! {
     /// Mirror of `struct P` in kernels/heatmap.wgsl: crops, joints, heatmap size.
-    pub struct HeatmapParams = "P" in MODULE {
+    pub(crate) struct HeatmapParams = "P" in MODULE {
         n: u32, k: u32, h: u32, w: u32,
     }
 }

@@ -5,7 +5,7 @@ use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::layers::Act;
 use crate::ops::{act, Kernel, ShaderModule};
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "linear",
     parts: &[act::SRC, include_str!("../../../kernels/linear.wgsl")],
     entries: &["linear", "softmax"],
@@ -15,7 +15,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[("WG", WG as u32)],
 };
 
-pub mod slot {
+/// Binding slots of kernels/linear.wgsl.
+pub(crate) mod slot {
+
     pub const X: u32 = 0;
     pub const WEIGHT: u32 = 1;
     pub const BIAS: u32 = 2;
@@ -25,7 +27,7 @@ pub mod slot {
 
 params! {
     /// Mirror of `struct P` in kernels/linear.wgsl: batch, inputs, outputs, activation.
-    pub struct LinearParams = "P" in MODULE {
+    pub(crate) struct LinearParams = "P" in MODULE {
         n: u32, k: u32, m: u32, act: u32,
         tiles_x: u32, _p0: u32, _p1: u32, _p2: u32,
     }

@@ -46,6 +46,7 @@ pub const PARAMS: &[Mirror] = &[
 /// How convolution weights are stored and accumulated (see kernels/conv_weights_*.wgsl).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum WeightFormat {
+    /// f32 storage and arithmetic: the reference.
     F32,
     /// f16 storage, f32 arithmetic: any adapter.
     F16,
@@ -54,6 +55,7 @@ pub enum WeightFormat {
 }
 
 impl WeightFormat {
+    /// Every format, for [`Kernel::all`].
     pub const ALL: [WeightFormat; 3] = [WeightFormat::F32, WeightFormat::F16, WeightFormat::F16Arith];
 
     fn part(self) -> &'static str {
@@ -76,10 +78,13 @@ impl WeightFormat {
 /// A shader module: the WGSL files it is made of and what it needs of the adapter.
 #[derive(Debug)]
 pub struct ShaderModule {
+    /// The pipeline-cache and label name; convolution modules get the weight format's suffix.
     pub name: &'static str,
     /// The files after the weight format's part (if any), in order.
     pub parts: &'static [&'static str],
+    /// The entry points, each of which becomes one pipeline.
     pub entries: &'static [&'static str],
+    /// Whether it uses subgroup operations (`Features::SUBGROUP`).
     pub needs_subgroups: bool,
     /// Convolution modules read weights through a `conv_weights_*.wgsl` part put first.
     pub conv_weights: bool,
@@ -93,7 +98,9 @@ pub struct ShaderModule {
 /// A compilable module: a shader module with, for convolutions, its weight format.
 #[derive(Clone, Copy, Debug)]
 pub struct Kernel {
+    /// The shader module.
     pub module: &'static ShaderModule,
+    /// How it reads convolution weights; [`WeightFormat::F32`] for other modules.
     pub weights: WeightFormat,
 }
 
@@ -111,6 +118,7 @@ impl std::hash::Hash for Kernel {
 }
 
 impl Kernel {
+    /// `module` with f32 weights: how ops name a kernel before the device's precision applies.
     pub const fn of(module: &'static ShaderModule) -> Kernel {
         Kernel { module, weights: WeightFormat::F32 }
     }
@@ -139,10 +147,12 @@ impl Kernel {
         v
     }
 
+    /// The WGSL source: [`Kernel::parts`] concatenated, as WGSL has no include.
     pub fn source(self) -> String {
         self.parts().join("\n")
     }
 
+    /// The module's name with the weight format's suffix (`conv2d_direct_f16`), unique per kernel.
     pub fn name(self) -> String {
         if self.module.conv_weights {
             format!("{}{}", self.module.name, self.weights.suffix())
@@ -151,6 +161,7 @@ impl Kernel {
         }
     }
 
+    /// The module's entry points.
     pub fn entry_points(self) -> &'static [&'static str] {
         self.module.entries
     }

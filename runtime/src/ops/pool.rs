@@ -4,7 +4,7 @@ use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::ops::{Kernel, ShaderModule};
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "pool",
     parts: &[include_str!("../../../kernels/pool.wgsl")],
     entries: &["maxpool", "global_avg"],
@@ -14,7 +14,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[("WG", WG as u32)],
 };
 
-pub mod slot {
+/// Binding slots of kernels/pool.wgsl.
+pub(crate) mod slot {
+
     pub const X: u32 = 0;
     pub const Y: u32 = 1;
     pub const PARAMS: u32 = 2;
@@ -22,7 +24,7 @@ pub mod slot {
 
 params! {
     /// Mirror of `struct P` in kernels/pool.wgsl.
-    pub struct PoolParams = "P" in MODULE {
+    pub(crate) struct PoolParams = "P" in MODULE {
         n: u32, c: u32, h: u32, w: u32,
         oh: u32, ow: u32, k: u32, s: u32,
         pad: u32, x_ctot: u32, x_coff: u32, y_ctot: u32,

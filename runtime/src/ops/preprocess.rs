@@ -3,7 +3,7 @@
 use crate::ir::params;
 use crate::ops::ShaderModule;
 
-pub const MODULE: ShaderModule = ShaderModule {
+pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "preprocess",
     parts: &[include_str!("../../../kernels/preprocess.wgsl")],
     entries: &["letterbox", "affine_crop"],
@@ -13,7 +13,9 @@ pub const MODULE: ShaderModule = ShaderModule {
     overrides: &[("WG", WG)],
 };
 
-pub mod slot {
+/// Binding slots of kernels/preprocess.wgsl.
+pub(crate) mod slot {
+
     pub const SRC: u32 = 0;
     pub const Y: u32 = 1;
     pub const PARAMS: u32 = 2;
@@ -26,7 +28,7 @@ pub const WG: u32 = 256;
 params! {
     /// Mirror of `struct P` in kernels/preprocess.wgsl. Letterbox: the fitted size and
     /// offset, `batch` the slot written; crops: `count` crops, ImageNet `mean`/`inv_std`.
-    pub struct PreprocessParams = "P" in MODULE {
+    pub(crate) struct PreprocessParams = "P" in MODULE {
         src_w: u32, src_h: u32, out_w: u32, out_h: u32,
         new_w: u32, new_h: u32, left: u32, top: u32,
         batch: u32, count: u32, tiles_x: u32, src_off: u32,

@@ -15,7 +15,7 @@ use crate::ops::{act, Kernel, ShaderModule};
 const SRC: &str = include_str!("../../../kernels/winograd.wgsl");
 
 /// Transforms and the portable GEMM; f32 or f16 weights, f32 arithmetic.
-pub const PORTABLE: ShaderModule = ShaderModule {
+pub(crate) const PORTABLE: ShaderModule = ShaderModule {
     name: "winograd",
     parts: &[act::SRC, conv2d::SRC, SRC],
     entries: &["wino_input", "wino_gemm", "wino_output"],
@@ -26,7 +26,7 @@ pub const PORTABLE: ShaderModule = ShaderModule {
 };
 
 /// The subgroup-broadcast GEMM (the transforms come from [`PORTABLE`]).
-pub const SUBGROUP: ShaderModule = ShaderModule {
+pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
     name: "winograd_subgroup",
     parts: &[act::SRC, conv2d::SRC, SRC, include_str!("../../../kernels/winograd_subgroup.wgsl")],
     entries: &["wino_gemm_sg"],
