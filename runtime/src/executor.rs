@@ -1,7 +1,7 @@
 //! Turning a [`Graph`] into GPU objects once, and running it.
 //!
 //! `compile` plans activation memory by liveness (a buffer is reused as soon as the last
-//! reader of its tensor has run) in slots of the device's shared [`Arena`], uploads the constants, writes every op's uniforms into
+//! reader of its tensor has run) in slots of the device's shared `Arena`, uploads the constants, writes every op's uniforms into
 //! one buffer, creates all bind groups and pipelines, and runs one warm-up pass so that
 //! drivers that compile lazily (lavapipe JIT-compiles on first dispatch) do it at load.
 //! `run` then allocates nothing: it writes the inputs, records every dispatch into one

@@ -2,7 +2,7 @@
 //!
 //! Model loaders call the builder methods (`conv`, `maxpool`, `add`, ...; each kernel's in
 //! its module under `crate::ops`) in execution order. Each call appends one op: a resolved
-//! [`Dispatch`], or a convolution whose algorithm is bound later (by an autotune, else by the
+//! `Dispatch`, or a convolution whose algorithm is bound later (by an autotune, else by the
 //! rule at compile). Nothing touches the GPU until [`crate::Executable::compile`], which
 //! plans memory by liveness and creates every buffer, bind group and pipeline once.
 //!

@@ -1,5 +1,5 @@
 //! The graph's intermediate representation: tensors, what a dispatch binds, and the grid
-//! arithmetic every op shares. Ops (`crate::ops`) build [`Dispatch`]es from these; the
+//! arithmetic every op shares. Ops (`crate::ops`) build `Dispatch`es from these; the
 //! executor turns them into GPU objects.
 use crate::ops::Kernel;
 

@@ -43,7 +43,7 @@ pub enum Residual {
 pub struct Conv2d {
     /// [cout, cin, kh, kw], PyTorch's layout.
     pub weight: HostTensor,
-    /// [cout]
+    /// \[cout\]
     pub bias: Vec<f32>,
     /// (vertical, horizontal), in input pixels.
     pub stride: (usize, usize),
@@ -57,13 +57,13 @@ pub struct Conv2d {
 
 /// BatchNorm2d parameters as stored by PyTorch.
 pub struct BatchNorm {
-    /// Scale, PyTorch's `weight`. [c]
+    /// Scale, PyTorch's `weight`, one per channel.
     pub gamma: Vec<f32>,
-    /// Shift, PyTorch's `bias`. [c]
+    /// Shift, PyTorch's `bias`, one per channel.
     pub beta: Vec<f32>,
-    /// `running_mean`. [c]
+    /// `running_mean`, one per channel.
     pub mean: Vec<f32>,
-    /// `running_var`. [c]
+    /// `running_var`, one per channel.
     pub var: Vec<f32>,
     /// Added to the variance before the square root (PyTorch's default 1e-5, YOLOv5's 1e-3).
     pub eps: f64,
@@ -137,7 +137,7 @@ impl Conv2d {
         (oh, ow)
     }
 
-    /// Weights packed for the kernels: [ceil(cout/4)][cin*kh*kw] x 4 output channels.
+    /// Weights packed for the kernels: \[ceil(cout/4)\]\[cin*kh*kw\] x 4 output channels.
     pub fn packed_weights(&self) -> Vec<f32> {
         let cout = self.cout();
         let k = self.weight.numel() / cout.max(1);

@@ -11,7 +11,7 @@
 //!   executables on a device share one activation arena.
 //! * [`Tuner`] is the optional autotune step between building a graph and compiling it.
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
-//! * [`reference`] holds plain f64 CPU versions of every kernel, for tests.
+//! * [`mod@reference`] holds plain f64 CPU versions of every kernel, for tests.
 #![warn(missing_docs)]
 mod arena;
 pub mod conv_algo;

@@ -135,7 +135,7 @@ pub fn global_avg(x: &Tensor) -> Tensor {
     Tensor::new(Shape::new(s.n, s.c, 1, 1), data)
 }
 
-/// [`crate::Graph::linear`]: weight [m, k] row-major, bias [m], over each batch row.
+/// [`crate::Graph::linear`]: weight [m, k] row-major, bias \[m\], over each batch row.
 pub fn linear(x: &Tensor, weight: &[f32], bias: &[f32], act: Act) -> Tensor {
     let n = x.shape.n;
     let k = x.data.len() / n;

@@ -37,7 +37,7 @@ params! {
 const WG: usize = 64;
 
 impl Graph {
-    /// Fully connected: x [n, k, 1, 1] (a whole tensor), weight [m, k], bias [m].
+    /// Fully connected: x [n, k, 1, 1] (a whole tensor), weight [m, k], bias \[m\].
     pub fn linear(&mut self, label: &str, x: TensorId, weight: &[f32], bias: &[f32], act: Act) -> Result<TensorId> {
         let xs = self.shape(x);
         let k = xs.c * xs.h * xs.w;
