@@ -179,7 +179,8 @@ pub struct Gpu {
     pub queue: wgpu::Queue,
     /// The adapter the device was opened on.
     pub summary: AdapterSummary,
-    /// The features enabled on the device: those of `WANTED_FEATURES` the adapter has.
+    /// The features enabled on the device: f16, subgroups and timestamp queries, where the
+    /// adapter has them.
     pub features: wgpu::Features,
     /// The device's limits, the adapter's own (the runtime asks for all it allows).
     pub limits: wgpu::Limits,

@@ -27,7 +27,8 @@ pub enum Error {
         /// What wgpu said.
         reason: String,
     },
-    /// A file could not be read, written or parsed.
+    /// A file could not be opened, read or written, or its contents are wrong (corrupt,
+    /// non-finite weights, tensors the model does not use).
     #[error("{path}: {reason}")]
     File {
         /// The file.

@@ -19,7 +19,6 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
 
 /// Binding slots of kernels/elementwise.wgsl.
 pub(crate) mod slot {
-
     pub const A: u32 = 0;
     pub const B: u32 = 1;
     pub const Y: u32 = 2;

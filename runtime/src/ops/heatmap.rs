@@ -18,7 +18,6 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
 
 /// Binding slots of kernels/heatmap.wgsl.
 pub(crate) mod slot {
-
     pub const HEATMAPS: u32 = 0;
     pub const CROPS: u32 = 1;
     pub const Y: u32 = 2;

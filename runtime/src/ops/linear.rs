@@ -17,7 +17,6 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
 
 /// Binding slots of kernels/linear.wgsl.
 pub(crate) mod slot {
-
     pub const X: u32 = 0;
     pub const WEIGHT: u32 = 1;
     pub const BIAS: u32 = 2;

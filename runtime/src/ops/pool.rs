@@ -16,7 +16,6 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
 
 /// Binding slots of kernels/pool.wgsl.
 pub(crate) mod slot {
-
     pub const X: u32 = 0;
     pub const Y: u32 = 1;
     pub const PARAMS: u32 = 2;

@@ -15,7 +15,6 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
 
 /// Binding slots of kernels/preprocess.wgsl.
 pub(crate) mod slot {
-
     pub const SRC: u32 = 0;
     pub const Y: u32 = 1;
     pub const PARAMS: u32 = 2;
