@@ -2,7 +2,7 @@
 //!
 //! Model loaders call the builder methods (`conv`, `maxpool`, `add`, ...; each kernel's in
 //! its module under `crate::ops`) in execution order. Each call appends one op: a resolved
-//! [`Dispatch`], or a convolution whose algorithm is bound later (by an autotune, else by the
+//! `Dispatch`, or a convolution whose algorithm is bound later (by an autotune, else by the
 //! rule at compile). Nothing touches the GPU until [`crate::Executable::compile`], which
 //! plans memory by liveness and creates every buffer, bind group and pipeline once.
 //!
@@ -47,6 +47,8 @@ impl Node {
     }
 }
 
+/// A network under construction: roots, tensor views of them, constants, and the ops in
+/// execution order, with the named inputs and outputs.
 pub struct Graph {
     pub(crate) roots: Vec<Root>,
     pub(crate) tensors: Vec<TensorInfo>,
@@ -71,10 +73,12 @@ impl Graph {
         }
     }
 
+    /// The conv kernel family it was built for.
     pub fn conv_variant(&self) -> ConvVariant {
         self.family
     }
 
+    /// The shape of tensor `t` (of the view, not of its root).
     pub fn shape(&self, t: TensorId) -> Shape {
         self.tensors[t.0].shape
     }
