@@ -25,6 +25,7 @@ pub mod output;
 pub mod planner;
 pub mod pose;
 pub mod relabel;
+#[doc(hidden)]
 pub mod rng;
 pub mod ros;
 pub mod tracker;

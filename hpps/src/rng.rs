@@ -1,6 +1,7 @@
 //! The workspace's one seeded PRNG (SplitMix64) with uniform and Gaussian draws, so
 //! synthetic sequences, scenes, random weights and test data are reproducible without an
-//! extra dependency. Not cryptographic.
+//! extra dependency. Not cryptographic. An internal helper: public only so the other
+//! workspace crates and the tests share this one copy, and hidden from the API docs.
 
 /// SplitMix64 generator (Steele, Lea, Flood 2014): 64-bit state, passes BigCrush
 /// when used as here, and any seed (including 0) is fine.
