@@ -8,6 +8,7 @@
 //! Two deployments: one MEBOW file giving keypoints and orientation together, or a keypoint
 //! HRNet plus a separate orientation network (a MEBOW file whose heatmaps are not used).
 use crate::hrnet::{GraphOptions, PoseModel};
+use crate::runner::{extend, halve_on_limit};
 use hpps_runtime::preprocess::{Crop, IMAGENET_MEAN, IMAGENET_STD};
 use hpps_runtime::{Error, Executable, Gpu, Image, Preprocessor, Result, Shape, Weights};
 use std::collections::HashMap;
@@ -190,15 +191,7 @@ impl PoseEstimator {
 
     /// As [`PoseEstimator::estimate`] for crops already computed.
     pub fn run_crops(&mut self, image: &Image, crops: &[Crop]) -> Result<Vec<Pose>> {
-        match self.run_batch(image, crops) {
-            Err(Error::LimitExceeded { .. }) if crops.len() > 1 => {
-                let (a, b) = crops.split_at(crops.len() / 2);
-                let mut out = self.run_crops(image, a)?;
-                out.extend(self.run_crops(image, b)?);
-                Ok(out)
-            }
-            r => r,
-        }
+        halve_on_limit(crops, &mut |part| self.run_batch(image, part), &extend)
     }
 
     fn run_batch(&mut self, image: &Image, crops: &[Crop]) -> Result<Vec<Pose>> {

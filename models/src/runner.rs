@@ -54,20 +54,44 @@ impl Runner {
             return Err(Error::invalid(format!("`{}` has an empty batch", self.input)));
         }
         let input = self.input;
-        match self.executable(s, intermediates) {
-            Ok(exe) => exe.run(&[(input, &images.data)]),
-            Err(Error::LimitExceeded { .. }) if s.n > 1 => {
-                let half = s.n / 2;
-                let per = images.data.len() / s.n;
-                let a = HostTensor::new(vec![half, s.c, s.h, s.w], images.data[..half * per].to_vec());
-                let b = HostTensor::new(vec![s.n - half, s.c, s.h, s.w], images.data[half * per..].to_vec());
-                let ra = self.run(&a, intermediates)?;
-                let rb = self.run(&b, intermediates)?;
-                Ok(concat_batches(ra, rb))
-            }
-            Err(e) => Err(e),
-        }
+        let per = images.data.len() / s.n;
+        let index: Vec<usize> = (0..s.n).collect();
+        halve_on_limit(
+            &index,
+            &mut |part| {
+                let (lo, hi) = (part[0], part[part.len() - 1] + 1);
+                let exe = self.executable(Shape { n: hi - lo, ..s }, intermediates)?;
+                exe.run(&[(input, &images.data[lo * per..hi * per])])
+            },
+            &concat_batches,
+        )
     }
+}
+
+/// Runs `run` on the whole of `items`; when the device refuses it as too large
+/// ([`Error::LimitExceeded`]), runs each half (recursively, down to single items, whose error
+/// is then the answer) and joins the results in order. The one batch-splitting rule of every
+/// network: image batches here, crops in the keypoint network, images in the detector.
+pub fn halve_on_limit<T, R>(
+    items: &[T],
+    run: &mut dyn FnMut(&[T]) -> Result<R>,
+    join: &dyn Fn(R, R) -> R,
+) -> Result<R> {
+    match run(items) {
+        Err(Error::LimitExceeded { .. }) if items.len() > 1 => {
+            let (a, b) = items.split_at(items.len() / 2);
+            let ra = halve_on_limit(a, run, join)?;
+            let rb = halve_on_limit(b, run, join)?;
+            Ok(join(ra, rb))
+        }
+        r => r,
+    }
+}
+
+/// Appends `b` to `a`: the join of per-item results for [`halve_on_limit`].
+pub fn extend<R>(mut a: Vec<R>, b: Vec<R>) -> Vec<R> {
+    a.extend(b);
+    a
 }
 
 /// Concatenate two runs' outputs along dimension 0.
@@ -80,4 +104,31 @@ pub fn concat_batches(a: Vec<(String, HostTensor)>, b: Vec<(String, HostTensor)>
             (name, ta)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fake device that takes at most 3 items per run: 7 items run as 1+2, 2, 2 in order, and
+    /// one item over the limit is the error itself.
+    #[test]
+    fn batches_halve_until_they_fit_and_keep_their_order() {
+        let items: Vec<u32> = (0..7).collect();
+        let mut calls = vec![];
+        let mut run = |part: &[u32]| -> Result<Vec<u32>> {
+            calls.push(part.len());
+            if part.len() > 3 {
+                return Err(Error::LimitExceeded { bytes: part.len() as u64, limit: 3 });
+            }
+            Ok(part.iter().map(|x| x * 10).collect())
+        };
+        let out = halve_on_limit(&items, &mut run, &extend).unwrap();
+        assert_eq!(out, vec![0, 10, 20, 30, 40, 50, 60]);
+        assert_eq!(calls, vec![7, 3, 4, 2, 2]);
+        let mut never = |_: &[u32]| -> Result<Vec<u32>> { Err(Error::LimitExceeded { bytes: 9, limit: 3 }) };
+        assert!(matches!(halve_on_limit(&items[..1], &mut never, &extend), Err(Error::LimitExceeded { .. })));
+        let mut other = |_: &[u32]| -> Result<Vec<u32>> { Err(Error::invalid("bad")) };
+        assert!(halve_on_limit(&items, &mut other, &extend).is_err());
+    }
 }

@@ -16,6 +16,7 @@ pub mod random_weights;
 pub use load::Model;
 
 use crate::nms::{nms, Detection, NmsConfig};
+use crate::runner::{extend, halve_on_limit};
 use crate::{Network, Runner};
 use hpps_runtime::preprocess::Letterbox;
 use hpps_runtime::{Error, Gpu, HostTensor, Image, Preprocessor, Result, Shape, Weights};
@@ -77,19 +78,20 @@ impl Yolov5 {
         if images.is_empty() {
             return Ok(vec![]);
         }
-        let s = Shape::new(images.len(), 3, height, width);
-        graph::check_input(s)?;
+        graph::check_input(Shape::new(images.len(), 3, height, width))?;
         cfg.check()?;
-        match self.runner.executable(s, false).map(|_| ()) {
-            Ok(()) => {}
-            Err(Error::LimitExceeded { .. }) if images.len() > 1 => {
-                let (a, b) = images.split_at(images.len() / 2);
-                let mut out = self.detect(a, width, height, cfg)?;
-                out.extend(self.detect(b, width, height, cfg)?);
-                return Ok(out);
-            }
-            Err(e) => return Err(e),
-        }
+        halve_on_limit(images, &mut |part| self.detect_batch(part, width, height, cfg), &extend)
+    }
+
+    /// [`Yolov5::detect`] on one batch, as large as given.
+    fn detect_batch(
+        &mut self,
+        images: &[&Image],
+        width: usize,
+        height: usize,
+        cfg: &NmsConfig,
+    ) -> Result<Vec<ImageDetections>> {
+        let s = Shape::new(images.len(), 3, height, width);
         let exe = self.runner.executable(s, false)?;
         let boxes = self.pre.prepare_letterbox(images, exe.input_buffer("images")?, width as u32, height as u32)?;
         let pre = &mut self.pre;
