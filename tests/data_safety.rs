@@ -4,26 +4,10 @@
 //! tests need no adapter; the ones that run a network say so.
 mod common;
 
-use common::golden;
+use common::{nets, scratch};
 use hpps_cli::cmd;
 use hpps_cli::perception::NetworkArgs;
 use std::path::{Path, PathBuf};
-
-fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("safety-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn nets() -> NetworkArgs {
-    NetworkArgs {
-        detector: golden("yolov5n_nc2.weights.safetensors"),
-        keypoints: golden("mebow_small_b360.weights.safetensors"),
-        orientation: Some(golden("mebow_small_b360.weights.safetensors")),
-        size: 256,
-    }
-}
 
 fn missing_nets() -> NetworkArgs {
     NetworkArgs {
@@ -42,7 +26,7 @@ fn files(dir: &Path) -> Vec<String> {
 #[test]
 fn demo_never_removes_a_folder_it_did_not_write() {
     // A folder of the user's that happens to hold a `demo.json`: it used to be deleted whole.
-    let dir = scratch("demo-foreign");
+    let dir = scratch("safety-demo-foreign");
     std::fs::write(dir.join("demo.json"), "{}").unwrap();
     std::fs::write(dir.join("thesis.tex"), "years of work").unwrap();
     let args = cmd::demo::Args {
@@ -61,7 +45,7 @@ fn demo_never_removes_a_folder_it_did_not_write() {
 #[test]
 fn demo_checks_its_folder_before_loading_anything() {
     // A file where the folder should be is reported, not the missing weights behind it.
-    let dir = scratch("demo-file");
+    let dir = scratch("safety-demo-file");
     let out = dir.join("out");
     std::fs::write(&out, "a file").unwrap();
     let args = cmd::demo::Args {
@@ -78,7 +62,7 @@ fn demo_checks_its_folder_before_loading_anything() {
 
 #[test]
 fn forward_refuses_to_write_over_its_input_or_weights_even_with_force() {
-    let dir = scratch("forward");
+    let dir = scratch("safety-forward");
     let input = dir.join("in.safetensors");
     let weights = dir.join("w.safetensors");
     std::fs::write(&input, b"input tensors").unwrap();
@@ -113,7 +97,7 @@ fn detect_args(images: Vec<PathBuf>, json: Option<PathBuf>, annotate: Option<Pat
 
 #[test]
 fn detect_refuses_outputs_that_are_each_other_or_an_input() {
-    let dir = scratch("detect");
+    let dir = scratch("safety-detect");
     let img = dir.join("photo.png");
     image::RgbaImage::from_pixel(40, 30, image::Rgba([10, 20, 30, 255])).save(&img).unwrap();
     let same = dir.join("result");
@@ -131,7 +115,7 @@ fn detect_refuses_outputs_that_are_each_other_or_an_input() {
 /// A folder of rendered frames and the camera file that goes with them.
 fn track_inputs(name: &str, frames: usize, size: Option<(u32, u32)>) -> PathBuf {
     use hpps_cli::hpps_sim::synth::{approach::ApproachSequence, scene::SynthConfig};
-    let dir = scratch(name);
+    let dir = scratch(&format!("safety-{name}"));
     std::fs::create_dir_all(dir.join("frames")).unwrap();
     let cfg = SynthConfig::default();
     let seq = ApproachSequence::new(&cfg, frames.max(2), 5).unwrap();
@@ -207,7 +191,7 @@ fn track_frame_failing_mid_run_leaves_nothing_and_says_so() {
 
 #[test]
 fn images_are_recognised_by_content_and_folders_are_named() {
-    let dir = scratch("images");
+    let dir = scratch("safety-images");
     let png_named_jpg = dir.join("photo.jpg");
     let mut bytes = std::io::Cursor::new(vec![]);
     image::RgbaImage::from_pixel(7, 5, image::Rgba([1, 2, 3, 255]))
@@ -239,7 +223,7 @@ fn locate_refuses_a_nan_or_negative_min_conf() {
 
 #[test]
 fn sim_plan_checks_every_output_before_the_runs() {
-    let dir = scratch("sim-plan");
+    let dir = scratch("safety-sim-plan");
     // A folder where summary.json should go: refused up front, also with --force.
     std::fs::create_dir_all(dir.join("summary.json")).unwrap();
     let args = cmd::sim_plan::Args {
@@ -263,7 +247,7 @@ fn sim_plan_checks_every_output_before_the_runs() {
         seed: 0,
         planner: "both".into(),
         iterations: Some(0),
-        out: scratch("sim-plan-iter"),
+        out: scratch("safety-sim-plan-iter"),
         force: false,
         verbose: false,
         perfect_tracking: false,

@@ -4,21 +4,11 @@
 //! meaningless, the plumbing is what is tested.
 mod common;
 
-use common::golden;
+use common::{golden, nets};
 
 use hpps_cli::cmd::demo::{run, Args};
 use hpps_cli::perception::NetworkArgs;
 use std::path::PathBuf;
-
-/// The golden detector and the golden MEBOW (keypoints and orientation in one network).
-fn nets() -> NetworkArgs {
-    NetworkArgs {
-        detector: golden("yolov5n_nc2.weights.safetensors"),
-        keypoints: golden("mebow_small_b360.weights.safetensors"),
-        orientation: Some(golden("mebow_small_b360.weights.safetensors")),
-        size: 256,
-    }
-}
 
 #[test]
 fn demo_writes_frames_animation_plots_and_refuses_foreign_folders() {

@@ -4,30 +4,11 @@
 //! golden's own images gives known detections.
 mod common;
 
-use common::{golden, gpu};
+use common::{golden, gpu, picture, scratch};
 use hpps_cli::cmd::detect::{self, expand_images, wildcard_match};
-use hpps_cli::runtime::{HostTensor, Weights};
+use hpps_cli::runtime::Weights;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("detect-cli-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// Golden image `b` as an RGBA picture, each pixel repeated `f` x `f` times.
-fn picture(images: &HostTensor, b: usize, f: u32) -> image::RgbaImage {
-    let (h, w) = (images.shape[2] as u32, images.shape[3] as u32);
-    let plane = (h * w) as usize;
-    let base = b * 3 * plane;
-    image::RgbaImage::from_fn(w * f, h * f, |x, y| {
-        let i = ((y / f) * w + x / f) as usize;
-        let c = |k: usize| (images.data[base + k * plane + i] * 255.0).round() as u8;
-        image::Rgba([c(0), c(1), c(2), 255])
-    })
-}
 
 /// The golden's two images in `dir` (`img0.png` as it is, `img1.png` enlarged 2x) and its
 /// detections per image: (class, conf, box in that image's pixels, clipped).
@@ -82,7 +63,7 @@ fn wildcards_match_the_file_name() {
 
 #[test]
 fn folders_and_patterns_expand_in_sorted_order() {
-    let dir = scratch("expand");
+    let dir = scratch("detect-cli-expand");
     for f in ["b.png", "a.png", "c.JPG", "notes.txt", "a10.png"] {
         std::fs::write(dir.join(f), b"x").unwrap();
     }
@@ -108,7 +89,7 @@ fn folders_and_patterns_expand_in_sorted_order() {
 
 #[test]
 fn bad_classes_and_labels_are_refused_before_the_gpu() {
-    let dir = scratch("bad-classes");
+    let dir = scratch("detect-cli-bad-classes");
     let img = dir.join("photo.png");
     image::RgbaImage::from_pixel(64, 64, image::Rgba([9, 9, 9, 255])).save(&img).unwrap();
     let mut a = args(vec![img.clone()]);
@@ -142,7 +123,7 @@ fn folder_input_writes_yolo_labels_and_filters_classes() {
     if gpu().is_none() {
         return;
     }
-    let dir = scratch("labels");
+    let dir = scratch("detect-cli-labels");
     let frames = dir.join("frames");
     std::fs::create_dir_all(&frames).unwrap();
     let want = golden_images(&frames);
@@ -215,7 +196,7 @@ fn defaults_are_the_bundled_detector_at_its_imgsz_without_redraws_off_a_terminal
     if gpu().is_none() {
         return;
     }
-    let dir = scratch("defaults");
+    let dir = scratch("detect-cli-defaults");
     let frames = dir.join("frames");
     std::fs::create_dir_all(&frames).unwrap();
     golden_images(&frames);

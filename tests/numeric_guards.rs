@@ -3,17 +3,10 @@
 //! and the first bad index; non-finite network outputs are an error, never "0 detections".
 mod common;
 
-use common::golden;
+use common::{golden, scratch};
 use hpps_cli::models::convbn::ConvBn;
 use hpps_cli::runtime::{weights, Act, HostTensor, Weights};
 use std::path::PathBuf;
-
-fn scratch(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("guards-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// A conv [cout, 3, 3, 3] with its BatchNorm [bn_c], as a safetensors file.
 fn conv_file(name: &str, cout: usize, bn_c: usize, edit: impl FnOnce(&mut Vec<(String, HostTensor)>)) -> PathBuf {
@@ -25,7 +18,7 @@ fn conv_file(name: &str, cout: usize, bn_c: usize, edit: impl FnOnce(&mut Vec<(S
         ("c.bn.running_var".to_string(), HostTensor::new(vec![bn_c], vec![1.0; bn_c])),
     ];
     edit(&mut t);
-    let p = scratch(name).join("w.safetensors");
+    let p = scratch(&format!("guards-{name}")).join("w.safetensors");
     weights::save(&p, &t, None, true).unwrap();
     p
 }
@@ -72,7 +65,7 @@ fn a_widened_conv_is_named_not_its_batchnorm() {
 
 #[test]
 fn a_nan_input_tensor_is_refused() {
-    let p = scratch("input").join("in.safetensors");
+    let p = scratch("guards-input").join("in.safetensors");
     let mut data = vec![0.5f32; 3 * 8 * 8];
     data[3 * 8 + 5] = f32::NAN;
     weights::save(&p, &[("images".into(), HostTensor::new(vec![1, 3, 8, 8], data))], None, true).unwrap();
@@ -97,7 +90,7 @@ fn yolov5_with_a_nan_weight_fails_at_load_not_with_zero_detections() {
     let victim = tensors.iter().position(|(n, _)| n.ends_with(".conv.weight")).unwrap();
     tensors[victim].1.data[0] = f32::NAN;
     let name = tensors[victim].0.clone();
-    let p = scratch("yolo").join("w.safetensors");
+    let p = scratch("guards-yolo").join("w.safetensors");
     let meta = src.metadata().clone().into_iter().collect();
     weights::save(&p, &tensors, Some(meta), true).unwrap();
     let w = Weights::open(&p).unwrap();

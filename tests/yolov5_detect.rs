@@ -3,7 +3,7 @@
 //! errors a user meets with bad images, sizes, weights and tensors.
 mod common;
 
-use common::{golden, gpu};
+use common::{golden, gpu, picture};
 use hpps_cli::cmd::{detect, DeviceArgs};
 use hpps_cli::models::yolov5::Yolov5;
 use hpps_cli::models::Network;
@@ -34,19 +34,6 @@ fn args(images: Vec<PathBuf>, detector: PathBuf) -> detect::Args {
         device: DeviceArgs::default(),
         ..Default::default()
     }
-}
-
-/// Golden image `b` ([3, H, W], multiples of 1/255) as an RGBA picture, each pixel repeated
-/// `f` x `f` times.
-fn picture(images: &HostTensor, b: usize, f: u32) -> image::RgbaImage {
-    let (h, w) = (images.shape[2] as u32, images.shape[3] as u32);
-    let plane = (h * w) as usize;
-    let base = b * 3 * plane;
-    image::RgbaImage::from_fn(w * f, h * f, |x, y| {
-        let i = ((y / f) * w + x / f) as usize;
-        let c = |k: usize| (images.data[base + k * plane + i] * 255.0).round() as u8;
-        image::Rgba([c(0), c(1), c(2), 255])
-    })
 }
 
 fn run_err(a: detect::Args) -> String {

@@ -99,3 +99,35 @@ pub fn golden(name: &str) -> PathBuf {
 pub fn f64s(t: &HostTensor) -> Vec<f64> {
     t.data.iter().map(|&v| v as f64).collect()
 }
+
+/// An empty scratch folder `name` under cargo's per-target temporary folder (shared by every
+/// test binary, so names carry the binary's prefix).
+pub fn scratch(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The golden detector and the golden MEBOW (keypoints and orientation in one network).
+pub fn nets() -> hpps_cli::perception::NetworkArgs {
+    hpps_cli::perception::NetworkArgs {
+        detector: golden("yolov5n_nc2.weights.safetensors"),
+        keypoints: golden("mebow_small_b360.weights.safetensors"),
+        orientation: Some(golden("mebow_small_b360.weights.safetensors")),
+        size: 256,
+    }
+}
+
+/// Golden image `b` ([3, H, W], multiples of 1/255) as an RGBA picture, each pixel repeated
+/// `f` x `f` times.
+pub fn picture(images: &HostTensor, b: usize, f: u32) -> image::RgbaImage {
+    let (h, w) = (images.shape[2] as u32, images.shape[3] as u32);
+    let plane = (h * w) as usize;
+    let base = b * 3 * plane;
+    image::RgbaImage::from_fn(w * f, h * f, |x, y| {
+        let i = ((y / f) * w + x / f) as usize;
+        let c = |k: usize| (images.data[base + k * plane + i] * 255.0).round() as u8;
+        image::Rgba([c(0), c(1), c(2), 255])
+    })
+}
