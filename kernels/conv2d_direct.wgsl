@@ -6,11 +6,13 @@
 // Invocations per workgroup: set by the host (runtime/src/ops/conv2d.rs, `DIRECT_WG`),
 // whose tile of WG x 4 pixels sizes the dispatch grid.
 override WG: u32;
+// Consecutive output pixels per invocation (the host's tile is WG x DIRECT_PX pixels).
+const DIRECT_PX: u32 = 4u;
 
 @compute @workgroup_size(WG, 1, 1)
 fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tile = wg.x + wg.z * p.tiles_x;
-    let q0 = (tile * WG + lid.x) * 4u;
+    let q0 = (tile * WG + lid.x) * DIRECT_PX;
     let total = p.n * p.oh * p.ow;
     if (q0 >= total) { return; }
     let ocb = wg.y;

@@ -7,6 +7,12 @@
 // output channels) per reduction step, and hands the input values to the other lanes with
 // subgroupBroadcast: 5 loads feed 32 vec4 FMAs. No shared memory, no barriers.
 
+// The tiles the unrolled bodies below cover; the host's dispatch grid repeats these numbers
+// (ShaderModule::shape in runtime/src/ops/conv2d.rs, checked by tests/wgsl_validate.rs).
+const SG_PX: u32 = 32u;     // output pixels per workgroup of main and gemm1x1 (4 groups of 8 lanes)
+const SG_OC4: u32 = 8u;     // output-channel vec4s per workgroup (one per lane)
+const NARROW_PX: u32 = 64u; // output pixels per workgroup of narrow (8 per lane)
+
 // Accumulators are 32 named variables, not arrays: llvmpipe keeps a dynamically indexed
 // function-scope array in memory, which turns every FMA into per-lane loads and stores.
 
@@ -16,10 +22,10 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>,
         @builtin(subgroup_invocation_id) sl: u32) {
     let tile = wg.x + wg.z * p.tiles_x;
     let total = p.n * p.oh * p.ow;
-    if (tile * 32u >= total) { return; }   // uniform over the workgroup
-    let q0 = tile * 32u;
+    if (tile * SG_PX >= total) { return; }   // uniform over the workgroup
+    let q0 = tile * SG_PX;
     let cout4 = (p.cout + 3u) / 4u;
-    let ocb = wg.y * 8u + lid.x;
+    let ocb = wg.y * SG_OC4 + lid.x;
     // This lane loads pixels q0 + sl + 8g; broadcasts from lane j give pixel q0 + j + 8g.
     let px0 = pixel(q0 + sl + 0u);
     let px1 = pixel(q0 + sl + 8u);
@@ -140,10 +146,10 @@ fn gemm1x1(@builtin(workgroup_id) wg: vec3<u32>,
     let tile = wg.x + wg.z * p.tiles_x;
     let hw = p.h * p.w;
     let total = p.n * hw;
-    if (tile * 32u >= total) { return; }
-    let q0 = tile * 32u;
+    if (tile * SG_PX >= total) { return; }
+    let q0 = tile * SG_PX;
     let cout4 = (p.cout + 3u) / 4u;
-    let ocb = wg.y * 8u + lid.x;
+    let ocb = wg.y * SG_OC4 + lid.x;
     let q = q0 + 4u * sl;
     let ok = q < total;
     let qq = min(q, total - 4u);
@@ -253,8 +259,8 @@ fn narrow(@builtin(workgroup_id) wg: vec3<u32>,
           @builtin(subgroup_invocation_id) sl: u32) {
     let tile = wg.x + wg.z * p.tiles_x;
     let total = p.n * p.oh * p.ow;
-    if (tile * 64u >= total) { return; }
-    let q0 = tile * 64u + lid.x;
+    if (tile * NARROW_PX >= total) { return; }
+    let q0 = tile * NARROW_PX + lid.x;
     let cout4 = (p.cout + 3u) / 4u;
     let px0 = pixel(q0 + 0u);
     let px1 = pixel(q0 + 8u);

@@ -17,6 +17,10 @@
 // switches); the subgroup kernel is chosen there.
 
 const TBK: u32 = 16u;
+// The tile a workgroup owns; the host's dispatch grid repeats these numbers
+// (ShaderModule::shape in runtime/src/ops/conv2d.rs, checked by tests/wgsl_validate.rs).
+const TILED_PX: u32 = 64u;   // output pixels (4 per invocation column)
+const TILED_OC4: u32 = 16u;  // output-channel vec4s (one per invocation row)
 
 // xs[k * 16 + lx] = input at reduction index k0 + k for pixels q0 + lx + 16j (component j).
 var<workgroup> xs: array<acc4, 256>;
@@ -31,9 +35,9 @@ fn main(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
     let lx = lid.x;
     let ly = lid.y;
     let tile = wg.x + wg.z * p.tiles_x;
-    let q0 = tile * 64u;
+    let q0 = tile * TILED_PX;
     let cout4 = (p.cout + 3u) / 4u;
-    let ocb = wg.y * 16u + ly;
+    let ocb = wg.y * TILED_OC4 + ly;
     let ocw = min(ocb, cout4 - 1u);
     let px0 = pixel(q0 + lx);
     let px1 = pixel(q0 + lx + 16u);

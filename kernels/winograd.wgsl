@@ -23,6 +23,11 @@
 // `WG`), which sizes the dispatch grids with the same number.
 override WG: u32;
 
+// Fixed by the code below; the host repeats them (ShaderModule::shape in
+// runtime/src/ops/winograd.rs, checked by tests/wgsl_validate.rs).
+const TILE_PAD: u32 = 32u;          // tiles are padded to a multiple of this
+const GEMM_TILES_PER_INV: u32 = 8u; // tiles per invocation of the portable GEMM
+
 @group(0) @binding(6) var<storage, read_write> tv: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> tm: array<vec4<f32>>;
 
@@ -33,7 +38,7 @@ fn tiles() -> Tiles {
     t.th = (p.oh + 1u) / 2u;
     t.tw = (p.ow + 1u) / 2u;
     t.count = p.n * t.th * t.tw;
-    t.pad = (t.count + 31u) / 32u * 32u;
+    t.pad = (t.count + TILE_PAD - 1u) / TILE_PAD * TILE_PAD;
     return t;
 }
 
@@ -158,11 +163,11 @@ fn wino_input(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id
 @compute @workgroup_size(WG, 1, 1)
 fn wino_gemm(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let tl = tiles();
-    let per_wg = WG * 8u;
+    let per_wg = WG * GEMM_TILES_PER_INV;
     let nblk = (tl.pad + per_wg - 1u) / per_wg;
     let gi = wg.x + wg.z * p.tiles_x;
     let e = gi / nblk;
-    let q = (gi - e * nblk) * per_wg + lid.x * 8u;
+    let q = (gi - e * nblk) * per_wg + lid.x * GEMM_TILES_PER_INV;
     if (e >= 16u || q >= tl.pad) { return; }
     let cout4 = (p.cout + 3u) / 4u;
     let ocb = wg.y;

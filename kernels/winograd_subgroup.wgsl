@@ -5,20 +5,24 @@
 // V vectors reach the other lanes through subgroupBroadcast: 2 loads feed 32 vec4 FMAs.
 // Accumulators are named variables (llvmpipe keeps indexed arrays in memory).
 
+// Output-channel vec4s per workgroup (one per lane); a workgroup's 32 tiles are TILE_PAD.
+// The host repeats it (ShaderModule::shape in runtime/src/ops/winograd.rs).
+const WSG_OC4: u32 = 8u;
+
 @compute @workgroup_size(8, 1, 1)
 fn wino_gemm_sg(@builtin(workgroup_id) wg: vec3<u32>,
                 @builtin(local_invocation_id) lid: vec3<u32>,
                 @builtin(subgroup_invocation_id) sl: u32) {
     let tl = tiles();
-    let nblk = tl.pad / 32u;
+    let nblk = tl.pad / TILE_PAD;
     let gi = wg.x + wg.z * p.tiles_x;
     let e = gi / nblk;
     if (e >= 16u) { return; }   // uniform over the workgroup
-    let q0 = (gi - e * nblk) * 32u;
+    let q0 = (gi - e * nblk) * TILE_PAD;
     let cout4 = (p.cout + 3u) / 4u;
-    let ocb = wg.y * 8u + lid.x;
+    let ocb = wg.y * WSG_OC4 + lid.x;
     let tpad4 = tl.pad / 4u;
-    var vi = e * p.cin * tpad4 + (q0 / 32u) * p.cin * 8u + sl;
+    var vi = e * p.cin * tpad4 + (q0 / TILE_PAD) * p.cin * 8u + sl;
     var kk = (e * cout4 + min(ocb, cout4 - 1u)) * p.cin;
     var a0_0 = vec4<f32>(0.0); var a0_1 = vec4<f32>(0.0); var a0_2 = vec4<f32>(0.0); var a0_3 = vec4<f32>(0.0);
     var a1_0 = vec4<f32>(0.0); var a1_1 = vec4<f32>(0.0); var a1_2 = vec4<f32>(0.0); var a1_3 = vec4<f32>(0.0);

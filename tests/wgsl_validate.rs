@@ -109,6 +109,29 @@ fn host_constants_become_the_workgroup_size() {
     }
 }
 
+/// Where a shader's unrolled code fixes a tile shape, the WGSL `const` has the value the
+/// host's grid arithmetic uses: a tile changed on one side only fails here, not on a GPU.
+#[test]
+fn fixed_tile_shapes_match_the_host() {
+    let mut seen = 0;
+    for k in Kernel::all() {
+        let (module, _) = parse_and_validate(k);
+        for &(name, host) in k.module.shape {
+            let (_, c) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).unwrap_or_else(|| {
+                panic!("{}: ShaderModule::shape names {name}, the WGSL declares no such const", k.name())
+            });
+            match module.global_expressions[c.init] {
+                naga::Expression::Literal(naga::Literal::U32(wgsl)) => {
+                    assert_eq!(wgsl, host, "{}: const {name} is {wgsl} in WGSL, {host} on the host", k.name())
+                }
+                ref e => panic!("{}: const {name} is not a u32 literal: {e:?}", k.name()),
+            }
+            seen += 1;
+        }
+    }
+    assert!(seen >= 10, "only {seen} fixed tile constants checked");
+}
+
 /// The WGSL struct a mirror names, as (member names, offsets, size), or why not.
 fn wgsl_struct(m: &Mirror) -> Result<(Vec<String>, Vec<u32>, u32), String> {
     let src = m.kernel.source();

@@ -16,10 +16,20 @@ pub(crate) const DIRECT: ShaderModule = ShaderModule {
     conv_weights: true,
     f16_arith: true,
     overrides: &[("WG", DIRECT_WG as u32)],
+    shape: &[("DIRECT_PX", DIRECT_PX as u32)],
 };
 
-/// Invocations per workgroup of the direct kernel; each makes 4 pixels x 4 channels.
+/// Invocations per workgroup of the direct kernel; each makes DIRECT_PX pixels x 4 channels.
 const DIRECT_WG: usize = 64;
+const DIRECT_PX: usize = 4;
+/// The subgroup kernels' tiles: `main` and `gemm1x1` cover 32 pixels (4 groups of 8 lanes) x
+/// 8 channel vec4s (one per lane); `narrow` 64 pixels x all (at most 16) channels.
+const SUBGROUP_PX: usize = 32;
+const SUBGROUP_OC4: usize = 8;
+const NARROW_PX: usize = 64;
+/// The tiled kernel's 16 x 16 workgroup covers 64 pixels x 16 channel vec4s.
+const TILED_PX: usize = 64;
+const TILED_OC4: usize = 16;
 
 pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
     name: "conv2d_subgroup",
@@ -29,6 +39,7 @@ pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
     conv_weights: true,
     f16_arith: false,
     overrides: &[],
+    shape: &[("SG_PX", SUBGROUP_PX as u32), ("SG_OC4", SUBGROUP_OC4 as u32), ("NARROW_PX", NARROW_PX as u32)],
 };
 
 pub(crate) const TILED: ShaderModule = ShaderModule {
@@ -39,6 +50,7 @@ pub(crate) const TILED: ShaderModule = ShaderModule {
     conv_weights: true,
     f16_arith: true,
     overrides: &[],
+    shape: &[("TILED_PX", TILED_PX as u32), ("TILED_OC4", TILED_OC4 as u32)],
 };
 
 /// Binding slots of conv2d.wgsl (and of the Winograd kernels, which share it).
@@ -70,15 +82,14 @@ params! {
     }
 }
 
-/// Output pixels per workgroup and output channels per workgroup of each algorithm (the
-/// shaders' workgroup shapes: 64 invocations x 4 px x 4 oc; 8 lanes x 4 px x 32 oc; ...).
+/// Output pixels per workgroup and output channels per workgroup of each algorithm.
 const fn tile(algo: ConvAlgo) -> (usize, usize) {
     match algo {
-        ConvAlgo::Direct => (DIRECT_WG * 4, 4),
-        ConvAlgo::Subgroup | ConvAlgo::Gemm1x1 => (32, 32),
+        ConvAlgo::Direct => (DIRECT_WG * DIRECT_PX, 4),
+        ConvAlgo::Subgroup | ConvAlgo::Gemm1x1 => (SUBGROUP_PX, SUBGROUP_OC4 * 4),
         // One workgroup covers all (at most 16) output channels.
-        ConvAlgo::Narrow => (64, usize::MAX),
-        ConvAlgo::Tiled => (64, 64),
+        ConvAlgo::Narrow => (NARROW_PX, usize::MAX),
+        ConvAlgo::Tiled => (TILED_PX, TILED_OC4 * 4),
         ConvAlgo::Winograd | ConvAlgo::WinogradSubgroup => (0, 0),
     }
 }

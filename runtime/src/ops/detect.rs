@@ -12,6 +12,7 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
     conv_weights: false,
     f16_arith: false,
     overrides: &[("WG", WG as u32)],
+    shape: &[],
 };
 
 /// Binding slots of kernels/detect.wgsl.

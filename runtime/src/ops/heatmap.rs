@@ -14,6 +14,7 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
     f16_arith: false,
     // The 64-invocation reduction and its shared arrays are internal to the shader.
     overrides: &[],
+    shape: &[],
 };
 
 /// Binding slots of kernels/heatmap.wgsl.

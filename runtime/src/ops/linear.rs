@@ -13,6 +13,7 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
     conv_weights: false,
     f16_arith: false,
     overrides: &[("WG", WG as u32)],
+    shape: &[],
 };
 
 /// Binding slots of kernels/linear.wgsl.

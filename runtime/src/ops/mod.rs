@@ -93,6 +93,10 @@ pub struct ShaderModule {
     /// Values of the WGSL `override` declarations, from the host constants that size the
     /// dispatch grids, so shader and host cannot disagree (checked by tests/wgsl_validate.rs).
     pub overrides: &'static [(&'static str, u32)],
+    /// WGSL `const`s that the shader's unrolled code fixes (tile shapes) and the host's grid
+    /// arithmetic repeats: where a shader cannot be generic the host cannot pass the value, so
+    /// tests/wgsl_validate.rs checks that the shader declares each with this value instead.
+    pub shape: &'static [(&'static str, u32)],
 }
 
 /// A compilable module: a shader module with, for convolutions, its weight format.

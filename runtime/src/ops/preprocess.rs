@@ -11,6 +11,7 @@ pub(crate) const MODULE: ShaderModule = ShaderModule {
     conv_weights: false,
     f16_arith: false,
     overrides: &[("WG", WG)],
+    shape: &[],
 };
 
 /// Binding slots of kernels/preprocess.wgsl.

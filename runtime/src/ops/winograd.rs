@@ -23,6 +23,7 @@ pub(crate) const PORTABLE: ShaderModule = ShaderModule {
     conv_weights: true,
     f16_arith: false,
     overrides: &[("WG", WG as u32)],
+    shape: &[("TILE_PAD", TILE_PAD as u32), ("GEMM_TILES_PER_INV", PORTABLE_GEMM_TILES_PER_INV as u32)],
 };
 
 /// The subgroup-broadcast GEMM (the transforms come from [`PORTABLE`]).
@@ -34,6 +35,7 @@ pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
     conv_weights: true,
     f16_arith: false,
     overrides: &[("WG", WG as u32)],
+    shape: &[("TILE_PAD", TILE_PAD as u32), ("WSG_OC4", SUBGROUP_OC4 as u32)],
 };
 
 /// Tiles are padded to a multiple of this so every GEMM load is a whole in-bounds vec4 (the
@@ -41,8 +43,12 @@ pub(crate) const SUBGROUP: ShaderModule = ShaderModule {
 const TILE_PAD: usize = 32;
 /// Invocations per workgroup of the transforms and the portable GEMM.
 const WG: usize = 64;
-/// Tiles per workgroup of the portable GEMM (8 per invocation).
-const PORTABLE_GEMM_TILES: usize = WG * 8;
+/// Tiles per invocation and per workgroup of the portable GEMM.
+const PORTABLE_GEMM_TILES_PER_INV: usize = 8;
+const PORTABLE_GEMM_TILES: usize = WG * PORTABLE_GEMM_TILES_PER_INV;
+/// Output-channel vec4s per workgroup of the subgroup GEMM (one per lane; its 32 tiles are
+/// one `TILE_PAD` block).
+const SUBGROUP_OC4: usize = 8;
 
 pub(crate) fn padded_tiles(count: usize) -> usize {
     count.div_ceil(TILE_PAD) * TILE_PAD
@@ -114,7 +120,7 @@ pub(crate) fn lower(g: &mut Graph, op: &ConvOp, algo: ConvAlgo) -> Vec<Dispatch>
 
     let (kernel, entry, blocks, gy) = if algo == ConvAlgo::WinogradSubgroup {
         // One 8-lane workgroup per 32 tiles x 32 output channels.
-        (Kernel::of(&SUBGROUP), "wino_gemm_sg", pad / TILE_PAD, cout4.div_ceil(8))
+        (Kernel::of(&SUBGROUP), "wino_gemm_sg", pad / TILE_PAD, cout4.div_ceil(SUBGROUP_OC4))
     } else {
         (portable, "wino_gemm", pad.div_ceil(PORTABLE_GEMM_TILES), cout4)
     };
