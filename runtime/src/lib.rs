@@ -11,7 +11,8 @@
 //!   executables on a device share one activation arena.
 //! * [`Tuner`] is the optional autotune step between building a graph and compiling it.
 //! * [`Preprocessor`] turns 8-bit images into network inputs on the GPU.
-//! * [`mod@reference`] holds plain f64 CPU versions of every kernel, for tests.
+//! * [`mod@reference`] gathers the plain f64 CPU versions of every kernel, for tests; each
+//!   is written in its kernel's module in [`ops`].
 #![warn(missing_docs)]
 mod arena;
 pub mod conv_algo;

@@ -1,10 +1,14 @@
 //! kernels/conv2d.wgsl (parameters, bindings, shared loads and the fused epilogue) and the
 //! single-dispatch algorithms built on it: conv2d_direct.wgsl, conv2d_subgroup.wgsl
 //! (`main`, `gemm1x1`, `narrow`) and conv2d_tiled.wgsl, each with weights through one of
-//! the conv_weights_*.wgsl parts.
+//! the conv_weights_*.wgsl parts. Here are the params mirror, the slots, the builder of one
+//! dispatch (the layer comes from [`crate::Graph::conv`]) and the CPU reference [`conv2d`],
+//! which the Winograd kernels are checked against as well.
 use crate::conv_algo::{ConvAlgo, ConvKey};
-use crate::ir::{fold, params, Bind, Dispatch, Params, TensorId};
+use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
+use crate::layers::{Conv2d, Residual};
 use crate::ops::{act, Kernel, ShaderModule};
+use crate::reference::Tensor;
 
 pub(crate) const SRC: &str = include_str!("../../../kernels/conv2d.wgsl");
 
@@ -136,4 +140,48 @@ pub(crate) fn dispatch(op: &ConvOp, algo: ConvAlgo) -> Dispatch {
         groups: [gx, groups_y as u32, gz],
         flops: op.flops,
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`crate::Graph::conv`]: convolution, bias, activation and an optional
+/// residual joined where [`Residual`] says; weights read in PyTorch's layout, not packed.
+pub fn conv2d(x: &Tensor, conv: &Conv2d, residual: Option<(&Tensor, Residual)>) -> Tensor {
+    let s = x.shape;
+    let (kh, kw) = conv.kernel();
+    let (oh, ow) = conv.out_size(s.h, s.w);
+    let cout = conv.cout();
+    let mut out = vec![0.0; s.n * cout * oh * ow];
+    for n in 0..s.n {
+        for o in 0..cout {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut acc = conv.bias[o] as f64;
+                    for c in 0..s.c {
+                        for ky in 0..kh {
+                            let iy = (oy * conv.stride.0 + ky * conv.dilation.0) as isize - conv.pad.0 as isize;
+                            if iy < 0 || iy >= s.h as isize {
+                                continue;
+                            }
+                            for kx in 0..kw {
+                                let ix = (ox * conv.stride.1 + kx * conv.dilation.1) as isize - conv.pad.1 as isize;
+                                if ix < 0 || ix >= s.w as isize {
+                                    continue;
+                                }
+                                let wv = conv.weight.data[((o * s.c + c) * kh + ky) * kw + kx] as f64;
+                                acc += wv * x.at(n, c, iy as usize, ix as usize);
+                            }
+                        }
+                    }
+                    let i = ((n * cout + o) * oh + oy) * ow + ox;
+                    out[i] = match residual {
+                        None => conv.act.apply(acc),
+                        Some((r, Residual::BeforeAct)) => conv.act.apply(acc + r.data[i]),
+                        Some((r, Residual::AfterAct)) => conv.act.apply(acc) + r.data[i],
+                    };
+                }
+            }
+        }
+    }
+    Tensor::new(Shape::new(s.n, cout, oh, ow), out)
 }

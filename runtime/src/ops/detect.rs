@@ -1,8 +1,11 @@
 //! kernels/detect.wgsl: YOLOv5's Detect decode of one level into the prediction tensor.
+//! Here are the params mirror, the slots, the builder ([`Graph::detect`]) and its CPU
+//! reference ([`detect`]).
 use crate::error::{Error, Result};
 use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::ops::{Kernel, ShaderModule};
+use crate::reference::Tensor;
 
 pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "detect",
@@ -99,4 +102,33 @@ impl Graph {
         });
         Ok(())
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`Graph::detect`] for one level: rows (a, y, x) of [n, na*ny*nx, no].
+pub fn detect(x: &Tensor, no: usize, stride: f64, anchors: &[(f32, f32)]) -> Vec<f64> {
+    let s = x.shape;
+    let na = anchors.len();
+    let mut out = vec![0.0; s.n * na * s.h * s.w * no];
+    for n in 0..s.n {
+        for (a, anchor) in anchors.iter().enumerate() {
+            for gy in 0..s.h {
+                for gx in 0..s.w {
+                    let row = (n * na + a) * s.h * s.w + gy * s.w + gx;
+                    for j in 0..no {
+                        let v = 1.0 / (1.0 + (-x.at(n, a * no + j, gy, gx)).exp());
+                        out[row * no + j] = match j {
+                            0 => (v * 2.0 - 0.5 + gx as f64) * stride,
+                            1 => (v * 2.0 - 0.5 + gy as f64) * stride,
+                            2 => 4.0 * v * v * anchor.0 as f64,
+                            3 => 4.0 * v * v * anchor.1 as f64,
+                            _ => v,
+                        };
+                    }
+                }
+            }
+        }
+    }
+    out
 }

@@ -1,11 +1,14 @@
 //! kernels/elementwise.wgsl: copies into channel views, nearest upsample, add (with a
 //! nearest upsample of the second operand, HRNet's fuse layers) and activations, all with a
-//! fused activation, on NCHW channel views.
+//! fused activation, on NCHW channel views. Here are the params mirror, the slots, the
+//! builders ([`Graph::copy`], [`Graph::upsample`], [`Graph::add_upsampled`],
+//! [`Graph::activation`]) and their CPU references ([`upsample`], [`add`], [`activation`]).
 use crate::error::{Error, Result};
 use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::layers::Act;
 use crate::ops::{act, Kernel, ShaderModule};
+use crate::reference::Tensor;
 
 pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "elementwise",
@@ -138,4 +141,35 @@ impl Graph {
         self.elementwise(label, "unary", x, None, y, 1, act, xs.h, xs.w);
         y
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`Graph::upsample`] (and, with `f` = 1, of [`Graph::copy`]): nearest,
+/// by an integer factor `f`.
+pub fn upsample(x: &Tensor, f: usize) -> Tensor {
+    let s = x.shape;
+    let mut out = vec![];
+    for n in 0..s.n {
+        for c in 0..s.c {
+            for y in 0..s.h * f {
+                for xx in 0..s.w * f {
+                    out.push(x.at(n, c, y / f, xx / f));
+                }
+            }
+        }
+    }
+    Tensor::new(Shape::new(s.n, s.c, s.h * f, s.w * f), out)
+}
+
+/// CPU reference of [`Graph::add_upsampled`] and [`Graph::add`]: act(a + upsample(b, f));
+/// `f` = 1 is a plain add.
+pub fn add(a: &Tensor, b: &Tensor, f: usize, act: Act) -> Tensor {
+    let up = upsample(b, f);
+    Tensor::new(a.shape, a.data.iter().zip(&up.data).map(|(x, y)| act.apply(x + y)).collect())
+}
+
+/// CPU reference of [`Graph::activation`]: [`Act::apply`] on every value.
+pub fn activation(x: &Tensor, act: Act) -> Tensor {
+    Tensor::new(x.shape, x.data.iter().map(|&v| act.apply(v)).collect())
 }

@@ -1,9 +1,12 @@
 //! kernels/heatmap.wgsl: HRNet's heatmap decode (argmax, quarter-pixel shift, back to image
-//! pixels), one workgroup per (crop, joint).
+//! pixels), one workgroup per (crop, joint). Here are the params mirror, the slots, the
+//! builder ([`Graph::heatmap_decode`]) and its CPU reference ([`heatmap_decode`]).
 use crate::error::{Error, Result};
 use crate::graph::Graph;
 use crate::ir::{params, Bind, Dispatch, Params, Shape, TensorId, MAX_GROUPS};
 use crate::ops::{Kernel, ShaderModule};
+use crate::preprocess::Crop;
+use crate::reference::Tensor;
 
 pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "heatmap",
@@ -69,4 +72,48 @@ impl Graph {
         });
         Ok(y)
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`Graph::heatmap_decode`]: HRNet's get_final_preds without flip, rows
+/// (x, y, maxval) per (crop, joint).
+pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
+    let s = hm.shape;
+    let mut out = vec![];
+    for (n, c) in crops.iter().enumerate().take(s.n) {
+        for k in 0..s.c {
+            let plane = &hm.data[(n * s.c + k) * s.h * s.w..(n * s.c + k + 1) * s.h * s.w];
+            let (mut bi, mut bv) = (0usize, f64::NEG_INFINITY);
+            for (i, &v) in plane.iter().enumerate() {
+                if v > bv {
+                    bv = v;
+                    bi = i;
+                }
+            }
+            let (mut px, mut py) = ((bi % s.w) as f64, (bi / s.w) as f64);
+            if bv <= 0.0 {
+                px = 0.0;
+                py = 0.0;
+            }
+            let (ix, iy) = (px as usize, py as usize);
+            let (mut fx, mut fy) = (px, py);
+            if ix > 1 && ix < s.w - 1 && iy > 1 && iy < s.h - 1 {
+                let at = |x: usize, y: usize| plane[y * s.w + x];
+                fx += 0.25
+                    * (at(ix + 1, iy) - at(ix - 1, iy)).signum()
+                    * ((at(ix + 1, iy) - at(ix - 1, iy)) != 0.0) as i32 as f64;
+                fy += 0.25
+                    * (at(ix, iy + 1) - at(ix, iy - 1)).signum()
+                    * ((at(ix, iy + 1) - at(ix, iy - 1)) != 0.0) as i32 as f64;
+            }
+            let sc = c.scale[0] as f64 * 200.0 / s.w as f64;
+            out.push([
+                c.center[0] as f64 + (fx - s.w as f64 * 0.5) * sc,
+                c.center[1] as f64 + (fy - s.h as f64 * 0.5) * sc,
+                bv,
+            ]);
+        }
+    }
+    out
 }

@@ -1,9 +1,12 @@
-//! kernels/linear.wgsl: fully connected layers and a softmax over channels.
+//! kernels/linear.wgsl: fully connected layers and a softmax over channels. Here are the
+//! params mirror, the slots, the builders ([`Graph::linear`], [`Graph::softmax`]) and their
+//! CPU references ([`linear`], [`softmax`]).
 use crate::error::{Error, Result};
 use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::layers::Act;
 use crate::ops::{act, Kernel, ShaderModule};
+use crate::reference::Tensor;
 
 pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "linear",
@@ -107,4 +110,37 @@ impl Graph {
         });
         y
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`Graph::linear`]: weight [m, k] row-major, bias \[m\], over each batch row.
+pub fn linear(x: &Tensor, weight: &[f32], bias: &[f32], act: Act) -> Tensor {
+    let n = x.shape.n;
+    let k = x.data.len() / n;
+    let m = bias.len();
+    let mut out = vec![];
+    for b in 0..n {
+        for o in 0..m {
+            let mut s = bias[o] as f64;
+            for j in 0..k {
+                s += x.data[b * k + j] * weight[o * k + j] as f64;
+            }
+            out.push(act.apply(s));
+        }
+    }
+    Tensor::new(Shape::new(n, m, 1, 1), out)
+}
+
+/// CPU reference of [`Graph::softmax`]: over each batch row, max subtracted first.
+pub fn softmax(x: &Tensor) -> Tensor {
+    let n = x.shape.n;
+    let m = x.data.len() / n;
+    let mut out = vec![];
+    for row in x.data.chunks(m) {
+        let mx = row.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        let s: f64 = row.iter().map(|v| (v - mx).exp()).sum();
+        out.extend(row.iter().map(|v| (v - mx).exp() / s));
+    }
+    Tensor::new(x.shape, out)
 }

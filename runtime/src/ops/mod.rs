@@ -1,10 +1,13 @@
-//! One module per kernel in `kernels/`: its params struct (the `#[repr(C)]` mirror of the
-//! WGSL struct), its binding slots, the builder that turns a layer into dispatches with the
-//! grid arithmetic, and its CPU reference where one is useful to tests.
+//! One module per kernel in `kernels/`, the one place for everything about that op: its
+//! params struct (the `#[repr(C)]` mirror of the WGSL struct), its binding slots, the
+//! builder that turns a layer into dispatches with the grid arithmetic, and its plain f64
+//! CPU reference, which the kernel tests compare the GPU against ([`crate::reference`]
+//! re-exports them all next to the [`crate::reference::Tensor`] they take).
 //!
 //! WGSL has no include, so a shader module is a list of files concatenated in order: shared
 //! pieces (activations, a conv family's bindings) first, then the entry points. Adding a
-//! kernel means a WGSL file, a module here, and its entries in [`MODULES`] and [`PARAMS`].
+//! kernel means a WGSL file, a module here, its entries in [`MODULES`] and [`PARAMS`], and
+//! its reference re-exported from [`crate::reference`].
 use crate::ir::{Mirror, Params as _};
 
 pub mod act;

@@ -1,8 +1,11 @@
-//! kernels/pool.wgsl: max-pool with -inf padding and global average pool.
+//! kernels/pool.wgsl: max-pool with -inf padding and global average pool. Here are the
+//! params mirror, the slots, the builders ([`Graph::maxpool`], [`Graph::global_avg`]) and
+//! their CPU references ([`maxpool`], [`global_avg`]).
 use crate::error::{Error, Result};
 use crate::graph::Graph;
 use crate::ir::{fold, params, Bind, Dispatch, Params, Shape, TensorId};
 use crate::ops::{Kernel, ShaderModule};
+use crate::reference::Tensor;
 
 pub(crate) const MODULE: ShaderModule = ShaderModule {
     name: "pool",
@@ -126,4 +129,42 @@ impl Graph {
             flops,
         });
     }
+}
+
+// CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
+
+/// CPU reference of [`Graph::maxpool`]: `k` x `k` window, stride `s`, `pad` of -inf.
+pub fn maxpool(x: &Tensor, k: usize, s: usize, pad: usize) -> Tensor {
+    let xs = x.shape;
+    let oh = (xs.h + 2 * pad - k) / s + 1;
+    let ow = (xs.w + 2 * pad - k) / s + 1;
+    let mut out = vec![];
+    for n in 0..xs.n {
+        for c in 0..xs.c {
+            for oy in 0..oh {
+                for ox in 0..ow {
+                    let mut m = f64::NEG_INFINITY;
+                    for ky in 0..k {
+                        for kx in 0..k {
+                            let iy = (oy * s + ky) as isize - pad as isize;
+                            let ix = (ox * s + kx) as isize - pad as isize;
+                            if iy >= 0 && ix >= 0 && (iy as usize) < xs.h && (ix as usize) < xs.w {
+                                m = m.max(x.at(n, c, iy as usize, ix as usize));
+                            }
+                        }
+                    }
+                    out.push(m);
+                }
+            }
+        }
+    }
+    Tensor::new(Shape::new(xs.n, xs.c, oh, ow), out)
+}
+
+/// CPU reference of [`Graph::global_avg`]: the mean over h x w of each (n, c).
+pub fn global_avg(x: &Tensor) -> Tensor {
+    let s = x.shape;
+    let hw = s.h * s.w;
+    let data = x.data.chunks(hw).map(|c| c.iter().sum::<f64>() / hw as f64).collect();
+    Tensor::new(Shape::new(s.n, s.c, 1, 1), data)
 }

@@ -3,7 +3,8 @@
 //! transform elements, output transform with the usual fused epilogue) instead of one. The
 //! GEMM does 16 multiplies per 2x2 outputs where the direct kernel does 36, at the price of
 //! two intermediate tensors, which are ordinary graph tensors so the liveness planner reuses
-//! their memory. It shares conv2d.wgsl's parameters and bindings.
+//! their memory. It shares conv2d.wgsl's parameters and bindings, and its CPU reference is
+//! the direct convolution's, [`conv2d::conv2d`].
 use crate::conv_algo::ConvAlgo;
 use crate::graph::Graph;
 use crate::ir::{fold, Bind, Dispatch, Params, Shape};
