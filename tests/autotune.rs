@@ -2,9 +2,9 @@
 //! process, never destroying a cache file it cannot read or other devices' entries.
 mod common;
 
-use common::{gpu, rel_l2, Rng};
+use common::{gpu, rel_l2, tol, ConvCase, Rng};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{Act, Conv2d, ConvAlgo, Executable, Gpu, Graph, HostTensor, Shape, Tuner};
+use hpps_cli::runtime::{Act, Conv2d, ConvAlgo, Executable, Gpu, Graph, Shape, Tuner};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -25,22 +25,8 @@ fn tuned_gpu(cache: &Path) -> Arc<Gpu> {
 /// A narrow 1x1 layer and a 3x3 one.
 fn layers() -> (Conv2d, Conv2d) {
     let mut rng = Rng::new(5);
-    let c1 = Conv2d::new(
-        HostTensor::new(vec![16, 32, 1, 1], rng.vec(16 * 32, 0.2)),
-        Some(rng.vec(16, 0.1)),
-        1,
-        0,
-        Act::Silu,
-    )
-    .unwrap();
-    let c2 = Conv2d::new(
-        HostTensor::new(vec![40, 16, 3, 3], rng.vec(40 * 16 * 9, 0.1)),
-        Some(rng.vec(40, 0.1)),
-        1,
-        1,
-        Act::Relu,
-    )
-    .unwrap();
+    let c1 = ConvCase::new(1, 32, 12, 12, 16).act(Act::Silu).conv_scaled(&mut rng, 0.2, 0.1);
+    let c2 = ConvCase::new(1, 16, 12, 12, 40).k(3).pad(1).act(Act::Relu).conv_scaled(&mut rng, 0.1, 0.1);
     (c1, c2)
 }
 
@@ -79,7 +65,7 @@ fn choices_are_measured_once_and_reused_from_the_cache() {
     .unwrap();
     let first = tuned_gpu(&cache);
     let (a, e) = run(&first);
-    assert!(e < 1e-5, "tuned graph is wrong: rel err {e}");
+    assert!(e < tol::KERNEL, "tuned graph is wrong: rel err {e}");
     let stats = first.autotune_stats().unwrap();
     // The layers with more than one algorithm to choose from are timed.
     let mut g = Graph::new(first.conv_variant());
@@ -116,7 +102,7 @@ fn an_unreadable_cache_is_left_untouched() {
     std::fs::write(&cache, junk).unwrap();
     let g = tuned_gpu(&cache);
     let (_, e) = run(&g);
-    assert!(e < 1e-5, "rel err {e}");
+    assert!(e < tol::KERNEL, "rel err {e}");
     assert_eq!(std::fs::read_to_string(&cache).unwrap(), junk, "a file we could not read was overwritten");
     let problem = g.autotune_stats().unwrap().problem.unwrap();
     assert!(problem.contains("autotune.json") && problem.contains("line 1"), "{problem}");

@@ -3,22 +3,12 @@
 //! goldens. The tolerances asserted here are the ones README states.
 mod common;
 
-use common::{f64s, golden, rel_l2, Rng};
+use common::{conv_variants, f64s, golden, rel_l2, run_conv, tol, ConvCase, Rng};
 use hpps_cli::models;
 use hpps_cli::models::hrnet::{GraphOptions, PoseModel};
-use hpps_cli::runtime::reference::{self as cpu, Tensor};
-use hpps_cli::runtime::{
-    Act, Conv2d, ConvVariant, Executable, Gpu, GpuOptions, Graph, HostTensor, Precision, Shape, Weights,
-};
+use hpps_cli::runtime::reference as cpu;
+use hpps_cli::runtime::{Act, Executable, Gpu, GpuOptions, Precision, Shape, Weights};
 use std::sync::Arc;
-
-/// Relative L2 bounds: f16 weights (11-bit mantissa) with f32 sums stay near the weights'
-/// own rounding (2^-11 = 4.9e-4); f16 sums over hundreds of terms lose about 2^-11 * sqrt(K).
-const TOL_F16_STORAGE: f64 = 1e-3;
-const TOL_F16_ARITH: f64 = 2e-2;
-/// Whole networks (YOLOv5n `pred`, HRNet `heatmaps` against the float64 goldens).
-const TOL_NET_F16_STORAGE: f64 = 5e-3;
-const TOL_NET_F16_ARITH: f64 = 2e-2;
 
 fn device(precision: Precision) -> Option<Arc<Gpu>> {
     common::gpu_with(GpuOptions { precision, ..Default::default() })
@@ -26,30 +16,26 @@ fn device(precision: Precision) -> Option<Arc<Gpu>> {
 
 #[test]
 fn f16_convolutions_stay_within_their_tolerance() {
-    for (p, tol) in [(Precision::F16Storage, TOL_F16_STORAGE), (Precision::F16, TOL_F16_ARITH)] {
+    // A 1x1 GEMM, 3x3 with long reductions, the 6x6 stem; padded by k / 2.
+    let cases = [
+        ConvCase::new(2, 64, 12, 12, 40),
+        ConvCase::new(2, 128, 9, 7, 30).k(3).pad(1),
+        ConvCase::new(2, 3, 20, 18, 16).k(6).stride(2).pad(3),
+    ];
+    for (p, limit) in [(Precision::F16Storage, tol::F16_STORAGE_LAYER), (Precision::F16, tol::F16)] {
         let Some(gpu) = device(p) else { return };
-        let mut variants = vec![ConvVariant::Direct, ConvVariant::Tiled];
-        if gpu.subgroup8 {
-            variants.push(ConvVariant::Subgroup);
-        }
         let mut rng = Rng::new(77);
-        // (cin, cout, k, stride, h, w): a 1x1 GEMM, 3x3 with long reductions, the 6x6 stem.
-        for &(cin, cout, k, s, h, w) in &[(64, 40, 1, 1, 12, 12), (128, 30, 3, 1, 9, 7), (3, 16, 6, 2, 20, 18)] {
-            let fan = (cin * k * k) as f32;
-            let wt = HostTensor::new(vec![cout, cin, k, k], rng.vec(cout * cin * k * k, 1.0 / fan.sqrt()));
-            let conv = Conv2d::new(wt, Some(rng.vec(cout, 0.5)), s, k / 2, Act::Silu).unwrap();
-            let x = Tensor::new(Shape::new(2, cin, h, w), (0..2 * cin * h * w).map(|_| rng.sym() as f64).collect());
+        for case in cases {
+            let case = case.act(Act::Silu);
+            let (cin, cout, k) = (case.cin, case.cout, case.k.0);
+            let conv = case.conv(&mut rng);
+            let x = case.input(&mut rng);
             let want = cpu::conv2d(&x, &conv, None);
-            for &v in &variants {
-                let mut g = Graph::new(v);
-                let xi = g.input("x", x.shape);
-                let y = g.conv("conv", xi, &conv, None, None).unwrap();
-                g.output("y", y);
-                let exe = Executable::compile(&gpu, g).unwrap();
-                let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
+            for v in conv_variants(&gpu) {
+                let (got, _) = run_conv(&gpu, v, &x, &conv, None);
                 let rel = rel_l2(&got, &want.data);
                 eprintln!("{p:?} {v:?} {cin}->{cout} k{k}: rel L2 {rel:.2e}");
-                assert!(rel <= tol, "{p:?} {v:?} {cin}->{cout} k{k}: rel L2 {rel:.2e} > {tol:.0e}");
+                assert!(rel <= limit, "{p:?} {v:?} {case:?}: rel L2 {rel:.2e} > {limit:.0e}");
                 // f16 must actually be in use: exact f32 results would mean it was not.
                 assert!(rel > 1e-6, "{p:?} {v:?}: error {rel:.1e} looks like f32 weights");
             }
@@ -74,19 +60,15 @@ fn f16_storage_halves_the_weight_memory() {
 
 #[test]
 fn yolov5n_and_hrnet_goldens_in_f16() {
-    for (p, tol) in [(Precision::F16Storage, TOL_NET_F16_STORAGE), (Precision::F16, TOL_NET_F16_ARITH)] {
+    for (p, limit) in [(Precision::F16Storage, tol::F16_STORAGE_NETWORK), (Precision::F16, tol::F16)] {
         let Some(gpu) = device(p) else { return };
-        let mut variants = vec![ConvVariant::Direct, ConvVariant::Tiled];
-        if gpu.subgroup8 {
-            variants.push(ConvVariant::Subgroup);
-        }
         let yw = Weights::open(golden("yolov5n_nc2.weights.safetensors")).unwrap();
         let yr = Weights::open(golden("yolov5n_nc2.ref.safetensors")).unwrap();
         let yolo = models::yolov5::Yolov5::new(&gpu, &yw).unwrap();
         let hw = Weights::open(golden("hrnet_small_k6.weights.safetensors")).unwrap();
         let hr = Weights::open(golden("hrnet_small_k6.ref.safetensors")).unwrap();
         let hrnet = PoseModel::load(&hw, false).unwrap();
-        for &v in &variants {
+        for v in conv_variants(&gpu) {
             for (name, r, output) in [("yolov5n", &yr, "pred"), ("hrnet", &hr, "heatmaps")] {
                 let images = r.get("images").unwrap();
                 let s = Shape::new(images.shape[0], images.shape[1], images.shape[2], images.shape[3]);
@@ -106,7 +88,7 @@ fn yolov5n_and_hrnet_goldens_in_f16() {
                 let got = &out.iter().find(|(n, _)| n == output).unwrap().1;
                 let rel = rel_l2(&got.data, &f64s(&r.get(output).unwrap()));
                 eprintln!("{p:?} {v:?} {name} {output}: rel L2 {rel:.2e}");
-                assert!(rel <= tol, "{p:?} {v:?} {name} {output}: rel L2 {rel:.2e} > {tol:.0e}");
+                assert!(rel <= limit, "{p:?} {v:?} {name} {output}: rel L2 {rel:.2e} > {limit:.0e}");
             }
         }
     }

@@ -2,13 +2,18 @@
 //! device limits, pipeline reuse, timestamps and weight-file errors.
 mod common;
 
-use common::{gpu, max_abs, rel_l2, Rng};
+use common::{gpu, max_abs, rand_tensor, rel_l2, tol, ConvCase, Rng};
 use hpps_cli::models::Runner;
 use hpps_cli::runtime::preprocess::{Crop, Letterbox};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
 use hpps_cli::runtime::{
     Act, Conv2d, ConvVariant, Error, Executable, Graph, HostTensor, Image, Preprocessor, Shape, Weights,
 };
+
+/// A layer of [`chain`]: 8 -> 8 channels, 3x3, padded by 1, SiLU.
+fn chain_layer(s: Shape) -> ConvCase {
+    ConvCase::new(s.n, 8, s.h, s.w, 8).k(3).pad(1).act(Act::Silu)
+}
 
 fn rand_image(rng: &mut Rng, w: u32, h: u32) -> Image {
     let rgba = (0..w * h * 4).map(|i| if i % 4 == 3 { 255 } else { (rng.next_u64() % 256) as u8 }).collect();
@@ -70,14 +75,14 @@ fn heatmap_decode_matches_reference() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(12);
     let s = Shape::new(3, 5, 16, 12);
-    let mut hm: Vec<f64> = (0..s.numel()).map(|_| rng.sym() as f64).collect();
+    let mut t = rand_tensor(&mut rng, s);
+    let hm = &mut t.data;
     let plane = s.h * s.w;
     for v in &mut hm[0..plane] {
         *v = -v.abs() - 0.1; // all negative: decodes to (0, 0)
     }
     hm[plane + 5 * s.w + s.w - 1] = 5.0; // right border peak: no shift
     hm[2 * plane + 2] = 5.0; // top border
-    let t = Tensor::new(s, hm);
     let crops: Vec<Crop> = (0..3).map(|i| Crop { center: [100.0 + i as f32, 80.0], scale: [1.2, 1.6] }).collect();
     let mut g = Graph::new(ConvVariant::Direct);
     let h = g.input("hm", s);
@@ -94,11 +99,11 @@ fn heatmap_decode_matches_reference() {
 
 fn chain(variant: ConvVariant, rng: &mut Rng, depth: usize) -> (Graph, Vec<Conv2d>) {
     let mut g = Graph::new(variant);
-    let mut x = g.input("x", Shape::new(1, 8, 16, 16));
+    let s = Shape::new(1, 8, 16, 16);
+    let mut x = g.input("x", s);
     let mut convs = vec![];
     for i in 0..depth {
-        let w = HostTensor::new(vec![8, 8, 3, 3], rng.vec(8 * 8 * 9, 0.2));
-        let c = Conv2d::new(w, Some(rng.vec(8, 0.1)), 1, 1, Act::Silu).unwrap();
+        let c = chain_layer(s).conv_scaled(rng, 0.2, 0.1);
         x = g.conv(&format!("c{i}"), x, &c, None, None).unwrap();
         convs.push(c);
     }
@@ -124,7 +129,7 @@ fn memory_plan_reuses_buffers_and_runs_are_repeatable() {
     for c in &convs {
         want = cpu::conv2d(&want, c, None);
     }
-    assert!(rel_l2(&a.data, &want.data) < 1e-5);
+    assert!(rel_l2(&a.data, &want.data) < tol::KERNEL);
 }
 
 fn chain_reference(x: &[f32], s: Shape, convs: &[Conv2d]) -> Vec<f64> {
@@ -153,8 +158,7 @@ fn executables_on_one_device_share_activation_memory() {
     let mut x = g.input("x", big_shape);
     let mut big_convs = vec![];
     for i in 0..6 {
-        let w = HostTensor::new(vec![8, 8, 3, 3], rng.vec(8 * 8 * 9, 0.2));
-        let c = Conv2d::new(w, Some(rng.vec(8, 0.1)), 1, 1, Act::Silu).unwrap();
+        let c = chain_layer(big_shape).conv_scaled(&mut rng, 0.2, 0.1);
         x = g.conv(&format!("b{i}"), x, &c, None, None).unwrap();
         big_convs.push(c);
     }
@@ -175,8 +179,8 @@ fn executables_on_one_device_share_activation_memory() {
     for _ in 0..2 {
         let s = small.run(&[]).unwrap().remove(0).1;
         let b = big.run(&[]).unwrap().remove(0).1;
-        assert!(rel_l2(&s.data, &want_s) < 1e-5, "small network wrong after sharing");
-        assert!(rel_l2(&b.data, &want_b) < 1e-5, "large network wrong after sharing");
+        assert!(rel_l2(&s.data, &want_s) < tol::KERNEL, "small network wrong after sharing");
+        assert!(rel_l2(&b.data, &want_b) < tol::KERNEL, "large network wrong after sharing");
     }
 }
 
@@ -212,7 +216,7 @@ fn grids_beyond_65535_workgroups_are_folded() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(16);
     // 4096 x 4098 outputs = 65568 workgroups of 256: more than one dimension allows.
-    let x = Tensor::new(Shape::new(1, 1, 2048, 2049), (0..2048 * 2049).map(|_| rng.sym() as f64).collect());
+    let x = rand_tensor(&mut rng, Shape::new(1, 1, 2048, 2049));
     let mut g = Graph::new(ConvVariant::Direct);
     let xi = g.input("x", x.shape);
     let y = g.upsample("up", xi, 2, None).unwrap();

@@ -4,18 +4,12 @@
 //! Winograd path; each test also checks that it did (three dispatches, not one).
 mod common;
 
-use common::{max_abs, rel_l2, Rng};
+use common::{max_abs, rand_tensor, rel_l2, run_conv, tol, ConvCase, Rng};
 use hpps_cli::runtime::reference::{self as cpu, Tensor};
 use hpps_cli::runtime::{
-    Act, Conv2d, ConvPolicy, ConvVariant, Executable, Gpu, GpuOptions, Graph, HostTensor, Residual, Shape, Winograd,
+    Act, Conv2d, ConvPolicy, ConvVariant, Executable, Gpu, GpuOptions, Graph, Residual, Shape, Winograd,
 };
 use std::sync::{Arc, OnceLock};
-
-/// Relative L2 error bound, as in tests/kernels.rs. Winograd's transforms add a few f32
-/// roundings per output (measured 5e-8 to 3e-7 on lavapipe).
-const TOL: f64 = 1e-5;
-/// Bound on the largest single error, relative to the largest |reference| value.
-const TOL_MAX: f64 = 1e-5;
 
 fn gpu() -> Option<Arc<Gpu>> {
     static GPU: OnceLock<Option<Arc<Gpu>>> = OnceLock::new();
@@ -31,23 +25,14 @@ fn variants(gpu: &Gpu) -> Vec<ConvVariant> {
     v
 }
 
-fn rand_tensor(rng: &mut Rng, s: Shape) -> Tensor {
-    Tensor::new(s, (0..s.numel()).map(|_| rng.sym() as f64).collect())
-}
-
-fn rand_conv(rng: &mut Rng, cin: usize, cout: usize, k: usize, stride: usize, pad: (usize, usize), act: Act) -> Conv2d {
-    let fan = (cin * k * k) as f32;
-    let w = HostTensor::new(vec![cout, cin, k, k], rng.vec(cout * cin * k * k, 1.0 / fan.sqrt()));
-    let mut c = Conv2d::new(w, Some(rng.vec(cout, 0.5)), stride, 0, act).unwrap();
-    c.pad = pad;
-    c
-}
-
+/// The kernel rungs of the ladder, relative L2 and the largest error over the largest
+/// |reference| value: Winograd's transforms add a few f32 roundings per output (measured
+/// 5e-8 to 3e-7 on lavapipe).
 fn check(got: &[f32], want: &Tensor, what: &str) {
     let e = rel_l2(got, &want.data);
     let scale = want.data.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-30);
     let m = max_abs(got, &want.data) / scale;
-    assert!(e <= TOL && m <= TOL_MAX, "{what}: rel L2 err {e}, max err / max |ref| {m}");
+    assert!(e <= tol::KERNEL && m <= tol::KERNEL_MAX_REL, "{what}: rel L2 err {e}, max err / max |ref| {m}");
 }
 
 const ACTS: [Act; 4] = [Act::Identity, Act::Relu, Act::Silu, Act::Sigmoid];
@@ -56,36 +41,31 @@ const ACTS: [Act; 4] = [Act::Identity, Act::Relu, Act::Silu, Act::Sigmoid];
 fn winograd_matches_reference_over_odd_shapes() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(11);
-    // (n, cin, h, w, cout, pad): odd sizes, tiles that straddle 32- and 512-tile blocks,
+    // 3x3 stride 1 throughout: odd sizes, tiles that straddle 32- and 512-tile blocks,
     // channel counts that are not multiples of 4, 1x1 outputs.
-    #[allow(clippy::type_complexity)] // a table of cases reads best inline
-    let cases: &[(usize, usize, usize, usize, usize, (usize, usize))] = &[
-        (1, 1, 7, 9, 1, (1, 1)),
-        (2, 3, 13, 11, 5, (0, 0)),
-        (2, 67, 9, 7, 70, (2, 2)),
-        (1, 17, 5, 6, 33, (1, 1)),
-        (2, 8, 3, 3, 6, (0, 0)),
-        (1, 35, 15, 13, 9, (2, 2)),
-        (2, 64, 10, 12, 64, (1, 1)),
-        (1, 4, 1, 1, 3, (1, 1)),
-        (1, 2, 2, 5, 7, (2, 0)),
-        (2, 5, 33, 31, 11, (1, 1)),
-        (1, 30, 4, 9, 2, (0, 2)),
-        (2, 1, 6, 6, 67, (1, 1)),
+    let w3 = |n, cin, h, w, cout| ConvCase::new(n, cin, h, w, cout).k(3);
+    let cases = [
+        w3(1, 1, 7, 9, 1).pad(1),
+        w3(2, 3, 13, 11, 5),
+        w3(2, 67, 9, 7, 70).pad(2),
+        w3(1, 17, 5, 6, 33).pad(1),
+        w3(2, 8, 3, 3, 6),
+        w3(1, 35, 15, 13, 9).pad(2),
+        w3(2, 64, 10, 12, 64).pad(1),
+        w3(1, 4, 1, 1, 3).pad(1),
+        w3(1, 2, 2, 5, 7).pad((2, 0)),
+        w3(2, 5, 33, 31, 11).pad(1),
+        w3(1, 30, 4, 9, 2).pad((0, 2)),
+        w3(2, 1, 6, 6, 67).pad(1),
     ];
     for variant in variants(&gpu) {
-        for (i, &(n, cin, h, w, cout, pad)) in cases.iter().enumerate() {
-            let act = ACTS[i % 4];
-            let conv = rand_conv(&mut rng, cin, cout, 3, 1, pad, act);
-            let x = rand_tensor(&mut rng, Shape::new(n, cin, h, w));
-            let mut g = Graph::new(variant);
-            let xi = g.input("x", x.shape);
-            let y = g.conv("conv", xi, &conv, None, None).unwrap();
-            g.output("y", y);
-            let exe = Executable::compile(&gpu, g).unwrap();
-            assert_eq!(exe.num_ops(), 3, "{variant:?} case {i}: Winograd not used");
-            let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
-            check(&got, &cpu::conv2d(&x, &conv, None), &format!("{variant:?} case {i} {:?} {act:?}", cases[i]));
+        for (i, case) in cases.iter().enumerate() {
+            let case = case.act(ACTS[i % 4]);
+            let conv = case.conv(&mut rng);
+            let x = case.input(&mut rng);
+            let (got, ops) = run_conv(&gpu, variant, &x, &conv, None);
+            assert_eq!(ops, 3, "{variant:?} case {i} {case:?}: Winograd not used");
+            check(&got, &cpu::conv2d(&x, &conv, None), &format!("{variant:?} case {i} {case:?}"));
         }
     }
 }
@@ -97,10 +77,11 @@ fn winograd_fuses_residual_and_uses_channel_views() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(12);
     let (n, cin, h, w, cout) = (2, 7, 9, 11, 10);
+    let case = ConvCase::new(n, cin, h, w, cout).k(3).pad(1);
     for variant in variants(&gpu) {
         for (k, mode) in [Residual::BeforeAct, Residual::AfterAct].into_iter().enumerate() {
             for (a, &act) in ACTS.iter().enumerate() {
-                let conv = rand_conv(&mut rng, cin, cout, 3, 1, (1, 1), act);
+                let conv = case.act(act).conv(&mut rng);
                 // The input is channels 3..10 of a 12-channel root, the residual channels
                 // 2..12 of a 13-channel root, the output channels 5..15 of a 17-channel root.
                 let xall = rand_tensor(&mut rng, Shape::new(n, 12, h, w));
@@ -146,25 +127,19 @@ fn winograd_fuses_residual_and_uses_channel_views() {
 fn illegal_layers_fall_back_to_the_direct_kernel() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(13);
-    let x = rand_tensor(&mut rng, Shape::new(1, 4, 12, 10));
-    let mut dil = rand_conv(&mut rng, 4, 5, 3, 1, (2, 2), Act::Relu);
-    dil.dilation = (2, 2);
-    let convs = [
-        rand_conv(&mut rng, 4, 5, 3, 2, (1, 1), Act::Silu),
-        rand_conv(&mut rng, 4, 5, 5, 1, (2, 2), Act::Silu),
-        rand_conv(&mut rng, 4, 5, 1, 1, (0, 0), Act::Silu),
-        rand_conv(&mut rng, 4, 5, 3, 1, (3, 3), Act::Silu),
-        dil,
-    ];
-    for (i, conv) in convs.iter().enumerate() {
-        let mut g = Graph::new(ConvVariant::Direct);
-        let xi = g.input("x", x.shape);
-        let y = g.conv("conv", xi, conv, None, None).unwrap();
-        g.output("y", y);
-        let exe = Executable::compile(&gpu, g).unwrap();
-        assert_eq!(exe.num_ops(), 1, "layer {i} must not use Winograd");
-        let got = exe.run(&[("x", &x.to_f32())]).unwrap().remove(0).1.data;
-        check(&got, &cpu::conv2d(&x, conv, None), &format!("fallback layer {i}"));
+    let base = ConvCase::new(1, 4, 12, 10, 5);
+    let x = base.input(&mut rng);
+    // Dilated, strided, 5x5, 1x1, padded by 3; the dilated layer's numbers are drawn first.
+    let dilated = base.k(3).pad(2).dilation(2).act(Act::Relu);
+    let dil = dilated.conv(&mut rng);
+    let silu = base.act(Act::Silu);
+    let cases = [silu.k(3).stride(2).pad(1), silu.k(5).pad(2), silu, silu.k(3).pad(3)];
+    let mut layers: Vec<(ConvCase, Conv2d)> = cases.iter().map(|c| (*c, c.conv(&mut rng))).collect();
+    layers.push((dilated, dil));
+    for (i, (case, conv)) in layers.iter().enumerate() {
+        let (got, ops) = run_conv(&gpu, ConvVariant::Direct, &x, conv, None);
+        assert_eq!(ops, 1, "layer {i} {case:?} must not use Winograd");
+        check(&got, &cpu::conv2d(&x, conv, None), &format!("fallback layer {i} {case:?}"));
     }
 }
 
@@ -175,9 +150,9 @@ fn winograd_layers_in_sequence_share_planned_memory() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng::new(14);
     for variant in variants(&gpu) {
-        let c1 = rand_conv(&mut rng, 6, 9, 3, 1, (1, 1), Act::Silu);
-        let c2 = rand_conv(&mut rng, 9, 6, 3, 1, (1, 1), Act::Relu);
-        let c3 = rand_conv(&mut rng, 6, 5, 3, 1, (0, 0), Act::Identity);
+        let c1 = ConvCase::new(2, 6, 13, 15, 9).k(3).pad(1).act(Act::Silu).conv(&mut rng);
+        let c2 = ConvCase::new(2, 9, 13, 15, 6).k(3).pad(1).act(Act::Relu).conv(&mut rng);
+        let c3 = ConvCase::new(2, 6, 13, 15, 5).k(3).conv(&mut rng);
         let x = rand_tensor(&mut rng, Shape::new(2, 6, 13, 15));
         let mut g = Graph::new(variant);
         let xi = g.input("x", x.shape);
