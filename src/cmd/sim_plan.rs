@@ -42,6 +42,10 @@ pub struct Args {
     /// of the noisy, delayed, occluded tracker.
     #[arg(long)]
     pub perfect_tracking: bool,
+    /// Ablation: drive without the navigator's control-rate guard (the planner alone
+    /// keeps the robot off pedestrians).
+    #[arg(long)]
+    pub no_guard: bool,
     /// No progress bar (there is none when stderr is not a terminal).
     #[arg(long)]
     pub quiet: bool,
@@ -86,6 +90,7 @@ pub fn run(args: Args) -> CliResult {
     if args.perfect_tracking {
         cfg.tracking = None;
     }
+    cfg.planner.guard = !args.no_guard;
     let total = scenarios.len() * kinds.len() * args.runs as usize;
     let mut progress = Progress::new("sim-plan", !args.quiet && !args.verbose);
     let mut done = 0;
@@ -103,14 +108,15 @@ pub fn run(args: Args) -> CliResult {
                 let ep = run_episode(scn, kind, seed, &c)?;
                 if args.verbose {
                     eprintln!(
-                        "{} {} seed {seed}: {} in {:.1} s, {:.1} m, {} cycles, median {:.1} ms",
+                        "{} {} seed {seed}: {} in {:.1} s, {:.1} m, {} cycles, median {:.1} ms, {} guard stops",
                         scn.name,
                         kind.name(),
                         ep.outcome.name(),
                         ep.exec_time,
                         ep.path_length,
                         ep.cycle_ms.len(),
-                        hpps_sim::sim::report::quantile(&ep.cycle_ms, 0.5)
+                        hpps_sim::sim::report::quantile(&ep.cycle_ms, 0.5),
+                        ep.guard_stops
                     );
                 }
                 eps.push(ep);

@@ -76,6 +76,14 @@ pub struct PlannerParams {
     /// a path that only delays the threat is taken once it is this close (s);
     /// before that the robot waits and grows its tree for a fully safe escape.
     pub evade_lead: f64,
+    /// The control-rate guard ([`super::Navigator::control`]): a command is replaced by
+    /// braking when driving it, then braking, would bring the robot's disc within
+    /// `guard_margin` of a pedestrian predicted at constant velocity, and braking now would
+    /// not. It acts between planning cycles, on the latest tracks, against the motion the
+    /// controller really makes (which leaves the planned path a little).
+    pub guard: bool,
+    /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
+    pub guard_margin: f64,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
 }
@@ -103,6 +111,8 @@ impl Default for PlannerParams {
             brake_checks: 200,
             dock_radius: 1.5,
             evade_lead: 2.0,
+            guard: true,
+            guard_margin: 0.05,
             multi: MultiParams::default(),
         }
     }
@@ -192,6 +202,7 @@ impl PlannerParams {
             ("planner.risk_weight", self.risk_weight),
             ("planner.rot_weight", self.rot_weight),
             ("planner.window", self.window),
+            ("planner.guard_margin", self.guard_margin),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::invalid(f, format!("must be a finite number ≥ 0, got {v}")));

@@ -26,6 +26,11 @@ pub trait RiskField {
     fn reachable(&self, _a: [f64; 2], _b: [f64; 2]) -> bool {
         true
     }
+    /// The pedestrian tracks behind the moving risk and the time they were observed at,
+    /// for the navigator's control-rate guard; none for a field without pedestrians.
+    fn pedestrians(&self) -> (&[PedestrianTrack], f64) {
+        (&[], 0.0)
+    }
     /// Risk from moving obstacles alone. The default recovers it from
     /// P = P_s + (1 − P_s)·P_d, and says 1 where the static part already is.
     fn dynamic_risk(&self, x: f64, y: f64, t: f64) -> f64 {
@@ -204,6 +209,10 @@ impl RiskField for SceneRisk<'_> {
     fn reachable(&self, a: [f64; 2], b: [f64; 2]) -> bool {
         // Box obstacles are small and convex; the grid connectivity decides.
         self.map.connected(a, b, self.robot_radius)
+    }
+
+    fn pedestrians(&self) -> (&[PedestrianTrack], f64) {
+        (&self.pedestrians, self.now)
     }
 }
 

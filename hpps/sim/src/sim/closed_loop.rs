@@ -110,6 +110,8 @@ pub struct Episode {
     pub final_error: (f64, f64),
     /// Cycles that ended without a safe trajectory (the robot braked).
     pub brake_cycles: usize,
+    /// Control ticks on which the navigator's guard braked instead of the command.
+    pub guard_stops: usize,
     /// Recorded robot poses (if `record`).
     pub robot_path: Vec<Pose2>,
     /// Recorded pedestrian positions per control tick (if `record`).
@@ -206,6 +208,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
         min_ped_gap: f64::INFINITY,
         final_error: (0.0, 0.0),
         brake_cycles: 0,
+        guard_stops: 0,
         robot_path: vec![],
         ped_paths: vec![],
         cycle_log: vec![],
@@ -301,6 +304,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             break;
         }
     }
+    ep.guard_stops = nav.guard_stops();
     if ep.outcome == Outcome::TimedOut {
         ep.final_error = (pose.distance(&grasp), angle_diff(grasp.theta, pose.theta).abs());
     }
