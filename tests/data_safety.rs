@@ -236,6 +236,7 @@ fn sim_plan_checks_every_output_before_the_runs() {
         force: true,
         verbose: false,
         perfect_tracking: false,
+        no_guard: false,
         quiet: true,
     };
     let e = cmd::sim_plan::run(args).expect_err("must refuse").to_string();
@@ -251,6 +252,7 @@ fn sim_plan_checks_every_output_before_the_runs() {
         force: false,
         verbose: false,
         perfect_tracking: false,
+        no_guard: false,
         quiet: true,
     };
     let e = cmd::sim_plan::run(args).expect_err("must refuse").to_string();

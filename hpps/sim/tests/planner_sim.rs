@@ -190,3 +190,20 @@ fn no_stall_on_the_seeds_that_used_to_stall() {
         assert_eq!(ep.outcome, Outcome::Success, "{file} {kind:?} seed {seed}: {:?} {:?}", ep.outcome, ep.final_error);
     }
 }
+
+/// Crossing-crowd seeds (outside the other tests' range) on which the moving robot ran into a
+/// pedestrian it tracked: the navigator's control-rate guard brakes in time. Without it
+/// the same episodes still collide, so the guard is what this checks.
+#[test]
+fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
+    let s = Scenario::load(&scenario_dir().join("crossing-crowd.toml")).unwrap();
+    for seed in [20006, 20008] {
+        let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_ne!(guarded.outcome, Outcome::Collision, "seed {seed}: collided with the guard on");
+        assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
+        let mut cfg = SimConfig::default();
+        cfg.planner.guard = false;
+        let bare = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
+        assert_eq!(bare.outcome, Outcome::Collision, "seed {seed}: no collision without the guard either");
+    }
+}
