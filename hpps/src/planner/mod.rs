@@ -22,6 +22,9 @@
 //!   when standing still is itself unsafe the planner takes the path that stays
 //!   safe longest; a robot already inside an obstacle margin may move if it does
 //!   not get closer (static obstacles only: never into a pedestrian).
+//! - Between planning cycles the [`Navigator`]'s guard brakes when the command would
+//!   bring the robot within `guard_margin` of a predicted pedestrian and braking keeps
+//!   more room: it checks the motion the controller really makes, not the plan.
 //! - Within `dock_radius` of the goal the tree is offered one extra branch, a
 //!   turn–drive–turn manoeuvre to the goal ([`dock`]), so the robot cannot
 //!   stall just short of the grasp pose.
