@@ -77,10 +77,10 @@ pub struct PlannerParams {
     /// before that the robot waits and grows its tree for a fully safe escape.
     pub evade_lead: f64,
     /// The control-rate guard ([`super::Navigator::control`]): a command is replaced by
-    /// braking when driving it, then braking, would bring the robot's disc within
-    /// `guard_margin` of a pedestrian predicted at constant velocity, and braking now would
-    /// not. It acts between planning cycles, on the latest tracks, against the motion the
-    /// controller really makes (which leaves the planned path a little).
+    /// braking when driving it for a tick and then braking would bring the robot's disc
+    /// within `guard_margin` of a pedestrian predicted at constant velocity, and braking now
+    /// keeps more room. It acts between planning cycles, on the latest tracks, against the
+    /// motion the controller really makes (which leaves the planned path a little).
     pub guard: bool,
     /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
     pub guard_margin: f64,
