@@ -72,3 +72,48 @@ fn never_plans_closer_to_a_person_already_too_close() {
         }
     }
 }
+
+#[test]
+fn a_robot_that_stopped_off_the_goal_it_planned_to_is_not_left_standing_there() {
+    // The closed loop's stall: tracking ends the robot 9 cm beside the goal its tree reached.
+    // The tree, re-rooted on its own node (still "on track"), believed the robot was there
+    // and planned to stand. The planner must start again from where the robot is.
+    let map = open_map(12.0, 6.0);
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        let risk = scene(&map, vec![]);
+        let goal = Pose2::new(6.0, 3.0, 0.0);
+        let params = PlannerParams { goal_tol: 0.05, goal_tol_theta: 0.04, ..Default::default() };
+        let mut p = Planner::new(kind, params, RobotLimits::default(), 5).unwrap();
+        p.set_goal(goal);
+        let mut s = RobotState { pose: Pose2::new(4.5, 3.0, 0.0), v: 0.0, w: 0.0, t: 0.0 };
+        // Where the tracking error puts the robot: beside the goal, 4° off its heading.
+        let off = |q: Pose2| Pose2::new(q.x - 0.03, q.y + 0.085, q.theta - 0.07);
+        let mut displaced = false;
+        let mut reached = false;
+        for _ in 0..200 {
+            let plan = p.plan(&s, &risk);
+            match plan.status {
+                PlanStatus::Reached => {
+                    reached = true;
+                    break;
+                }
+                PlanStatus::Following => {
+                    let n = plan.trajectory[1];
+                    let mut next = RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t };
+                    // The step that ends the plan at the goal ends beside it instead, at rest.
+                    if !displaced && p.at_goal(&n.pose) {
+                        displaced = true;
+                        next = RobotState { pose: off(n.pose), v: 0.0, w: 0.0, t: n.t };
+                    } else if displaced && plan.trajectory[0].pose.distance(&s.pose) > 1e-9 {
+                        // Planning from its own belief, the robot stays where it really is.
+                        next = RobotState { pose: s.pose, v: 0.0, w: 0.0, t: n.t };
+                    }
+                    s = next;
+                }
+                _ => s = RobotState { t: s.t + p.params().dt, v: 0.0, w: 0.0, ..s },
+            }
+        }
+        assert!(displaced, "{kind:?}: the plan never reached the goal");
+        assert!(reached && p.at_goal(&s.pose), "{kind:?} left standing at {:?} (goal {goal:?})", s.pose);
+    }
+}

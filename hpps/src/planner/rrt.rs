@@ -253,8 +253,11 @@ impl Planner {
         let half = 0.5 * self.params.dt;
         if let Some(&id) = self.path.iter().find(|&&id| (self.tree.nodes[id as usize].t - state.t).abs() < half) {
             let n = &self.tree.nodes[id as usize];
+            // A node at the goal with the robot not there is not "on track": kept, the tree
+            // would believe the goal reached and plan to stand where tracking left the robot.
             let on_track = n.pose.distance(&state.pose) < self.params.on_track_tol
-                && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5;
+                && angle_diff(n.pose.theta, state.pose.theta).abs() < 0.5
+                && (!self.at_goal(&n.pose) || self.at_goal(&state.pose));
             if on_track {
                 let end = self.path.last().copied();
                 self.prev_end = end;
