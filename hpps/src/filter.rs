@@ -38,18 +38,44 @@ pub fn rotate_covariance(cov: &Cov3, angle: f64) -> Cov3 {
     out
 }
 
-/// Filter parameters 𝓕 = (Δ, Θz).
+/// Filter parameters: the paper's 𝓕 = (Δ, Θz), and the range inside which views are not
+/// trusted.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MmafParams {
     /// Δ: window size (number of observations), ≥ 1.
     pub window: usize,
     /// Θz: z-score threshold.
     pub z_threshold: f64,
+    /// Views of a trolley closer than this (m, robot frame) are not admitted once a view
+    /// from at least this far has been ([`MmafParams::admits`]); the estimate then rides on
+    /// odometry. Close up the trolley fills and overflows the image, and the bundled networks
+    /// (trained on trolleys from 1.4 m) fail there: in `hpps sim-approach` (seeds 3000–3019,
+    /// 1,050 views) the per-view centre error has a median of 0.27–0.72 m under 1.5 m and
+    /// 0.03–0.06 m from 2.5 to 5 m, and 67–100 % of the views under 2 m put the front at the
+    /// handle. 0 admits every view.
+    #[serde(default = "default_min_range")]
+    pub min_range: f64,
+}
+
+fn default_min_range() -> f64 {
+    MmafParams::DEFAULT.min_range
 }
 
 impl Default for MmafParams {
     fn default() -> Self {
-        MmafParams { window: 10, z_threshold: 1.5 }
+        MmafParams::DEFAULT
+    }
+}
+
+impl MmafParams {
+    /// The defaults, usable in constants.
+    pub const DEFAULT: MmafParams = MmafParams { window: 10, z_threshold: 1.5, min_range: 2.5 };
+
+    /// Whether a view from `range` m is admitted to a filter that has (`far_seen`) or has
+    /// not yet admitted a view from at least [`MmafParams::min_range`]: with nothing better,
+    /// close views are used.
+    pub fn admits(&self, range: f64, far_seen: bool) -> bool {
+        range >= self.min_range || !far_seen
     }
 }
 
@@ -264,18 +290,35 @@ impl Mmaf {
 #[derive(Clone, Debug)]
 pub struct WorldFilter {
     mmaf: Mmaf,
+    far_seen: bool,
+    held_close: usize,
 }
 
 impl WorldFilter {
     /// A world-frame filter with an empty window.
     pub fn new(params: MmafParams) -> Self {
-        WorldFilter { mmaf: Mmaf::new(params) }
+        WorldFilter { mmaf: Mmaf::new(params), far_seen: false, held_close: 0 }
     }
 
     /// Adds an observation `obs_robot` (robot base frame) taken at odometry pose
-    /// `robot_world`; returns the filtered trolley pose in the world frame.
+    /// `robot_world`; returns the filtered trolley pose in the world frame. A close view is
+    /// not admitted once a far one has been ([`MmafParams::admits`]); the estimate is then
+    /// returned unchanged.
     pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
-        self.mmaf.push(robot_world.compose(&obs_robot))
+        let world = robot_world.compose(&obs_robot);
+        let range = obs_robot.x.hypot(obs_robot.y);
+        let p = self.mmaf.params();
+        if let Some(held) = self.mmaf.estimate().filter(|_| !p.admits(range, self.far_seen)) {
+            self.held_close += 1;
+            return held;
+        }
+        self.far_seen |= range >= p.min_range;
+        self.mmaf.push(world)
+    }
+
+    /// How many close views were not admitted.
+    pub fn held_close(&self) -> usize {
+        self.held_close
     }
 
     /// The filtered pose in the world frame.

@@ -53,6 +53,7 @@ pub struct Track {
     /// ([`Tracker::update_with_covariance`]) or the filter has two inliers to estimate it from.
     pub covariance: Option<Cov3>,
     filter: Mmaf,
+    far_seen: bool,
 }
 
 impl Track {
@@ -149,8 +150,13 @@ impl Tracker {
             track_used[ti] = true;
             det_used[di] = true;
             let t = &mut self.tracks[ti];
-            t.pose = push(&mut t.filter, di, dets[di]);
-            t.covariance = t.filter.covariance();
+            // A close view after a far one is a hit, not an observation (see `MmafParams::min_range`).
+            let range = detections[di].x.hypot(detections[di].y);
+            if self.params.mmaf.admits(range, t.far_seen) {
+                t.far_seen |= range >= self.params.mmaf.min_range;
+                t.pose = push(&mut t.filter, di, dets[di]);
+                t.covariance = t.filter.covariance();
+            }
             t.hits += 1;
             t.misses = 0;
         }
@@ -169,6 +175,7 @@ impl Tracker {
             if !det_used[di] {
                 let mut filter = Mmaf::new(self.params.mmaf);
                 let pose = push(&mut filter, di, *d);
+                let far_seen = detections[di].x.hypot(detections[di].y) >= self.params.mmaf.min_range;
                 let covariance = filter.covariance();
                 self.tracks.push(Track {
                     id: self.next_id,
@@ -177,6 +184,7 @@ impl Tracker {
                     misses: 0,
                     covariance,
                     filter,
+                    far_seen,
                 });
                 self.next_id += 1;
             }

@@ -8,7 +8,7 @@ use std::f64::consts::PI;
 
 #[test]
 fn theta_wraps_without_jump() {
-    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0 });
+    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0, ..MmafParams::default() });
     let mut out = Pose2::default();
     // Angles straddling ±π: naive averaging would give ~0.
     for i in 0..8 {
@@ -17,7 +17,7 @@ fn theta_wraps_without_jump() {
     }
     assert!(angle_diff(out.theta, PI).abs() < 1e-9, "got {}", out.theta);
     // And around 0/2π.
-    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0 });
+    let mut f = Mmaf::new(MmafParams { window: 8, z_threshold: 2.0, ..MmafParams::default() });
     for th in [0.03, 2.0 * PI - 0.03, 0.01, -0.01] {
         out = f.push(Pose2::new(0.0, 0.0, th));
     }
@@ -28,7 +28,7 @@ fn theta_wraps_without_jump() {
 #[test]
 fn rejects_outliers_in_every_component() {
     for comp in 0..3 {
-        let mut f = Mmaf::new(MmafParams { window: 10, z_threshold: 2.0 });
+        let mut f = Mmaf::new(MmafParams { window: 10, z_threshold: 2.0, ..MmafParams::default() });
         let mut rng = Rng::new(comp as u64);
         for _ in 0..9 {
             f.push(Pose2::new(3.0 + 0.01 * rng.normal(), -1.0 + 0.01 * rng.normal(), 0.5 + 0.01 * rng.normal()));
@@ -49,7 +49,7 @@ fn rejects_outliers_in_every_component() {
 
 #[test]
 fn window_slides_and_single_sample_is_returned() {
-    let mut f = Mmaf::new(MmafParams { window: 3, z_threshold: 1.0 });
+    let mut f = Mmaf::new(MmafParams { window: 3, z_threshold: 1.0, ..MmafParams::default() });
     let first = f.push(Pose2::new(5.0, 5.0, 1.0));
     assert_eq!(first, Pose2::new(5.0, 5.0, 1.0));
     for _ in 0..3 {
@@ -62,7 +62,7 @@ fn window_slides_and_single_sample_is_returned() {
 #[test]
 fn falls_back_to_latest_when_no_inlier() {
     // With Θz below every |z| (two distinct points: both z = 1), nothing is an inlier.
-    let mut f = Mmaf::new(MmafParams { window: 2, z_threshold: 0.5 });
+    let mut f = Mmaf::new(MmafParams { window: 2, z_threshold: 0.5, ..MmafParams::default() });
     f.push(Pose2::new(0.0, 0.0, 0.0));
     let out = f.push(Pose2::new(1.0, 1.0, 0.2));
     assert_eq!(f.last_inliers(), 0);
@@ -74,7 +74,7 @@ fn world_frame_filter_follows_odometry() {
     // A static trolley; the robot drives toward it while turning. Observations in
     // the robot frame change every step, the world estimate must not.
     let trolley_world = Pose2::new(6.0, 1.0, 2.5);
-    let mut wf = WorldFilter::new(MmafParams { window: 6, z_threshold: 2.0 });
+    let mut wf = WorldFilter::new(MmafParams { window: 6, z_threshold: 2.0, ..MmafParams::default() });
     let mut robot = Pose2::new(0.0, 0.0, 0.1);
     let mut rng = Rng::new(9);
     let mut last_robot_frame = None;
@@ -140,7 +140,7 @@ fn tracker_associates_creates_loses_and_picks_target() {
 
 #[test]
 fn max_age_drops_stale_observations() {
-    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0 }).with_max_age(0.5);
+    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0, ..MmafParams::default() }).with_max_age(0.5);
     for i in 0..5 {
         f.push_at(i as f64 * 0.1, Pose2::new(1.0, 0.0, 0.0));
     }
@@ -152,7 +152,7 @@ fn max_age_drops_stale_observations() {
 
 #[test]
 fn a_front_rear_flip_does_not_pass_until_it_is_the_majority() {
-    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5 });
+    let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5, ..MmafParams::default() });
     let ok = |t: f64| Pose2::new(3.0, 0.1, 0.5 + t);
     f.push(ok(0.0));
     f.push(ok(0.01));
@@ -162,7 +162,7 @@ fn a_front_rear_flip_does_not_pass_until_it_is_the_majority() {
     assert!(angle_diff(out.theta, 0.505).abs() < 0.02, "flip passed: {out:?}");
     assert!((out.x - 3.0).abs() < 1e-9);
     // Even one flip against one good observation: the older heading stands.
-    let mut g = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5 });
+    let mut g = Mmaf::new(MmafParams { window: 5, z_threshold: 1.5, ..MmafParams::default() });
     g.push(ok(0.0));
     assert!(angle_diff(g.push(flipped).theta, 0.5).abs() < 1e-9);
     // A real, persistent reversal takes over once it is the majority.
@@ -171,4 +171,85 @@ fn a_front_rear_flip_does_not_pass_until_it_is_the_majority() {
         out = f.push(flipped);
     }
     assert!(angle_diff(out.theta, flipped.theta).abs() < 1e-9, "{out:?}");
+}
+
+/// The robot drives straight at a trolley; `bad(step, range)` views are off by 0.6 m and
+/// turned by π, as the bundled networks' close-up views are.
+fn approach(wf: &mut WorldFilter, trolley: Pose2, bad: impl Fn(usize, f64) -> bool) -> Vec<Pose2> {
+    let mut out = vec![];
+    for step in 0..36 {
+        let robot = Pose2::new(0.18 * step as f64, 0.0, 0.0);
+        let mut obs = robot.between(&trolley);
+        if bad(step, obs.x.hypot(obs.y)) {
+            obs = Pose2::new(obs.x - 0.6, obs.y, obs.theta + PI);
+        }
+        out.push(wf.push(obs, robot));
+    }
+    out
+}
+
+#[test]
+fn close_views_do_not_move_an_estimate_made_from_afar() {
+    let trolley = Pose2::new(6.8, 0.3, 0.4);
+    let p = MmafParams::default();
+    // Every view under 2.4 m is wrong.
+    let mut wf = WorldFilter::new(p);
+    let est = approach(&mut wf, trolley, |_, r| r < 2.4);
+    assert!(wf.held_close() > 0);
+    for (i, e) in est.iter().enumerate() {
+        assert!(e.distance(&trolley) < 1e-9 && angle_diff(e.theta, trolley.theta).abs() < 1e-9, "step {i}: {e:?}");
+    }
+    // Admitting every view, the close ones take over the window.
+    let mut all = WorldFilter::new(MmafParams { min_range: 0.0, ..p });
+    let last = *approach(&mut all, trolley, |_, r| r < 2.4).last().unwrap();
+    assert_eq!(all.held_close(), 0);
+    assert!(angle_diff(last.theta, trolley.theta).abs() > 3.0, "{last:?}");
+    // A wrong first impression from afar is still outvoted by later far views.
+    let mut wf = WorldFilter::new(p);
+    let est = approach(&mut wf, trolley, |step, _| step < 3);
+    assert!(angle_diff(est[2].theta, trolley.theta).abs() > 3.0);
+    assert!(angle_diff(est[12].theta, trolley.theta).abs() < 1e-9, "{:?}", est[12]);
+}
+
+#[test]
+fn with_only_close_views_the_filter_uses_them() {
+    let trolley = Pose2::new(1.5, -0.2, 2.0);
+    let mut wf = WorldFilter::new(MmafParams::default());
+    for k in 0..5 {
+        let robot = Pose2::new(0.0, 0.02 * k as f64, 0.0);
+        let obs = robot.between(&Pose2::new(trolley.x + 0.01 * k as f64, trolley.y, trolley.theta));
+        wf.push(obs, robot);
+    }
+    assert_eq!(wf.held_close(), 0);
+    assert!((wf.world().unwrap().x - (trolley.x + 0.02)).abs() < 1e-9, "the mean of all five");
+}
+
+#[test]
+fn the_tracker_keeps_a_far_estimate_through_close_views_and_counts_them_as_hits() {
+    let trolley = Pose2::new(3.5, 0.2, -1.0);
+    let mut tr = Tracker::new(TrackerParams::default());
+    for step in 0..16 {
+        let robot = Pose2::new(0.15 * step as f64, 0.0, 0.0);
+        let mut obs = robot.between(&trolley);
+        let close = obs.x.hypot(obs.y) < 2.5;
+        if close {
+            obs = Pose2::new(obs.x - 0.3, obs.y, obs.theta + PI);
+        }
+        tr.update(robot, &[obs]);
+        let t = &tr.tracks()[0];
+        assert_eq!(tr.tracks().len(), 1);
+        assert!(
+            t.pose.distance(&trolley) < 1e-9 && angle_diff(t.pose.theta, trolley.theta).abs() < 1e-9,
+            "step {step} (close {close}): {:?}",
+            t.pose
+        );
+        assert_eq!(t.hits, step + 1, "a view that is not admitted still counts as a hit");
+    }
+}
+
+#[test]
+fn filter_settings_without_the_range_read_its_default() {
+    let p: MmafParams = toml::from_str("window = 7\nz_threshold = 1.0").unwrap();
+    assert_eq!(p, MmafParams { window: 7, z_threshold: 1.0, ..MmafParams::DEFAULT });
+    assert_eq!(MmafParams::default().min_range, 2.5);
 }

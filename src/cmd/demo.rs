@@ -14,6 +14,7 @@ use super::approach_view::{annotate_camera, side_by_side, top_down};
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
+use hpps::filter::MmafParams;
 use hpps::output::{self, AtomicFile, OutputDir};
 use hpps::planner::PlannerKind;
 use hpps::Pose2;
@@ -52,6 +53,10 @@ pub struct Args {
     /// compute time) or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
+    /// Views of the target closer than this (m) are not admitted to its filter once a view
+    /// from farther has been; the estimate rides on odometry from there (0 admits every view).
+    #[arg(long, default_value_t = hpps::filter::MmafParams::DEFAULT.min_range)]
+    pub min_range: f64,
     /// Camera frames per second of simulated time.
     #[arg(long, default_value_t = 2.5)]
     pub perception_hz: f64,
@@ -79,6 +84,7 @@ impl Default for Args {
             nets: NetworkArgs::default(),
             conf: 0.25,
             latency: "measured".into(),
+            min_range: MmafParams::DEFAULT.min_range,
             perception_hz: 2.5,
             condition: "occupied_trolley".into(),
             quiet: false,
@@ -162,6 +168,9 @@ pub fn run(a: Args) -> CliResult {
     if !(a.perception_hz.is_finite() && a.perception_hz > 0.0) {
         return Err("--perception-hz must be > 0".into());
     }
+    if !(a.min_range.is_finite() && a.min_range >= 0.0) {
+        return Err(format!("--min-range must be a distance >= 0 m, got {}", a.min_range).into());
+    }
     OutputDir::check(&a.out, OWNER, &planned_files(a.frames))?;
     let gpu = a.device.open()?;
     let t_load = Instant::now();
@@ -175,6 +184,7 @@ pub fn run(a: Args) -> CliResult {
     let cfg = LoopConfig {
         latency,
         perception_hz: a.perception_hz,
+        mmaf: MmafParams { min_range: a.min_range, ..MmafParams::DEFAULT },
         condition,
         kind: PlannerKind::MultiRiskRrt,
         ..LoopConfig::default()
@@ -257,7 +267,7 @@ pub fn run(a: Args) -> CliResult {
     let say = |line: String| if a.json { eprintln!("{line}") } else { println!("{line}") };
     say(format!(
         "\napproach: {} after {:.1} s simulated ({:.0} s wall), {:.1} m driven, final error at the handle {:.3} m / {:.1} deg, \
-         {} camera frames (trolley located in {}), perception latency {:.0} ms mean, closest pedestrian gap {:.2} m",
+         {} camera frames (trolley located in {}, {} close views not admitted), perception latency {:.0} ms mean, closest pedestrian gap {:.2} m",
         ended.name(),
         lp.t,
         t_run.elapsed().as_secs_f64(),
@@ -266,6 +276,7 @@ pub fn run(a: Args) -> CliResult {
         eh.to_degrees(),
         lp.frames,
         lp.frames_located,
+        lp.filter.held_close(),
         mean_ms,
         lp.min_ped_gap
     ));
@@ -276,8 +287,8 @@ pub fn run(a: Args) -> CliResult {
         "final_position_error_m": ep, "final_heading_error_deg": eh.to_degrees(),
         "time_s": lp.t, "path_length_m": lp.path_length,
         "collision": matches!(ended, LoopOutcome::Collision | LoopOutcome::HitStanding),
-        "frames": lp.frames, "frames_located": lp.frames_located,
-        "perception_latency_ms_mean": mean_ms, "latency": a.latency, "perception_hz": a.perception_hz,
+        "frames": lp.frames, "frames_located": lp.frames_located, "held_close": lp.filter.held_close(),
+        "perception_latency_ms_mean": mean_ms, "latency": a.latency, "min_range_m": a.min_range, "perception_hz": a.perception_hz,
         "wall_s": t_run.elapsed().as_secs_f64(),
     });
     output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;

@@ -5,6 +5,7 @@
 use super::demo::{parse_condition, parse_latency, perceive};
 use super::{CliResult, DeviceArgs};
 use crate::perception::NetworkArgs;
+use hpps::filter::MmafParams;
 use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::scene::Condition;
 use hpps_sim::sim::approach_loop::{ApproachLoop, LoopConfig, LoopOutcome};
@@ -28,6 +29,10 @@ pub struct Args {
     /// Perception result delay in simulated time: `measured` or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
+    /// Views of the target closer than this (m) are not admitted to its filter once a view
+    /// from farther has been; the estimate rides on odometry from there (0 admits every view).
+    #[arg(long, default_value_t = hpps::filter::MmafParams::DEFAULT.min_range)]
+    pub min_range: f64,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -56,6 +61,9 @@ pub fn run(a: Args) -> CliResult {
     } else {
         a.condition.iter().map(|s| parse_condition(s)).collect::<Result<_, _>>()?
     };
+    if !(a.min_range.is_finite() && a.min_range >= 0.0) {
+        return Err(format!("--min-range must be a distance >= 0 m, got {}", a.min_range).into());
+    }
     if a.runs == 0 || a.seed.checked_add(a.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
@@ -74,12 +82,13 @@ pub fn run(a: Args) -> CliResult {
     for &c in &conditions {
         let mut eps = vec![];
         for seed in a.seed..a.seed + a.runs {
-            let cfg = LoopConfig { latency, condition: c, ..LoopConfig::default() };
+            let mmaf = MmafParams { min_range: a.min_range, ..MmafParams::DEFAULT };
+            let cfg = LoopConfig { latency, condition: c, mmaf, ..LoopConfig::default() };
             let mut lp = ApproachLoop::new(&synth, cfg, seed)?;
             lp.run(|r| perceive(&mut perception, r).map(|x| x.0), |_, _| Ok::<(), Box<dyn std::error::Error>>(()))?;
             let (ep, eh) = lp.final_error();
             let lat = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
-            eps.push((lp.outcome, ep, eh.to_degrees(), lp.t, lp.path_length, lat));
+            eps.push((lp.outcome, ep, eh.to_degrees(), lp.t, lp.path_length, lat, lp.filter.held_close()));
             done += 1;
             progress.update(done, total);
         }
@@ -99,17 +108,18 @@ pub fn run(a: Args) -> CliResult {
             "mean_time_docked_s": docked.iter().map(|e| e.3).sum::<f64>() / docked.len().max(1) as f64,
             "mean_path_m": eps.iter().map(|e| e.4).sum::<f64>() / n,
             "perception_latency_ms_mean": eps.iter().map(|e| e.5).sum::<f64>() / n,
+            "held_close": eps.iter().map(|e| e.6).sum::<usize>(),
             "seeds": [a.seed, a.seed + a.runs - 1],
         }));
     }
-    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "rows": rows });
+    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.min_range, "rows": rows });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
         return Ok(());
     }
     println!(
-        "{:<18} {:>5} {:>7} {:>6} {:>6} {:>7} {:>8} {:>16} {:>16} {:>9}",
+        "{:<18} {:>5} {:>7} {:>6} {:>6} {:>7} {:>8} {:>16} {:>16} {:>9} {:>10}",
         "condition",
         "runs",
         "docked",
@@ -119,11 +129,12 @@ pub fn run(a: Args) -> CliResult {
         "timeout",
         "pos err med/p90",
         "yaw err med/p90",
-        "latency"
+        "latency",
+        "held close"
     );
     for r in &rows {
         println!(
-            "{:<18} {:>5} {:>6.0}% {:>6} {:>6} {:>7} {:>8} {:>7.3}/{:.3} m {:>7.1}/{:.1} deg {:>6.0} ms",
+            "{:<18} {:>5} {:>6.0}% {:>6} {:>6} {:>7} {:>8} {:>7.3}/{:.3} m {:>7.1}/{:.1} deg {:>6.0} ms {:>10}",
             r["condition"].as_str().unwrap_or(""),
             r["runs"],
             r["docked_pct"].as_f64().unwrap_or(0.0),
@@ -136,6 +147,7 @@ pub fn run(a: Args) -> CliResult {
             r["final_yaw_err_median_deg"].as_f64().unwrap_or(f64::NAN),
             r["final_yaw_err_p90_deg"].as_f64().unwrap_or(f64::NAN),
             r["perception_latency_ms_mean"].as_f64().unwrap_or(f64::NAN),
+            r["held_close"],
         );
     }
     println!("wrote {} ({} on {})", summary_path.display(), a.latency, gpu.summary.name);

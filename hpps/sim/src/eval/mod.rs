@@ -36,7 +36,7 @@ impl Default for EvalConfig {
         EvalConfig {
             sequence: SequenceConfig::default(),
             geometry: GeometryParams::default(),
-            mmaf: MmafParams { window: 5, z_threshold: 1.5 },
+            mmaf: MmafParams { window: 5, z_threshold: 1.5, ..MmafParams::default() },
             mmaf_max_age: 0.6,
         }
     }

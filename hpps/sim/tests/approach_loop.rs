@@ -1,0 +1,43 @@
+//! The closed perception loop with a stand-in for the networks that sees the target's true
+//! pose from afar and a wrong one up close (0.5 m off, turned by π), as the bundled networks
+//! do: with close views kept out of the filter the robot docks, admitting them it does not.
+use hpps::filter::MmafParams;
+use hpps::pose::Pose2;
+use hpps_sim::eval::scene::Condition;
+use hpps_sim::sim::approach_loop::{ApproachLoop, Latency, LoopConfig, LoopOutcome, Seen};
+use hpps_sim::synth::scene::SynthConfig;
+use std::f64::consts::PI;
+
+fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
+    let synth = SynthConfig::default();
+    let cfg = LoopConfig {
+        latency: Latency::Fixed(0.4),
+        condition: Condition::NoOcclusion,
+        mmaf: MmafParams { min_range, ..MmafParams::DEFAULT },
+        time_limit: 60.0,
+        ..LoopConfig::default()
+    };
+    let mut lp = ApproachLoop::new(&synth, cfg, seed).unwrap();
+    let mut closest = f64::INFINITY;
+    while !lp.done() {
+        if lp.camera_due().is_some() {
+            let truth = lp.pose.inverse().compose(&lp.target_truth);
+            let range = truth.x.hypot(truth.y);
+            closest = closest.min(range);
+            let seen = if range < 2.5 { Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI) } else { truth };
+            lp.deliver(Seen { idle: vec![seen], compute_ms: 0.0 });
+        }
+        lp.tick();
+    }
+    (lp.outcome, lp.filter.held_close(), closest)
+}
+
+#[test]
+fn close_views_wrong_as_the_networks_are_do_not_stop_the_robot_docking() {
+    let (outcome, held, closest) = run(MmafParams::DEFAULT.min_range, 1000);
+    assert_eq!(outcome, LoopOutcome::Docked, "held {held}, closest view {closest:.2} m");
+    assert!(held > 0 && closest < 1.5, "the robot saw the trolley close up: held {held}, closest {closest:.2} m");
+    let (outcome, held, _) = run(0.0, 1000);
+    assert_eq!(held, 0);
+    assert_ne!(outcome, LoopOutcome::Docked, "admitting the close views must send the robot wrong");
+}
