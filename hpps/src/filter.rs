@@ -11,6 +11,12 @@
 //! samples (n ≥ 6 for Θz = 2). Before the z-scores, observations whose heading is more
 //! than 90° from the window's majority (a front/rear flip) are set aside, so a 180° jump
 //! does not pass through a short window.
+//!
+//! Progressive perception assumes views get better as the robot closes in; with the bundled
+//! networks that holds down to about 2.5 m and fails below (the trolley overflows the image).
+//! So the world-frame filter and the tracker do not admit views closer than
+//! [`MmafParams::min_range`] once a farther one has been, and the estimate rides on odometry
+//! for the last metres.
 use crate::pose::{angle_diff, circular_mean, Pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
