@@ -1,5 +1,7 @@
 //! The networks' command-line options, shared by `demo` and `track`; the pipeline itself is
 //! [`hpps_models::perception`].
+use hpps::filter::MmafParams;
+use hpps::tracker::TrackerParams;
 use hpps::{CameraSetup, TrolleyModel};
 use hpps_models::nms::NmsConfig;
 pub use hpps_models::perception::*;
@@ -23,6 +25,11 @@ pub struct NetworkArgs {
     /// Detector input size N: a square N x N letterbox, a multiple of 32.
     #[arg(long, default_value_t = 320)]
     pub size: usize,
+    /// Views of a trolley closer than this (m) are not admitted to its filter once a view from
+    /// farther has been; the estimate rides on odometry from there. The bundled networks fail
+    /// close up (see `hpps::filter::MmafParams::min_range`); 0 admits every view.
+    #[arg(long, default_value_t = MmafParams::DEFAULT.min_range)]
+    pub min_range: f64,
 }
 
 impl Default for NetworkArgs {
@@ -32,6 +39,7 @@ impl Default for NetworkArgs {
             keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
             orientation: None,
             size: 320,
+            min_range: MmafParams::DEFAULT.min_range,
         }
     }
 }
@@ -45,6 +53,14 @@ impl NetworkArgs {
         })
     }
 
+    /// The trolley filter's settings: the defaults with `--min-range`.
+    pub fn mmaf(&self) -> Result<MmafParams, String> {
+        if !(self.min_range.is_finite() && self.min_range >= 0.0) {
+            return Err(format!("--min-range must be a distance >= 0 m, got {}", self.min_range));
+        }
+        Ok(MmafParams { min_range: self.min_range, ..MmafParams::DEFAULT })
+    }
+
     /// Loads the pipeline with these networks.
     pub fn load(
         &self,
@@ -53,14 +69,31 @@ impl NetworkArgs {
         model: TrolleyModel,
         nms: NmsConfig,
     ) -> Result<Perception, Box<dyn std::error::Error>> {
+        let tracker = TrackerParams { mmaf: self.mmaf()?, ..TrackerParams::default() };
         let config = PerceptionConfig {
             detector: self.detector.clone(),
             keypoints: self.keypoints.clone(),
             orientation: self.orientation_path(),
             size: self.size,
             nms,
-            ..PerceptionConfig::default()
+            tracker,
         };
         Ok(Perception::new(gpu, setup, model, &config)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn min_range_must_be_a_distance() {
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = NetworkArgs { min_range: bad, ..Default::default() }.mmaf().unwrap_err();
+            assert!(e.contains("--min-range"), "{e}");
+        }
+        let p = NetworkArgs { min_range: 0.0, ..Default::default() }.mmaf().unwrap();
+        assert_eq!(p, MmafParams { min_range: 0.0, ..MmafParams::DEFAULT });
+        assert_eq!(NetworkArgs::default().mmaf().unwrap(), MmafParams::DEFAULT);
     }
 }

@@ -14,7 +14,6 @@ use super::approach_view::{annotate_camera, side_by_side, top_down};
 use super::{CliResult, DeviceArgs};
 use crate::annotate;
 use crate::perception::NetworkArgs;
-use hpps::filter::MmafParams;
 use hpps::output::{self, AtomicFile, OutputDir};
 use hpps::planner::PlannerKind;
 use hpps::Pose2;
@@ -53,10 +52,6 @@ pub struct Args {
     /// compute time) or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
-    /// Views of the target closer than this (m) are not admitted to its filter once a view
-    /// from farther has been; the estimate rides on odometry from there (0 admits every view).
-    #[arg(long, default_value_t = hpps::filter::MmafParams::DEFAULT.min_range)]
-    pub min_range: f64,
     /// Camera frames per second of simulated time.
     #[arg(long, default_value_t = 2.5)]
     pub perception_hz: f64,
@@ -84,7 +79,6 @@ impl Default for Args {
             nets: NetworkArgs::default(),
             conf: 0.25,
             latency: "measured".into(),
-            min_range: MmafParams::DEFAULT.min_range,
             perception_hz: 2.5,
             condition: "occupied_trolley".into(),
             quiet: false,
@@ -168,9 +162,7 @@ pub fn run(a: Args) -> CliResult {
     if !(a.perception_hz.is_finite() && a.perception_hz > 0.0) {
         return Err("--perception-hz must be > 0".into());
     }
-    if !(a.min_range.is_finite() && a.min_range >= 0.0) {
-        return Err(format!("--min-range must be a distance >= 0 m, got {}", a.min_range).into());
-    }
+    let mmaf = a.nets.mmaf()?;
     OutputDir::check(&a.out, OWNER, &planned_files(a.frames))?;
     let gpu = a.device.open()?;
     let t_load = Instant::now();
@@ -184,7 +176,7 @@ pub fn run(a: Args) -> CliResult {
     let cfg = LoopConfig {
         latency,
         perception_hz: a.perception_hz,
-        mmaf: MmafParams { min_range: a.min_range, ..MmafParams::DEFAULT },
+        mmaf,
         condition,
         kind: PlannerKind::MultiRiskRrt,
         ..LoopConfig::default()
@@ -288,7 +280,7 @@ pub fn run(a: Args) -> CliResult {
         "time_s": lp.t, "path_length_m": lp.path_length,
         "collision": matches!(ended, LoopOutcome::Collision | LoopOutcome::HitStanding),
         "frames": lp.frames, "frames_located": lp.frames_located, "held_close": lp.filter.held_close(),
-        "perception_latency_ms_mean": mean_ms, "latency": a.latency, "min_range_m": a.min_range, "perception_hz": a.perception_hz,
+        "perception_latency_ms_mean": mean_ms, "latency": a.latency, "min_range_m": a.nets.min_range, "perception_hz": a.perception_hz,
         "wall_s": t_run.elapsed().as_secs_f64(),
     });
     output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;

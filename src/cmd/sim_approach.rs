@@ -5,7 +5,6 @@
 use super::demo::{parse_condition, parse_latency, perceive};
 use super::{CliResult, DeviceArgs};
 use crate::perception::NetworkArgs;
-use hpps::filter::MmafParams;
 use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::scene::Condition;
 use hpps_sim::sim::approach_loop::{ApproachLoop, LoopConfig, LoopOutcome};
@@ -29,10 +28,6 @@ pub struct Args {
     /// Perception result delay in simulated time: `measured` or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
-    /// Views of the target closer than this (m) are not admitted to its filter once a view
-    /// from farther has been; the estimate rides on odometry from there (0 admits every view).
-    #[arg(long, default_value_t = hpps::filter::MmafParams::DEFAULT.min_range)]
-    pub min_range: f64,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -56,14 +51,12 @@ pub struct Args {
 /// Runs `hpps sim-approach`.
 pub fn run(a: Args) -> CliResult {
     let latency = parse_latency(&a.latency)?;
+    let mmaf = a.nets.mmaf()?;
     let conditions: Vec<Condition> = if a.condition.is_empty() {
         Condition::ALL.to_vec()
     } else {
         a.condition.iter().map(|s| parse_condition(s)).collect::<Result<_, _>>()?
     };
-    if !(a.min_range.is_finite() && a.min_range >= 0.0) {
-        return Err(format!("--min-range must be a distance >= 0 m, got {}", a.min_range).into());
-    }
     if a.runs == 0 || a.seed.checked_add(a.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
@@ -82,7 +75,6 @@ pub fn run(a: Args) -> CliResult {
     for &c in &conditions {
         let mut eps = vec![];
         for seed in a.seed..a.seed + a.runs {
-            let mmaf = MmafParams { min_range: a.min_range, ..MmafParams::DEFAULT };
             let cfg = LoopConfig { latency, condition: c, mmaf, ..LoopConfig::default() };
             let mut lp = ApproachLoop::new(&synth, cfg, seed)?;
             lp.run(|r| perceive(&mut perception, r).map(|x| x.0), |_, _| Ok::<(), Box<dyn std::error::Error>>(()))?;
@@ -112,7 +104,7 @@ pub fn run(a: Args) -> CliResult {
             "seeds": [a.seed, a.seed + a.runs - 1],
         }));
     }
-    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.min_range, "rows": rows });
+    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.nets.min_range, "rows": rows });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);

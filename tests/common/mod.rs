@@ -276,6 +276,7 @@ pub fn nets() -> hpps_cli::perception::NetworkArgs {
         keypoints: golden("mebow_small_b360.weights.safetensors"),
         orientation: Some(golden("mebow_small_b360.weights.safetensors")),
         size: 256,
+        ..Default::default()
     }
 }
 
