@@ -117,3 +117,35 @@ fn a_robot_that_stopped_off_the_goal_it_planned_to_is_not_left_standing_there() 
         assert!(reached && p.at_goal(&s.pose), "{kind:?} left standing at {:?} (goal {goal:?})", s.pose);
     }
 }
+
+#[test]
+fn a_robot_that_overshot_into_an_obstacles_margin_turns_round_and_backs_out_to_the_goal() {
+    // The closed loop's other stall: the robot ended 10 cm past the grasp pose, inside the
+    // trolley's margin (risk over the threshold), facing the trolley, with the goal behind
+    // it. It cannot reverse, so it must turn on the spot, drive back and turn again; each
+    // turning step keeps the risk it starts with, and the planner used to refuse all but the
+    // first of them.
+    let map = open_map(12.0, 6.0);
+    let trolley = BoxObstacle {
+        pose: Pose2::new(7.0, 3.0, 0.0),
+        half_length: 0.55,
+        half_width: 0.35,
+    };
+    let params = PlannerParams { goal_tol: 0.05, goal_tol_theta: 0.04, ..Default::default() };
+    let th = params.threshold;
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        let mut risk = scene(&map, vec![]);
+        risk.boxes = vec![trolley];
+        // 2 cm inside the margin, where the risk first exceeds the threshold on the way in.
+        let edge = (0..300).map(|k| 5.0 + 0.005 * k as f64).find(|&x| risk.risk(x, 3.0, 0.0) > th).unwrap();
+        let x = edge + 0.02;
+        assert!(risk.risk(x, 3.0, 0.0) > th && risk.clearance(x, 3.0) > 0.0, "inside the margin, not touching");
+        let goal = Pose2::new(x - 0.1, 3.0, 0.0);
+        assert!(risk.risk(goal.x, goal.y, 0.0) <= th, "the goal itself is free");
+        let mut p = Planner::new(kind, params.clone(), RobotLimits::default(), 7).unwrap();
+        p.set_goal(goal);
+        let states = drive_ideal(&mut p, &risk, Pose2::new(x, 3.0, 0.0), 150);
+        let last = states.last().unwrap();
+        assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
+    }
+}

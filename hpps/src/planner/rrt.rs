@@ -365,15 +365,18 @@ impl Planner {
     }
 
     /// Risk of reaching `pose` (via `mid`) at `t` from `parent`. When the parent
-    /// is already over the threshold, a step that does not bring the robot
-    /// closer to a static obstacle counts as just free, so it can back out of
-    /// a wall's margin; the waiver never covers pedestrians (it once let a
-    /// robot inside a pedestrian's reach drive on into them).
+    /// is already over the threshold (or was itself waived to it), a step that does
+    /// not bring the robot closer to a static obstacle counts as just free, so it can
+    /// back out of a wall's margin, turning on the spot first if it must; the waiver
+    /// never covers pedestrians (it once let a robot inside a pedestrian's reach
+    /// drive on into them).
     fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
         let half = 0.5 * self.params.dt;
         let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
         let th = self.params.threshold;
-        if own > th && parent.own_risk > th {
+        // `>=`: a waived parent holds exactly `th`, and its children must keep the waiver,
+        // or a robot that overshot into the trolley's margin could never turn to leave it.
+        if own > th && parent.own_risk >= th {
             let c0 = risk.clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
