@@ -314,9 +314,11 @@ impl WorldFilter {
         let world = robot_world.compose(&obs_robot);
         let range = obs_robot.x.hypot(obs_robot.y);
         let p = self.mmaf.params();
-        if let Some(held) = self.mmaf.estimate().filter(|_| !p.admits(range, self.far_seen)) {
-            self.held_close += 1;
-            return held;
+        if !p.admits(range, self.far_seen) {
+            if let Some(held) = self.mmaf.estimate() {
+                self.held_close += 1;
+                return held;
+            }
         }
         self.far_seen |= range >= p.min_range;
         self.mmaf.push(world)
