@@ -8,7 +8,7 @@
 //!
 //! `nice -n 19 cargo run --release --example soak -- --frames 10000`
 use clap::Parser;
-use hpps::tracker::{Tracker, TrackerParams};
+use hpps::tracker::Tracker;
 use hpps::Pose2;
 use hpps_cli::cmd::DeviceArgs;
 use hpps_cli::perception::{FrameResult, NetworkArgs};
@@ -90,7 +90,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .collect::<Result<_, _>>()?;
     let gpu = a.device.open()?;
     let mut perception = a.nets.load(&gpu, cfg.setup, cfg.model.clone(), NmsConfig::default())?;
-    let params = TrackerParams::default();
+    // The tracker the pipeline was loaded with (`--min-range` included).
+    let params = perception.tracker_params();
     let mut tracker = Tracker::new(params);
     let mut first: Vec<Option<u64>> = vec![None; frames.len()];
     let (mut mismatches, mut located, mut confirmed) = (0usize, 0usize, 0usize);

@@ -53,7 +53,7 @@ pub struct MmafParams {
     /// Θz: z-score threshold.
     pub z_threshold: f64,
     /// Views of a trolley closer than this (m, robot frame) are not admitted once a view
-    /// from at least this far has been ([`MmafParams::admits`]); the estimate then rides on
+    /// from at least this far has been ([`RangeGate`]); the estimate then rides on
     /// odometry. Close up the trolley fills and overflows the image, and the bundled networks
     /// (trained on trolleys from 1.4 m) fail there: in `hpps sim-approach` (seeds 3000–3019,
     /// 1,050 views) the per-view centre error has a median of 0.27–0.72 m under 1.5 m and
@@ -76,12 +76,24 @@ impl Default for MmafParams {
 impl MmafParams {
     /// The defaults, usable in constants.
     pub const DEFAULT: MmafParams = MmafParams { window: 10, z_threshold: 1.5, min_range: 2.5 };
+}
 
-    /// Whether a view from `range` m is admitted to a filter that has (`far_seen`) or has
-    /// not yet admitted a view from at least [`MmafParams::min_range`]: with nothing better,
-    /// close views are used.
-    pub fn admits(&self, range: f64, far_seen: bool) -> bool {
-        range >= self.min_range || !far_seen
+/// Which views of one trolley enter its filter ([`MmafParams::min_range`]): every view from at
+/// least `min_range`, and closer ones only until such a far view has come (with nothing
+/// better, close views are used).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RangeGate {
+    far_seen: bool,
+}
+
+impl RangeGate {
+    /// Whether a view from `range` m (robot frame) is admitted; a far one is remembered.
+    pub fn admit(&mut self, params: &MmafParams, range: f64) -> bool {
+        if range >= params.min_range {
+            self.far_seen = true;
+            return true;
+        }
+        !self.far_seen
     }
 }
 
@@ -296,31 +308,34 @@ impl Mmaf {
 #[derive(Clone, Debug)]
 pub struct WorldFilter {
     mmaf: Mmaf,
-    far_seen: bool,
+    gate: RangeGate,
     held_close: usize,
 }
 
 impl WorldFilter {
     /// A world-frame filter with an empty window.
     pub fn new(params: MmafParams) -> Self {
-        WorldFilter { mmaf: Mmaf::new(params), far_seen: false, held_close: 0 }
+        WorldFilter {
+            mmaf: Mmaf::new(params),
+            gate: RangeGate::default(),
+            held_close: 0,
+        }
     }
 
     /// Adds an observation `obs_robot` (robot base frame) taken at odometry pose
     /// `robot_world`; returns the filtered trolley pose in the world frame. A close view is
-    /// not admitted once a far one has been ([`MmafParams::admits`]); the estimate is then
+    /// not admitted once a far one has been ([`RangeGate`]); the estimate is then
     /// returned unchanged.
     pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
         let world = robot_world.compose(&obs_robot);
         let range = obs_robot.x.hypot(obs_robot.y);
-        let p = self.mmaf.params();
-        if !p.admits(range, self.far_seen) {
+        if !self.gate.admit(&self.mmaf.params(), range) {
+            // Not admitted means a far view was, so there is an estimate to return.
             if let Some(held) = self.mmaf.estimate() {
                 self.held_close += 1;
                 return held;
             }
         }
-        self.far_seen |= range >= p.min_range;
         self.mmaf.push(world)
     }
 

@@ -10,7 +10,7 @@
 //! frames in which it should have been seen but was not (frames where it is out of
 //! view do not count). The target is kept while it lives; when it is lost the nearest
 //! confirmed track to the robot becomes the target.
-use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams};
+use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams, RangeGate};
 use crate::pose::Pose2;
 use serde::{Deserialize, Serialize};
 
@@ -53,7 +53,7 @@ pub struct Track {
     /// ([`Tracker::update_with_covariance`]) or the filter has two inliers to estimate it from.
     pub covariance: Option<Cov3>,
     filter: Mmaf,
-    far_seen: bool,
+    gate: RangeGate,
 }
 
 impl Track {
@@ -130,6 +130,7 @@ impl Tracker {
             Some(c) => f.push_with_covariance(d, c[di]),
             None => f.push(d),
         };
+        let range = |d: &Pose2| d.x.hypot(d.y);
         let dets: Vec<Pose2> = detections.iter().map(|d| robot_world.compose(d)).collect();
         let mut pairs: Vec<(f64, usize, usize)> = vec![];
         for (ti, t) in self.tracks.iter().enumerate() {
@@ -151,9 +152,7 @@ impl Tracker {
             det_used[di] = true;
             let t = &mut self.tracks[ti];
             // A close view after a far one is a hit, not an observation (see `MmafParams::min_range`).
-            let range = detections[di].x.hypot(detections[di].y);
-            if self.params.mmaf.admits(range, t.far_seen) {
-                t.far_seen |= range >= self.params.mmaf.min_range;
+            if t.gate.admit(&self.params.mmaf, range(&detections[di])) {
                 t.pose = push(&mut t.filter, di, dets[di]);
                 t.covariance = t.filter.covariance();
             }
@@ -175,7 +174,8 @@ impl Tracker {
             if !det_used[di] {
                 let mut filter = Mmaf::new(self.params.mmaf);
                 let pose = push(&mut filter, di, *d);
-                let far_seen = detections[di].x.hypot(detections[di].y) >= self.params.mmaf.min_range;
+                let mut gate = RangeGate::default();
+                gate.admit(&self.params.mmaf, range(&detections[di]));
                 let covariance = filter.covariance();
                 self.tracks.push(Track {
                     id: self.next_id,
@@ -184,7 +184,7 @@ impl Tracker {
                     misses: 0,
                     covariance,
                     filter,
-                    far_seen,
+                    gate,
                 });
                 self.next_id += 1;
             }

@@ -10,7 +10,7 @@ use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::geometry::{locate, GeometryParams};
 use hpps::relabel::resolve;
-use hpps::tracker::{Tracker, TrackerParams};
+use hpps::tracker::Tracker;
 use hpps::Pose2;
 use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::pipeline::{
@@ -174,7 +174,8 @@ pub fn run(a: Args) -> CliResult {
     if a.approach_frames >= 2 {
         let seq = ApproachSequence::new(&synth, a.approach_frames, a.seed)?;
         let odo = seq.odometry(&OdometryNoise::default(), a.seed);
-        let params = TrackerParams::default();
+        // The tracker the pipeline was loaded with (`--min-range` included).
+        let params = p.tracker_params();
         let mut tracker = Tracker::new(params);
         for k in 0..seq.len() {
             let tf = render_approach_frame(&synth, &seq, k);
