@@ -37,6 +37,10 @@ pub struct Args {
     /// ±0.03 rad at 1); dataset mode only.
     #[arg(long, default_value_t = 0.0)]
     pub mount_jitter: f64,
+    /// Share of trolleys placed at docking range (0.85–2.5 m, overflowing the image),
+    /// 0 to 1: training data for the robot's last metres; dataset mode only.
+    #[arg(long, default_value_t = 0.0)]
+    pub close: f64,
     /// Anti-aliasing: colour samples per pixel along each axis, 1 to 4 (2 costs ~5×).
     #[arg(long, default_value_t = 1)]
     pub supersample: u32,
@@ -68,6 +72,13 @@ pub fn run(args: Args) -> CliResult {
         return Err("--mount-jitter applies to datasets; an approach sequence keeps one camera".into());
     }
     cfg.mount_jitter = args.mount_jitter;
+    if !(0.0..=1.0).contains(&args.close) {
+        return Err(format!("--close must be between 0 and 1, got {}", args.close).into());
+    }
+    if args.close > 0.0 && args.approach.is_some() {
+        return Err("--close applies to datasets; an approach sequence drives its own path".into());
+    }
+    cfg.close = args.close;
     cfg.supersample = args.supersample;
     cfg.validate().map_err(|e| format!("{e} (from --supersample/--camera/--trolley)"))?;
     let t0 = std::time::Instant::now();

@@ -131,3 +131,34 @@ fn mount_jitter_varies_the_camera_and_labels_follow_it() {
     assert!(err.contains("mount_jitter"), "{err}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn close_range_trolleys_stand_at_docking_range_and_overflow_the_image() {
+    let cfg = SynthConfig { close: 1.0, ..SynthConfig::default() };
+    let out = temp_dir("close");
+    write_dataset(&cfg, &out, 8, 5, false, &mut |_, _| {}).unwrap();
+    let coco: Value = serde_json::from_str(&read(&out.join("annotations.json"))).unwrap();
+    let anns = coco["annotations"].as_array().unwrap();
+    let (mut near, mut clipped) = (0, 0);
+    for a in anns {
+        let pose: hpps::Pose2 = serde_json::from_value(a["pose_base"].clone()).unwrap();
+        let d = pose.x.hypot(pose.y);
+        // Trolleys in a row beside a close one may stand a little farther out.
+        if d <= 2.5 + 1e-9 {
+            assert!(d >= 0.8, "no trolley inside the robot: {d}");
+            near += 1;
+        }
+        let b: Vec<f64> = a["bbox"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        if b[0] <= 0.5 || b[1] <= 0.5 || b[0] + b[2] >= 639.5 || b[1] + b[3] >= 479.5 {
+            clipped += 1;
+        }
+    }
+    assert!(near * 4 >= anns.len() * 3, "{near} of {} trolleys within 2.5 m", anns.len());
+    assert!(clipped > 0, "some close trolleys overflow the image");
+    let default: Value = serde_json::from_str(&read(&out.join("synth.json"))).unwrap();
+    assert_eq!(default["close"], 1.0);
+    let bad = SynthConfig { close: -0.1, ..SynthConfig::default() };
+    let err = write_dataset(&bad, &temp_dir("badclose"), 1, 0, false, &mut |_, _| {}).unwrap_err().to_string();
+    assert!(err.contains("close"), "{err}");
+    let _ = std::fs::remove_dir_all(&out);
+}

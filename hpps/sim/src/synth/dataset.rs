@@ -300,6 +300,7 @@ pub fn write_dataset(
         "seed": seed,
         "count": count,
         "mount_jitter": cfg.mount_jitter,
+        "close": cfg.close,
         "classes": {"0": "idle", "1": "occupied"},
         "summary": sum,
     });

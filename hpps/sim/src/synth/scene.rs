@@ -27,6 +27,11 @@ pub struct SynthConfig {
     /// Per-image camera-mount variation for datasets, 0 (none) to 1: height ±30 %,
     /// pitch ±0.1 rad, roll ±0.03 rad at 1. Makes trained networks less tied to one rig.
     pub mount_jitter: f64,
+    /// Share of dataset trolleys placed at docking range (0.85–2.5 m from the camera,
+    /// half of them showing the handle end), where they overflow the image: the views
+    /// the robot has in its last metres, which the wider default spread almost never
+    /// draws. 0 (default) to 1.
+    pub close: f64,
     /// Colour samples per pixel along each axis (1 = none, 2 = 4 samples): anti-aliasing
     /// at about (1 + n²)× the render time. Labels always come from the 1× buffers.
     pub supersample: u32,
@@ -40,6 +45,7 @@ impl Default for SynthConfig {
             noise: 0.015,
             min_visible_pixels: 40,
             mount_jitter: 0.0,
+            close: 0.0,
             supersample: 1,
         }
     }
@@ -52,6 +58,9 @@ impl SynthConfig {
         self.model.validate()?;
         if !(0.0..=1.0).contains(&self.mount_jitter) {
             return Err(hpps::Error::invalid("mount_jitter", format!("must be in [0, 1], got {}", self.mount_jitter)));
+        }
+        if !(0.0..=1.0).contains(&self.close) {
+            return Err(hpps::Error::invalid("close", format!("must be in [0, 1], got {}", self.close)));
         }
         if !(1..=4).contains(&self.supersample) {
             return Err(hpps::Error::invalid("supersample", format!("must be 1 to 4, got {}", self.supersample)));
@@ -335,13 +344,28 @@ impl Scene {
                 && y < room.y_range[1] - margin
         };
         let mut taken: Vec<(Vec2, f32)> = Vec::new();
-        let free = |taken: &Vec<(Vec2, f32)>, p: Vec2, r: f32| {
-            taken.iter().all(|(q, rq)| (p - *q).length() > r + rq) && p.length() > r + 0.6
+        // `near`: how close to the camera an object may stand (the robot's own body).
+        let free_near = |taken: &Vec<(Vec2, f32)>, p: Vec2, r: f32, near: f32| {
+            taken.iter().all(|(q, rq)| (p - *q).length() > r + rq) && p.length() > near
         };
+        let free = |taken: &Vec<(Vec2, f32)>, p: Vec2, r: f32| free_near(taken, p, r, r + 0.6);
         for _ in 0..n {
             let row = !scene.trolleys.is_empty() && rng.chance(0.25);
+            let close = !row && cfg.close > 0.0 && rng.chance(cfg.close as f32);
             for _ in 0..40 {
-                let (p, yaw) = if row {
+                let (p, yaw) = if close {
+                    // Docking range: the grasp pose is 0.95 m from the centre with the
+                    // handle towards the camera (viewing-ray yaw 0), so half of these
+                    // are drawn around it.
+                    let d = rng.range(0.85, 2.5);
+                    let b = rng.range(-0.8, 0.8) * half_fov;
+                    let alpha = if rng.chance(0.5) {
+                        rng.range(-0.7, 0.7)
+                    } else {
+                        rng.range(-std::f32::consts::PI, std::f32::consts::PI)
+                    };
+                    (Vec2::new(d * b.cos(), d * b.sin()), b + alpha)
+                } else if row {
                     // Next to the previous trolley, same heading, as trolleys are left in rows.
                     let prev = &scene.trolleys[scene.trolleys.len() - 1].pose;
                     let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
@@ -352,7 +376,8 @@ impl Scene {
                     let b = rng.range(-1.1, 1.1) * half_fov;
                     (Vec2::new(d * b.cos(), d * b.sin()), rng.range(-std::f32::consts::PI, std::f32::consts::PI))
                 };
-                if p.x < 1.0 || !inside(&scene.room, p.x, p.y, 0.8) || !free(&taken, p, 0.47) {
+                let near = if close { 0.8 } else { 1.07 };
+                if p.x < near || !inside(&scene.room, p.x, p.y, 0.8) || !free_near(&taken, p, 0.47, near) {
                     continue;
                 }
                 taken.push((p, 0.47));
