@@ -41,3 +41,21 @@ fn close_views_wrong_as_the_networks_are_do_not_stop_the_robot_docking() {
     assert_eq!(held, 0);
     assert_ne!(outcome, LoopOutcome::Docked, "admitting the close views must send the robot wrong");
 }
+
+#[test]
+fn a_robot_standing_still_reads_no_odometry_motion() {
+    // Nothing is seen, so the robot waits for its first estimate: its wheels do not
+    // turn, and odometry must stay where it started instead of drifting with noise.
+    let cfg = LoopConfig { time_limit: 5.0, ..LoopConfig::default() };
+    let mut lp = ApproachLoop::new(&SynthConfig::default(), cfg, 7).unwrap();
+    let start = lp.odom;
+    while !lp.done() {
+        if lp.camera_due().is_some() {
+            lp.deliver(Seen { idle: vec![], compute_ms: 0.0 });
+        }
+        lp.tick();
+    }
+    assert_eq!(lp.outcome, LoopOutcome::TimedOut);
+    assert!(lp.pose.distance(&start) < 1e-12, "the robot did not move");
+    assert_eq!((lp.odom.x, lp.odom.y, lp.odom.theta), (start.x, start.y, start.theta));
+}

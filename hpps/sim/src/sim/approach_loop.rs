@@ -30,7 +30,8 @@ use hpps::pose::{angle_diff, Pose2};
 use hpps::rng::Rng;
 
 /// Wheel odometry error: a scale error and a yaw drift per metre drawn once per
-/// episode, plus white noise on every control-tick increment (standard deviations).
+/// episode, plus white noise on every control-tick increment while the wheels turn
+/// (standard deviations); a robot standing still reads no motion.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct OdometrySpec {
     /// Scale error of the distance travelled (relative, 1σ).
@@ -482,10 +483,13 @@ impl ApproachLoop {
         let ds = next.distance(&self.pose);
         self.path_length += ds;
         self.pose = next;
-        let o = c.odometry;
-        let dv = self.v * self.odo_scale + o.step_translation * self.rng.normal() / dt;
-        let dw = self.w + self.odo_drift * self.v + o.step_yaw * self.rng.normal() / dt;
-        self.odom = propagate(&self.odom, dv, dw, dt);
+        // Encoders count wheel turns: a robot standing still reads no motion.
+        if self.v != 0.0 || self.w != 0.0 {
+            let o = c.odometry;
+            let dv = self.v * self.odo_scale + o.step_translation * self.rng.normal() / dt;
+            let dw = self.w + self.odo_drift * self.v + o.step_yaw * self.rng.normal() / dt;
+            self.odom = propagate(&self.odom, dv, dw, dt);
+        }
         step(&mut self.peds, dt, ([self.pose.x, self.pose.y], c.limits.radius()), &self.map, false);
         self.t += dt;
         self.tick += 1;
