@@ -9,6 +9,7 @@ use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::scene::Condition;
 use hpps_sim::sim::approach_loop::{ApproachLoop, LoopConfig, LoopOutcome};
 use hpps_sim::sim::report::quantile;
+use hpps_sim::sim::view_score::by_range;
 use hpps_sim::synth::progress::Progress;
 use hpps_sim::synth::scene::SynthConfig;
 use std::path::PathBuf;
@@ -72,6 +73,7 @@ pub fn run(a: Args) -> CliResult {
     let mut progress = Progress::new("sim-approach", !a.quiet);
     let mut rows = vec![];
     let mut done = 0;
+    let mut views = vec![];
     for &c in &conditions {
         let mut eps = vec![];
         for seed in a.seed..a.seed + a.runs {
@@ -81,6 +83,7 @@ pub fn run(a: Args) -> CliResult {
             let (ep, eh) = lp.final_error();
             let lat = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
             eps.push((lp.outcome, ep, eh.to_degrees(), lp.t, lp.path_length, lat, lp.filter.held_close()));
+            views.extend_from_slice(&lp.views);
             done += 1;
             progress.update(done, total);
         }
@@ -104,7 +107,11 @@ pub fn run(a: Args) -> CliResult {
             "seeds": [a.seed, a.seed + a.runs - 1],
         }));
     }
-    let json = serde_json::json!({ "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.nets.min_range, "rows": rows });
+    let bands = by_range(&views);
+    let json = serde_json::json!({
+        "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.nets.min_range, "rows": rows,
+        "views_by_range": bands,
+    });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&json)?);
@@ -142,6 +149,24 @@ pub fn run(a: Args) -> CliResult {
             r["held_close"],
         );
     }
+    println!("\nevery view of the target against the truth at capture, all conditions (before the filter):");
+    println!("{:<12} {:>6} {:>8} {:>13} {:>10} {:>8}", "range", "views", "located", "centre err", "yaw err", "flipped");
+    for b in &bands {
+        let band = if b.to_m.is_finite() {
+            format!("{:.1}-{:.1} m", b.from_m, b.to_m)
+        } else {
+            format!(">= {:.1} m", b.from_m)
+        };
+        println!(
+            "{band:<12} {:>6} {:>7.0}% {:>11.3} m {:>6.1} deg {:>7.0}%",
+            b.views,
+            100.0 * b.located,
+            b.centre_median_m,
+            b.yaw_median_deg,
+            100.0 * b.flipped
+        );
+    }
+    println!("(medians of the located views; located: an idle trolley within 1 m of the target; flipped: yaw off by > 90 deg)");
     println!("wrote {} ({} on {})", summary_path.display(), a.latency, gpu.summary.name);
     Ok(())
 }

@@ -16,6 +16,7 @@ use super::closed_loop::{padded, robot_box};
 use super::pedestrians::{step, Pedestrian};
 use super::scenario::{PedModel, PedSpec};
 use super::tracking::{PedTracker, TrackingSpec};
+use super::view_score::ViewScore;
 use crate::eval::scene::Condition;
 use crate::synth::approach::ApproachSequence;
 use crate::synth::render::{render, Rendered};
@@ -229,6 +230,8 @@ pub struct ApproachLoop {
     pub latencies_ms: Vec<f64>,
     /// Closest gap between the robot body and any pedestrian so far, m.
     pub min_ped_gap: f64,
+    /// Every delivered view of the target scored against the truth at capture.
+    pub views: Vec<ViewScore>,
     tracker: PedTracker,
     pending: Option<Pending>,
     next_capture: f64,
@@ -340,6 +343,7 @@ impl ApproachLoop {
             frames_located: 0,
             latencies_ms: vec![],
             min_ped_gap: f64::INFINITY,
+            views: vec![],
             tracker,
             pending: None,
             next_capture: 0.0,
@@ -392,6 +396,7 @@ impl ApproachLoop {
         };
         self.frames += 1;
         self.latencies_ms.push(lat * 1e3);
+        self.views.push(ViewScore::new(&self.pose.inverse().compose(&self.target_truth), &seen.idle));
         self.pending = Some(Pending { due: self.t + lat, odom_at_capture: self.odom, seen });
     }
 

@@ -7,6 +7,7 @@ pub mod pedestrians;
 pub mod report;
 pub mod scenario;
 pub mod tracking;
+pub mod view_score;
 
 pub use closed_loop::{run_episode, Episode, Outcome, SimConfig};
 pub use report::{render_runs, summarize, Summary};
