@@ -6,6 +6,9 @@
 //! mean and wrapped differences, so there is no jump at 0/360°); an observation is
 //! an inlier when all its components have Z ≤ Θz; the output is the mean of the
 //! inliers (circular mean for θ) or, if there are none, the latest observation.
+//! Where the range of each view is known (the world-frame filter, the tracker), the mean
+//! weights each inlier by range^−p ([`MmafParams::range_power`]), so the estimate sharpens
+//! as the robot closes in instead of carrying the window's far views along.
 //! A component with σ_Δ ≈ 0 gives Z = 0. Note that with n samples no z-score can
 //! exceed (n − 1)/√n, so outliers are only rejected once the window holds enough
 //! samples (n ≥ 6 for Θz = 2). Before the z-scores, observations whose heading is more
@@ -61,10 +64,22 @@ pub struct MmafParams {
     /// handle. 0 admits every view.
     #[serde(default = "default_min_range")]
     pub min_range: f64,
+    /// p: an inlier's weight in the mean is range^−p (range in m, floored at 1 m). A
+    /// ground-plane depth's error grows as the range squared (one pixel is d²/(f·Δh) metres),
+    /// its variance as range⁴: with p = 4 a view from 3 m counts 16 times one from 6 m. The
+    /// geometry's own covariance is not used for this: it models pixel noise only and is
+    /// overconfident when the network misplaces a keypoint. 0 is the paper's plain mean;
+    /// observations pushed without a range (`Mmaf::push`) weigh 1.
+    #[serde(default = "default_range_power")]
+    pub range_power: f64,
 }
 
 fn default_min_range() -> f64 {
     MmafParams::DEFAULT.min_range
+}
+
+fn default_range_power() -> f64 {
+    MmafParams::DEFAULT.range_power
 }
 
 impl Default for MmafParams {
@@ -75,7 +90,23 @@ impl Default for MmafParams {
 
 impl MmafParams {
     /// The defaults, usable in constants.
-    pub const DEFAULT: MmafParams = MmafParams { window: 10, z_threshold: 1.5, min_range: 2.5 };
+    pub const DEFAULT: MmafParams = MmafParams {
+        window: 10,
+        z_threshold: 1.5,
+        min_range: 2.5,
+        range_power: 4.0,
+    };
+
+    /// The weight of a view from `range` m ([`MmafParams::range_power`]); 1 for a range or
+    /// power that is not a finite non-negative number.
+    pub fn weight(&self, range: f64) -> f64 {
+        let w = range.max(1.0).powf(-self.range_power);
+        if w.is_finite() && w > 0.0 {
+            w
+        } else {
+            1.0
+        }
+    }
 }
 
 /// Which views of one trolley enter its filter ([`MmafParams::min_range`]): every view from at
@@ -104,6 +135,7 @@ pub struct Mmaf {
     window: VecDeque<Pose2>,
     times: VecDeque<f64>,
     covs: VecDeque<Option<Cov3>>,
+    weights: VecDeque<f64>,
     max_age: Option<f64>,
     last_inliers: usize,
     inlier_mask: Vec<bool>,
@@ -118,6 +150,7 @@ impl Mmaf {
             window: VecDeque::with_capacity(params.window),
             times: VecDeque::with_capacity(params.window),
             covs: VecDeque::with_capacity(params.window),
+            weights: VecDeque::with_capacity(params.window),
             max_age: None,
             last_inliers: 0,
             inlier_mask: vec![],
@@ -140,15 +173,23 @@ impl Mmaf {
                 self.times.pop_front();
                 self.window.pop_front();
                 self.covs.pop_front();
+                self.weights.pop_front();
             }
         }
-        self.push_inner(t, obs, None)
+        self.push_inner(t, obs, None, 1.0)
     }
 
     /// As [`Mmaf::push`], with the observation's covariance (same frame as `obs`), so that
     /// [`Mmaf::covariance`] can propagate it.
     pub fn push_with_covariance(&mut self, obs: Pose2, cov: Cov3) -> Pose2 {
-        self.push_inner(f64::NAN, obs, Some(cov))
+        self.push_inner(f64::NAN, obs, Some(cov), 1.0)
+    }
+
+    /// Adds a view from `range` m (robot frame), weighted in the mean by
+    /// [`MmafParams::weight`], with its covariance when there is one.
+    pub fn push_view(&mut self, obs: Pose2, range: f64, cov: Option<Cov3>) -> Pose2 {
+        let w = self.params.weight(range);
+        self.push_inner(f64::NAN, obs, cov, w)
     }
 
     /// The parameters in use (window at least 1).
@@ -158,24 +199,27 @@ impl Mmaf {
 
     /// Adds an observation and returns the filtered pose.
     pub fn push(&mut self, obs: Pose2) -> Pose2 {
-        self.push_inner(f64::NAN, obs, None)
+        self.push_inner(f64::NAN, obs, None, 1.0)
     }
 
-    fn push_inner(&mut self, t: f64, obs: Pose2, cov: Option<Cov3>) -> Pose2 {
+    fn push_inner(&mut self, t: f64, obs: Pose2, cov: Option<Cov3>, weight: f64) -> Pose2 {
         if self.window.len() == self.params.window {
             self.window.pop_front();
             self.times.pop_front();
             self.covs.pop_front();
+            self.weights.pop_front();
         }
         self.window.push_back(obs.wrapped());
         self.times.push_back(t);
         self.covs.push_back(cov);
+        self.weights.push_back(weight);
         self.estimate().unwrap_or(obs)
     }
 
-    /// Covariance of the last estimate: the mean of k inliers has Σ Cᵢ / k² when every inlier
-    /// came with its covariance (the fallback to the latest observation has that one's);
-    /// otherwise the inliers' sample covariance over k (needs k ≥ 2). `None` when neither applies.
+    /// Covariance of the last estimate: the mean of k inliers with normalised weights ωᵢ has
+    /// Σ ωᵢ² Cᵢ (Σ Cᵢ / k² for equal weights) when every inlier came with its covariance (the
+    /// fallback to the latest observation has that one's); otherwise the inliers' sample
+    /// covariance times Σ ωᵢ² (over k for equal weights; needs k ≥ 2). `None` when neither applies.
     pub fn covariance(&self) -> Option<Cov3> {
         if self.window.is_empty() || self.inlier_mask.len() != self.window.len() {
             return None;
@@ -185,13 +229,15 @@ impl Mmaf {
             idx = vec![self.window.len() - 1];
         }
         let k = idx.len() as f64;
+        let wsum: f64 = idx.iter().map(|&i| self.weights[i]).sum();
+        let omega: Vec<f64> = idx.iter().map(|&i| self.weights[i] / wsum).collect();
         let covs: Option<Vec<Cov3>> = idx.iter().map(|&i| self.covs[i]).collect();
         if let Some(covs) = covs {
             let mut c = [[0.0; 3]; 3];
-            for ci in covs {
+            for (ci, w) in covs.iter().zip(&omega) {
                 for (r, row) in c.iter_mut().enumerate() {
                     for (q, v) in row.iter_mut().enumerate() {
-                        *v += ci[r][q] / (k * k);
+                        *v += w * w * ci[r][q];
                     }
                 }
             }
@@ -207,7 +253,7 @@ impl Mmaf {
         let mut c = [[0.0; 3]; 3];
         for (r, row) in c.iter_mut().enumerate() {
             for (q, v) in row.iter_mut().enumerate() {
-                *v = d.iter().map(|e| e[r] * e[q]).sum::<f64>() / (k - 1.0) / k;
+                *v = d.iter().map(|e| e[r] * e[q]).sum::<f64>() / (k - 1.0) * omega.iter().map(|w| w * w).sum::<f64>();
             }
         }
         Some(c)
@@ -238,6 +284,7 @@ impl Mmaf {
         self.window.clear();
         self.times.clear();
         self.covs.clear();
+        self.weights.clear();
         self.inlier_mask.clear();
     }
 
@@ -283,7 +330,8 @@ impl Mmaf {
         for (&i, &ok) in idx.iter().zip(&pass) {
             self.inlier_mask[i] = ok;
         }
-        let inliers: Vec<&Pose2> = win.iter().zip(&pass).filter(|(_, &m)| m).map(|(o, _)| o).collect();
+        let inliers: Vec<(&Pose2, f64)> =
+            idx.iter().zip(&win).zip(&pass).filter(|(_, &m)| m).map(|((&i, o), _)| (o, self.weights[i])).collect();
         self.last_inliers = inliers.len();
         if inliers.is_empty() {
             // The fallback: the latest observation that agrees with the majority heading.
@@ -292,10 +340,10 @@ impl Mmaf {
             }
             return Some(*win.last().unwrap_or(&latest));
         }
-        let k = inliers.len() as f64;
-        let x = inliers.iter().map(|o| o.x).sum::<f64>() / k;
-        let y = inliers.iter().map(|o| o.y).sum::<f64>() / k;
-        let theta = circular_mean(inliers.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
+        let wsum: f64 = inliers.iter().map(|(_, w)| w).sum();
+        let x = inliers.iter().map(|(o, w)| w * o.x).sum::<f64>() / wsum;
+        let y = inliers.iter().map(|(o, w)| w * o.y).sum::<f64>() / wsum;
+        let theta = circular_mean(inliers.iter().map(|(o, w)| (o.theta, *w))).unwrap_or(latest.theta);
         Some(Pose2::new(x, y, theta))
     }
 }
@@ -336,7 +384,7 @@ impl WorldFilter {
                 return held;
             }
         }
-        self.mmaf.push(world)
+        self.mmaf.push_view(world, range, None)
     }
 
     /// How many close views were not admitted.

@@ -126,11 +126,8 @@ impl Tracker {
         covs: Option<&[Cov3]>,
         in_view: impl Fn(&Pose2) -> bool,
     ) {
-        let push = |f: &mut Mmaf, di: usize, d: Pose2| match covs {
-            Some(c) => f.push_with_covariance(d, c[di]),
-            None => f.push(d),
-        };
         let range = |d: &Pose2| d.x.hypot(d.y);
+        let push = |f: &mut Mmaf, di: usize, d: Pose2| f.push_view(d, range(&detections[di]), covs.map(|c| c[di]));
         let dets: Vec<Pose2> = detections.iter().map(|d| robot_world.compose(d)).collect();
         let mut pairs: Vec<(f64, usize, usize)> = vec![];
         for (ti, t) in self.tracks.iter().enumerate() {

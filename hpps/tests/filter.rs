@@ -221,7 +221,8 @@ fn with_only_close_views_the_filter_uses_them() {
         wf.push(obs, robot);
     }
     assert_eq!(wf.held_close(), 0);
-    assert!((wf.world().unwrap().x - (trolley.x + 0.02)).abs() < 1e-9, "the mean of all five");
+    // The mean of all five (weighted by range, which differs by under 3 % here).
+    assert!((wf.world().unwrap().x - (trolley.x + 0.02)).abs() < 2e-3, "the mean of all five");
 }
 
 #[test]
@@ -252,4 +253,39 @@ fn filter_settings_without_the_range_read_its_default() {
     let p: MmafParams = toml::from_str("window = 7\nz_threshold = 1.0").unwrap();
     assert_eq!(p, MmafParams { window: 7, z_threshold: 1.0, ..MmafParams::DEFAULT });
     assert_eq!(MmafParams::default().min_range, 2.5);
+    assert_eq!(MmafParams::default().range_power, 4.0);
+}
+
+#[test]
+fn the_world_filter_weights_a_view_from_half_the_range_sixteen_times() {
+    // The robot at the origin facing +x sees the trolley from 6 m, drives 3 m closer and
+    // sees it again; the two views disagree by 0.17 m along the depth.
+    let views = |p: MmafParams| {
+        let mut f = WorldFilter::new(p);
+        f.push(Pose2::new(6.17, 0.0, 0.1), Pose2::new(0.0, 0.0, 0.0));
+        f.push(Pose2::new(3.0, 0.0, 0.2), Pose2::new(3.0, 0.0, 0.0))
+    };
+    let got = views(MmafParams::DEFAULT);
+    let (w_far, w_near) = (6.17f64.powi(-4), 3.0f64.powi(-4));
+    assert!((got.x - (w_far * 6.17 + w_near * 6.0) / (w_far + w_near)).abs() < 1e-12, "{got:?}");
+    assert!((got.theta - (w_far * 0.1 + w_near * 0.2) / (w_far + w_near)).abs() < 1e-3, "{got:?}");
+    let plain = views(MmafParams { range_power: 0.0, ..MmafParams::DEFAULT });
+    assert!((plain.x - 6.085).abs() < 1e-12, "the paper's plain mean: {plain:?}");
+    // Under 1 m the weight stops growing, and the raw MMAF (no range) weighs every view alike.
+    let p = MmafParams::DEFAULT;
+    assert_eq!((p.weight(0.3), p.weight(1.0), p.weight(2.0)), (1.0, 1.0, 1.0 / 16.0));
+    let mut m = Mmaf::new(p);
+    m.push(Pose2::new(1.0, 0.0, 0.0));
+    assert!((m.push(Pose2::new(2.0, 0.0, 0.0)).x - 1.5).abs() < 1e-12);
+}
+
+#[test]
+fn an_outlier_is_rejected_before_the_weights_count() {
+    // A close view far off the others is still an outlier: weighting comes after the z-scores.
+    let mut f = Mmaf::new(MmafParams::DEFAULT);
+    for i in 0..8 {
+        f.push_view(Pose2::new(5.0 + 0.01 * (i % 3) as f64, 1.0, 0.0), 5.0, None);
+    }
+    let got = f.push_view(Pose2::new(5.8, 1.0, 0.0), 1.2, None);
+    assert!((got.x - 5.01).abs() < 0.02 && f.last_inliers() == 8, "{got:?}, {} inliers", f.last_inliers());
 }
