@@ -69,6 +69,12 @@ pub struct PlannerParams {
     pub stand_threshold: f64,
     /// How many of the best end nodes are tried for that guard per cycle.
     pub brake_checks: usize,
+    /// Every point of a trajectory before its end must also allow braking to a stop
+    /// and then standing this long (s) under `stand_threshold` (the end: `hold`): a cycle
+    /// that finds nothing better brakes wherever the robot then is. Shorter than `hold`:
+    /// the robot is not meant to stay there, only to survive until a later cycle finds
+    /// a way on (project addition).
+    pub path_hold: f64,
     /// Within this distance (m) of the goal the tree also gets a turn–drive–turn
     /// branch to the goal (see [`super::dock`]).
     pub dock_radius: f64,
@@ -109,6 +115,7 @@ impl Default for PlannerParams {
             hold: 4.0,
             stand_threshold: 0.5,
             brake_checks: 200,
+            path_hold: 2.0,
             dock_radius: 1.5,
             evade_lead: 2.0,
             guard: true,
@@ -203,6 +210,7 @@ impl PlannerParams {
             ("planner.rot_weight", self.rot_weight),
             ("planner.window", self.window),
             ("planner.guard_margin", self.guard_margin),
+            ("planner.path_hold", self.path_hold),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::invalid(f, format!("must be a finite number ≥ 0, got {v}")));

@@ -692,12 +692,52 @@ impl Planner {
         self.brake_survival(&self.tree.nodes[i], risk, th).is_none()
     }
 
+    /// Whether the robot can brake safely from node `i` and from every node before it
+    /// on its path (the root excepted: the present cannot be changed). A cycle that
+    /// finds nothing better brakes wherever the robot then is, so every point of a
+    /// committed trajectory must be a place to brake, not only its end: the end must
+    /// stay safe for `hold` after the stop, the points before it for `path_hold`
+    /// (long enough for the next cycles to find a way on). `memo` caches the answer
+    /// per node (0 unknown, 1 safe, 2 unsafe) across the candidates of one cycle.
+    fn path_brake_safe(&self, i: usize, risk: &dyn RiskField, th: f64, memo: &mut [u8]) -> bool {
+        let mut chain = vec![];
+        let mut k = i;
+        while k != 0 {
+            match memo[k] {
+                1 => break,
+                2 => {
+                    memo[i] = 2;
+                    return false;
+                }
+                _ => chain.push(k),
+            }
+            k = self.tree.nodes[k].parent as usize;
+        }
+        // From the root down: the first unsafe node makes its descendants unsafe too.
+        // `memo` holds the shorter hold's answer; the end's own is not cached.
+        let (hold, stand) = (self.params.path_hold, self.params.stand_threshold);
+        for (j, &c) in chain.iter().enumerate().rev() {
+            if self.brake_survival_with(&self.tree.nodes[c], risk, th, hold, stand).is_some() {
+                for &d in &chain[..=j] {
+                    memo[d] = 2;
+                }
+                return false;
+            }
+            memo[c] = 1;
+        }
+        self.brake_safe(i, risk, th)
+    }
+
     /// Braking from node `n` then standing for `hold`: the time at which the
     /// threshold is first exceeded, or `None` if never.
     fn brake_survival(&self, n: &Node, risk: &dyn RiskField, th: f64) -> Option<f64> {
+        self.brake_survival_with(n, risk, th, self.params.hold, self.params.stand_threshold)
+    }
+
+    fn brake_survival_with(&self, n: &Node, risk: &dyn RiskField, th: f64, hold: f64, stand_th: f64) -> Option<f64> {
         let dt = self.params.dt;
         let (mut pose, mut v, mut w, mut t) = (n.pose, n.v, n.w, n.t);
-        let hold_steps = (self.params.hold / dt).ceil() as usize;
+        let hold_steps = (hold / dt).ceil() as usize;
         let mut stopped = 0;
         for _ in 0..64 {
             if v.abs() < 1e-9 && w.abs() < 1e-9 {
@@ -718,9 +758,7 @@ impl Planner {
             // Standing, the robot is a sitting target for a prediction error:
             // it only stops where the risk stays well below the threshold.
             let standing = v.abs() < 1e-9 && w.abs() < 1e-9;
-            if risk.risk(pose.x, pose.y, t) > th
-                || (standing && risk.dynamic_risk(pose.x, pose.y, t) > self.params.stand_threshold)
-            {
+            if risk.risk(pose.x, pose.y, t) > th || (standing && risk.dynamic_risk(pose.x, pose.y, t) > stand_th) {
                 return Some(t);
             }
         }
@@ -749,9 +787,10 @@ impl Planner {
             }
         }
         cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut memo = vec![0u8; self.tree.len()];
         let mut best = 0usize;
         for &(_, i) in cands.iter().take(p.brake_checks) {
-            if self.brake_safe(i, risk, th) {
+            if self.path_brake_safe(i, risk, th, &mut memo) {
                 best = i;
                 break;
             }
@@ -759,7 +798,7 @@ impl Planner {
         if best == 0 {
             if let Some(e) = self.prev_end.filter(|&e| e != 0 && (e as usize) < self.tree.len()) {
                 let n = &self.tree.nodes[e as usize];
-                if n.risk <= th && self.brake_safe(e as usize, risk, th) {
+                if n.risk <= th && self.path_brake_safe(e as usize, risk, th, &mut memo) {
                     best = e as usize;
                 }
             }
@@ -788,7 +827,7 @@ impl Planner {
                 let mut best_t = stay_t;
                 for &(_, i) in all.iter().take(p.brake_checks) {
                     match self.brake_survival(&self.tree.nodes[i], risk, th) {
-                        None => {
+                        None if self.path_brake_safe(i, risk, th, &mut memo) => {
                             best = i;
                             break;
                         }
