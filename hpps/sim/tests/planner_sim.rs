@@ -191,19 +191,20 @@ fn no_stall_on_the_seeds_that_used_to_stall() {
     }
 }
 
-/// Crossing-crowd seeds (outside the other tests' range) on which the moving robot ran into a
-/// pedestrian it tracked: the navigator's control-rate guard brakes in time. Without it
-/// the same episodes still collide, so the guard is what this checks.
+/// A doorway-counterflow seed (outside the other tests' range) on which the moving robot runs
+/// into a pedestrian it tracked unless the navigator's control-rate guard brakes in time.
+/// Without it the same episode collides, so the guard is what this checks. (The
+/// crossing-crowd seeds 20006 and 20008 this used before no longer need the guard: the
+/// planner stopped committing to trajectories it could not brake on, planner_passive.)
 #[test]
 fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
-    let s = Scenario::load(&scenario_dir().join("crossing-crowd.toml")).unwrap();
-    for seed in [20006, 20008] {
-        let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
-        assert_ne!(guarded.outcome, Outcome::Collision, "seed {seed}: collided with the guard on");
-        assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
-        let mut cfg = SimConfig::default();
-        cfg.planner.guard = false;
-        let bare = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
-        assert_eq!(bare.outcome, Outcome::Collision, "seed {seed}: no collision without the guard either");
-    }
+    let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
+    let seed = 20020;
+    let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+    assert_ne!(guarded.outcome, Outcome::Collision, "seed {seed}: collided with the guard on");
+    assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
+    let mut cfg = SimConfig::default();
+    cfg.planner.guard = false;
+    let bare = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
+    assert_eq!(bare.outcome, Outcome::Collision, "seed {seed}: no collision without the guard either");
 }
