@@ -57,11 +57,13 @@ pub struct MmafParams {
     pub z_threshold: f64,
     /// Views of a trolley closer than this (m, robot frame) are not admitted once a view
     /// from at least this far has been ([`RangeGate`]); the estimate then rides on
-    /// odometry. Close up the trolley fills and overflows the image, and the bundled networks
-    /// (trained on trolleys from 1.4 m) fail there: in `hpps sim-approach` (seeds 3000–3019,
-    /// 1,050 views) the per-view centre error has a median of 0.27–0.72 m under 1.5 m and
-    /// 0.03–0.06 m from 2.5 to 5 m, and 67–100 % of the views under 2 m put the front at the
-    /// handle. 0 admits every view.
+    /// odometry. Close up the trolley fills and overflows the image: in `hpps sim-approach`
+    /// (seeds 1000–1019, 1,174 views, the bundled networks) the per-view centre error has a
+    /// median of 0.19–0.23 m under 1.5 m (where only 24–55 % of the views locate the trolley
+    /// at all), 0.11 m from 1.5 to 2.5 m and 0.03 m from 2.5 to 4 m. Since the mean weights
+    /// views by range ([`MmafParams::range_power`]), an admitted close view would outweigh
+    /// the better ones from farther; on the development seeds `--min-range 1.5` docked 67 %
+    /// where 2.5 docked 86 %. 0 admits every view.
     #[serde(default = "default_min_range")]
     pub min_range: f64,
     /// p: an inlier's weight in the mean is range^−p (range in m, floored at 1 m). A
