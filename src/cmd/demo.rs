@@ -255,6 +255,7 @@ pub fn run(a: Args) -> CliResult {
     let (ep, eh) = lp.final_error();
     let mean_ms = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
     let ended = if lp.done() { lp.outcome } else { LoopOutcome::Running };
+    let progressive = progressive_error(&rows);
     // With --json, stdout carries the JSON lines alone.
     let say = |line: String| if a.json { eprintln!("{line}") } else { println!("{line}") };
     say(format!(
@@ -272,6 +273,11 @@ pub fn run(a: Args) -> CliResult {
         mean_ms,
         lp.min_ped_gap
     ));
+    if let Some((first, close_m, close_deg, n)) = progressive {
+        say(format!(
+            "trolley estimate: {first:.3} m off at its first frame, {close_m:.3} m / {close_deg:.1} deg on average over the closest third ({n} frames)"
+        ));
+    }
     let summary = serde_json::json!({
         "adapter": gpu.summary.name, "seed": a.seed, "condition": condition.slug(),
         "detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path(),
@@ -282,6 +288,9 @@ pub fn run(a: Args) -> CliResult {
         "frames": lp.frames, "frames_located": lp.frames_located, "held_close": lp.filter.held_close(),
         "perception_latency_ms_mean": mean_ms, "latency": a.latency, "min_range_m": a.nets.min_range, "perception_hz": a.perception_hz,
         "wall_s": t_run.elapsed().as_secs_f64(),
+        "estimate_error_first_m": progressive.map(|p| p.0),
+        "estimate_error_closest_third_m": progressive.map(|p| p.1),
+        "estimate_yaw_error_closest_third_deg": progressive.map(|p| p.2),
     });
     output::write_bytes(&out.file("demo.json")?, serde_json::to_string_pretty(&summary)?.as_bytes(), true)?;
     if a.json {
@@ -291,6 +300,23 @@ pub fn run(a: Args) -> CliResult {
     }
     say(format!("wrote {}/frames/*.png, approach.gif, pose.png, demo.json", a.out.display()));
     Ok(())
+}
+
+/// The filtered estimate's error at its first frame and, averaged, over the closest third
+/// of the frames with an estimate (by the robot's distance to the trolley): whether
+/// progressive perception sharpened it. `(first m, closest m, closest deg, frames)`.
+fn progressive_error(rows: &[FrameRow]) -> Option<(f64, f64, f64, usize)> {
+    let with: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| r.estimate.map(|e| (r.robot.distance(&r.truth), e.distance(&r.truth), err_deg(&e, &r.truth))))
+        .collect();
+    let first = with.first()?.1;
+    let mut by_range = with.clone();
+    by_range.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = by_range.len().div_ceil(3);
+    let close = &by_range[..n];
+    let mean = |f: fn(&(f64, f64, f64)) -> f64| close.iter().map(f).sum::<f64>() / n as f64;
+    Some((first, mean(|c| c.1), mean(|c| c.2), n))
 }
 
 fn err_deg(a: &Pose2, b: &Pose2) -> f64 {
@@ -355,5 +381,35 @@ fn print_table(rows: &[FrameRow], adapter: &str) {
             format!("{:.2}, {:.2}", r.v, r.w),
             r.status
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(range: f64, err: Option<f64>) -> FrameRow {
+        let truth = Pose2::new(range, 0.0, 0.0);
+        FrameRow {
+            t: 0.0,
+            ms: 0.0,
+            detections: 0,
+            estimate: err.map(|e| Pose2::new(range + e, 0.0, 0.0)),
+            truth,
+            robot: Pose2::new(0.0, 0.0, 0.0),
+            v: 0.0,
+            w: 0.0,
+            status: String::new(),
+        }
+    }
+
+    #[test]
+    fn progressive_error_averages_the_closest_third_of_the_estimated_frames() {
+        let rows =
+            [row(7.0, None), row(6.0, Some(0.6)), row(5.0, Some(0.3)), row(4.0, Some(0.1)), row(3.0, Some(0.03))];
+        let (first, close, deg, n) = progressive_error(&rows).unwrap();
+        assert!((first - 0.6).abs() < 1e-12 && n == 2, "4 frames with an estimate, the closest 2: {first} {n}");
+        assert!((close - 0.065).abs() < 1e-12 && deg == 0.0, "{close}");
+        assert!(progressive_error(&[row(5.0, None)]).is_none());
     }
 }
