@@ -99,8 +99,8 @@ impl MmafParams {
         range_power: 4.0,
     };
 
-    /// The weight of a view from `range` m ([`MmafParams::range_power`]); 1 for a range or
-    /// power that is not a finite non-negative number.
+    /// The weight of a view from `range` m ([`MmafParams::range_power`]); 1 when that is not
+    /// a finite positive number (a NaN range or power).
     pub fn weight(&self, range: f64) -> f64 {
         let w = range.max(1.0).powf(-self.range_power);
         if w.is_finite() && w > 0.0 {
@@ -181,14 +181,9 @@ impl Mmaf {
         self.push_inner(t, obs, None, 1.0)
     }
 
-    /// As [`Mmaf::push`], with the observation's covariance (same frame as `obs`), so that
-    /// [`Mmaf::covariance`] can propagate it.
-    pub fn push_with_covariance(&mut self, obs: Pose2, cov: Cov3) -> Pose2 {
-        self.push_inner(f64::NAN, obs, Some(cov), 1.0)
-    }
-
     /// Adds a view from `range` m (robot frame), weighted in the mean by
-    /// [`MmafParams::weight`], with its covariance when there is one.
+    /// [`MmafParams::weight`], with its covariance (same frame as `obs`) when there is one,
+    /// so that [`Mmaf::covariance`] can propagate it.
     pub fn push_view(&mut self, obs: Pose2, range: f64, cov: Option<Cov3>) -> Pose2 {
         let w = self.params.weight(range);
         self.push_inner(f64::NAN, obs, cov, w)
@@ -234,6 +229,7 @@ impl Mmaf {
         let wsum: f64 = idx.iter().map(|&i| self.weights[i]).sum();
         let omega: Vec<f64> = idx.iter().map(|&i| self.weights[i] / wsum).collect();
         let covs: Option<Vec<Cov3>> = idx.iter().map(|&i| self.covs[i]).collect();
+        let omega2: f64 = omega.iter().map(|w| w * w).sum();
         if let Some(covs) = covs {
             let mut c = [[0.0; 3]; 3];
             for (ci, w) in covs.iter().zip(&omega) {
@@ -255,7 +251,7 @@ impl Mmaf {
         let mut c = [[0.0; 3]; 3];
         for (r, row) in c.iter_mut().enumerate() {
             for (q, v) in row.iter_mut().enumerate() {
-                *v = d.iter().map(|e| e[r] * e[q]).sum::<f64>() / (k - 1.0) * omega.iter().map(|w| w * w).sum::<f64>();
+                *v = d.iter().map(|e| e[r] * e[q]).sum::<f64>() / (k - 1.0) * omega2;
             }
         }
         Some(c)

@@ -9,7 +9,8 @@ fn mean_of_k_inliers_has_a_kth_of_the_covariance() {
     let c = [[0.04, 0.01, 0.002], [0.01, 0.09, -0.003], [0.002, -0.003, 0.0025]];
     let mut f = Mmaf::new(MmafParams::default());
     for i in 0..4 {
-        f.push_with_covariance(Pose2::new(2.0 + 0.01 * i as f64, 1.0, 0.3), c);
+        // The same range for all: equal weights.
+        f.push_view(Pose2::new(2.0 + 0.01 * i as f64, 1.0, 0.3), 3.0, Some(c));
     }
     let got = f.covariance().unwrap();
     for r in 0..3 {

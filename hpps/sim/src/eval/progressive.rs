@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 
 /// The filter used for the approach: a longer window than for the moving trolley,
 /// since the target is static.
-pub const APPROACH_MMAF: MmafParams = MmafParams { window: 10, z_threshold: 1.5, ..MmafParams::DEFAULT };
+pub const APPROACH_MMAF: MmafParams = MmafParams::DEFAULT;
 
 /// Range buckets of the report, metres from the camera to the trolley centre.
 pub const BUCKETS: [(f64, f64); 3] = [(5.0, 8.0), (3.5, 5.0), (2.0, 3.5)];
