@@ -216,7 +216,7 @@ pub struct TrolleyEstimate {
     /// RMS distance of the per-keypoint centre estimates C_i from C, metres
     /// (0 for one keypoint): a consistency check independent of the noise model.
     pub spread: f64,
-    /// What [`crate::relabel::resolve`] changed before the estimate (empty when it was off).
+    /// What [`crate::relabel`] changed before the estimate (empty when it was off).
     #[serde(default)]
     pub relabel: crate::relabel::Relabeling,
 }

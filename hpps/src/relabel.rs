@@ -1,31 +1,70 @@
-//! Resolving the trolley's symmetric keypoint labels with geometry. The trolley is nearly
-//! mirror-symmetric, so a keypoint net can swap (or a swap-invariant net leaves unassigned)
-//! the left and right joint of each pair, and the orientation net can point front for rear.
-//! Each keypoint gives its own centre estimate; a wrong labelling makes them disagree. Among
-//! the relabelings (each mirror pair swapped or not) × (yaw or yaw + π), [`resolve`] keeps the
-//! one whose per-keypoint centres agree best with each other and with the orientation
-//! (a flip costs (π/σ)², so a sharp orientation peak is not overturned), then drops keypoints
-//! whose centre is an outlier.
+//! Resolving the keypoint labels with geometry. The trolley is nearly symmetric, and a small
+//! keypoint net may not tell its joints apart: it can swap the left and right joint of a pair,
+//! or (the bundled net does) give all four wheel maps the same peaks, one at every visible
+//! wheel, and both handle maps the same two peaks. The orientation net can point front for
+//! rear. Each observed point, cut with the plane at its label's height, gives its own centre
+//! estimate, and a wrong labelling makes them disagree.
+//!
+//! [`resolve_peaks`] takes the net's heatmap peaks, each with the response of every joint's
+//! map there ([`Peak`]), and chooses the labelling (each peak one label or none, no label
+//! twice) × (yaw or yaw + π) of least cost: the confidence-weighted squared distances of the
+//! per-point centres from their mean in units of [`CENTRE_SIGMA`], plus for each peak left
+//! out its confidence × [`DROP_COST`], for each label a peak's own map ranks below its best
+//! [`LABEL_COST`] × ln(best / own), and for the flip (π/σ)² (a sharp orientation peak is not
+//! overturned). [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
+//! free, other labels not allowed).
 use crate::camera::CameraSetup;
-use crate::geometry::{screen_keypoints, yaw_to_robot, GeometryParams, KeypointObs, YawInput};
+use crate::geometry::{keypoint_point_base, yaw_to_robot, GeometryParams, KeypointObs, YawInput};
 use crate::pose::wrap_angle;
 use crate::trolley::TrolleyModel;
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 use std::f64::consts::PI;
 
 /// Spread (m) of the per-keypoint centres that costs as much as a 1σ orientation disagreement.
 pub const CENTRE_SIGMA: f64 = 0.08;
-/// A keypoint whose centre is farther than this from the others' (m) is dropped.
+/// A point whose centre is farther than this (m) from the others' costs more kept than left out.
 pub const OUTLIER_DIST: f64 = 0.3;
+/// What leaving out a peak of confidence 1 costs: that of a centre [`OUTLIER_DIST`] off.
+pub const DROP_COST: f64 = (OUTLIER_DIST / CENTRE_SIGMA) * (OUTLIER_DIST / CENTRE_SIGMA);
+/// Cost per unit of ln(best response / this label's response) of giving a peak a label its
+/// own maps rank lower: a label at half the best response costs as much as a centre 0.13 m off.
+pub const LABEL_COST: f64 = 4.0;
+/// Labels whose map responds with less than this share of the peak's best are not considered.
+pub const LABEL_RATIO: f64 = 0.5;
+/// Peaks considered per crop, strongest first (the search is exhaustive over labellings).
+pub const MAX_PEAKS: usize = 8;
 
-/// What [`resolve`] chose.
+/// One heatmap peak: a place in the image (pixels) where the keypoint net sees a joint, and
+/// the response of every joint's map there (`scores[j]`, heatmap values).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Peak {
+    /// Column, pixels.
+    pub u: f64,
+    /// Row, pixels.
+    pub v: f64,
+    /// Response of each joint's map at the peak, indexed by model keypoint id.
+    pub scores: Vec<f64>,
+}
+
+impl Peak {
+    /// The joint whose map responds most here and its response.
+    pub fn best(&self) -> (usize, f64) {
+        self.scores
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, f64::NEG_INFINITY), |b, (j, s)| if s > b.1 { (j, s) } else { b })
+    }
+}
+
+/// What the relabeling chose.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Relabeling {
-    /// Mirror pairs (model ids) whose labels were swapped.
-    pub swapped: Vec<(usize, usize)>,
+    /// (the net's label, the label given) of every kept point whose label changed.
+    pub moved: Vec<(usize, usize)>,
     /// Whether the yaw was turned by π.
     pub flipped: bool,
-    /// Model ids (after relabeling) dropped as outliers.
+    /// The net's labels of the points left out as outliers.
     pub dropped: Vec<usize>,
     /// Weighted RMS distance of the per-keypoint centres from their mean, chosen labelling (m).
     pub spread: f64,
@@ -34,7 +73,7 @@ pub struct Relabeling {
 impl Relabeling {
     /// Whether the answer differs from the network's own labels and yaw.
     pub fn changed(&self) -> bool {
-        !self.swapped.is_empty() || self.flipped || !self.dropped.is_empty()
+        !self.moved.is_empty() || self.flipped || !self.dropped.is_empty()
     }
 }
 
@@ -56,29 +95,30 @@ pub fn mirror_pairs(model: &TrolleyModel) -> Vec<(usize, usize)> {
     out
 }
 
-/// Weighted centre spread of ground points `pts` (model id, base-frame point, weight) for the
-/// trolley yaw `theta`: (mean centre, weighted mean squared distance, per-point centres).
-fn centres(model: &TrolleyModel, pts: &[(usize, DVec3, f64)], theta: f64) -> ([f64; 2], f64, Vec<[f64; 2]>) {
-    let (s, c) = theta.sin_cos();
-    let cs: Vec<[f64; 2]> = pts
-        .iter()
-        .map(|&(id, x, _)| {
-            let y = &model.keypoints[id];
-            [x.x - (c * y.x - s * y.y), x.y - (s * y.x + c * y.y)]
+/// Labelled keypoints (one per joint) as peaks: each responds fully to its own label and, a
+/// hair less, to its mirror twin's, so a mirror swap is free but other labels are not allowed.
+pub fn peaks_from_labels(model: &TrolleyModel, kps: &[KeypointObs]) -> Vec<Peak> {
+    let pairs = mirror_pairs(model);
+    kps.iter()
+        .map(|k| {
+            let mut scores = vec![0.0; model.len().max(k.id + 1)];
+            scores[k.id] = k.conf;
+            for &(a, b) in &pairs {
+                let twin = if k.id == a {
+                    b
+                } else if k.id == b {
+                    a
+                } else {
+                    continue;
+                };
+                scores[twin] = k.conf * (1.0 - 1e-6);
+            }
+            Peak { u: k.u, v: k.v, scores }
         })
-        .collect();
-    let w: f64 = pts.iter().map(|p| p.2).sum();
-    let m = [
-        cs.iter().zip(pts).map(|(q, p)| p.2 * q[0]).sum::<f64>() / w,
-        cs.iter().zip(pts).map(|(q, p)| p.2 * q[1]).sum::<f64>() / w,
-    ];
-    let var = cs.iter().zip(pts).map(|(q, p)| p.2 * ((q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2))).sum::<f64>() / w;
-    (m, var, cs)
+        .collect()
 }
 
-/// Chooses the labelling and yaw; returns the relabelled keypoints (outliers removed), the
-/// yaw input to use and what was done. Keypoints that fail the geometry's own guards are
-/// passed on unchanged, so `locate` still reports why.
+/// [`resolve_peaks`] for labelled keypoints, one per joint ([`peaks_from_labels`]).
 pub fn resolve(
     setup: &CameraSetup,
     model: &TrolleyModel,
@@ -86,114 +126,184 @@ pub fn resolve(
     yaw: &YawInput,
     p: &GeometryParams,
 ) -> (Vec<KeypointObs>, YawInput, Relabeling) {
-    let none = Relabeling {
-        swapped: vec![],
-        flipped: false,
-        dropped: vec![],
-        spread: 0.0,
-    };
-    let outcomes = screen_keypoints(setup, model, kps, p);
-    let good: Vec<(usize, usize, DVec3, f64)> = outcomes
-        .iter()
-        .enumerate()
-        .filter_map(|(i, o)| o.result.ok().map(|x| (i, o.id, x, kps[i].conf.max(1e-3))))
-        .collect();
-    if good.len() < 2 || !yaw.yaw.is_finite() {
-        return (kps.to_vec(), *yaw, none);
+    if !yaw.yaw.is_finite() {
+        return (kps.to_vec(), *yaw, Relabeling::default());
     }
-    let pairs = mirror_pairs(model);
-    let swap_id = |id: usize, mask: usize| -> usize {
-        for (b, &(a, c)) in pairs.iter().enumerate() {
-            if mask >> b & 1 == 1 {
-                if id == a {
-                    return c;
-                }
-                if id == c {
-                    return a;
-                }
+    resolve_peaks(setup, model, &peaks_from_labels(model, kps), yaw, p)
+}
+
+/// One way a peak can be read: as label `label`, at ground point `point` (robot base frame).
+#[derive(Clone, Copy)]
+struct Reading {
+    label: usize,
+    point: DVec3,
+    weight: f64,
+    cost: f64,
+}
+
+struct Search<'a> {
+    model: &'a TrolleyModel,
+    readings: Vec<Vec<Reading>>,
+    drop: Vec<f64>,
+    thetas: [f64; 2],
+    flip_cost: f64,
+    used: Vec<bool>,
+    chosen: Vec<Option<usize>>,
+    best: Option<(f64, Vec<Option<usize>>, usize)>,
+}
+
+impl Search<'_> {
+    /// Weighted squared spread (in CENTRE_SIGMA units) of the chosen readings' centres for yaw θ,
+    /// and the weighted RMS spread in metres.
+    fn spread(&self, theta: f64) -> (f64, f64) {
+        let (s, c) = theta.sin_cos();
+        let mut pts = vec![];
+        for (i, ch) in self.chosen.iter().enumerate() {
+            if let Some(r) = ch.map(|k| self.readings[i][k]) {
+                let m = &self.model.keypoints[r.label];
+                pts.push((r.weight, r.point.x - (c * m.x - s * m.y), r.point.y - (s * m.x + c * m.y)));
             }
         }
-        id
+        let w: f64 = pts.iter().map(|p| p.0).sum();
+        let mx = pts.iter().map(|p| p.0 * p.1).sum::<f64>() / w;
+        let my = pts.iter().map(|p| p.0 * p.2).sum::<f64>() / w;
+        let ss: f64 = pts.iter().map(|p| p.0 * ((p.1 - mx).powi(2) + (p.2 - my).powi(2))).sum();
+        (ss / (CENTRE_SIGMA * CENTRE_SIGMA), (ss / w).sqrt())
+    }
+
+    fn run(&mut self, i: usize, cost: f64) {
+        if self.best.as_ref().is_some_and(|b| cost >= b.0) {
+            return; // the spread only adds
+        }
+        if i == self.readings.len() {
+            if self.chosen.iter().all(Option::is_none) {
+                return;
+            }
+            for f in 0..2 {
+                let total = cost + self.spread(self.thetas[f]).0 + if f == 1 { self.flip_cost } else { 0.0 };
+                if self.best.as_ref().is_none_or(|b| total < b.0) {
+                    self.best = Some((total, self.chosen.clone(), f));
+                }
+            }
+            return;
+        }
+        for k in 0..self.readings[i].len() {
+            let r = self.readings[i][k];
+            if !self.used[r.label] {
+                self.used[r.label] = true;
+                self.chosen[i] = Some(k);
+                self.run(i + 1, cost + r.cost);
+                self.chosen[i] = None;
+                self.used[r.label] = false;
+            }
+        }
+        self.run(i + 1, cost + self.drop[i]);
+    }
+}
+
+/// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
+/// returns the kept points as labelled keypoints (by label), the yaw input to use and what
+/// was done. A peak none of whose labels passes the geometry's guards is passed on with its
+/// best label (when free), so `locate` still reports why.
+pub fn resolve_peaks(
+    setup: &CameraSetup,
+    model: &TrolleyModel,
+    peaks: &[Peak],
+    yaw: &YawInput,
+    p: &GeometryParams,
+) -> (Vec<KeypointObs>, YawInput, Relabeling) {
+    let mut order: Vec<&Peak> = peaks.iter().filter(|q| q.best().1.is_finite()).collect();
+    order.sort_by(|a, b| b.best().1.total_cmp(&a.best().1));
+    order.truncate(MAX_PEAKS);
+    let mut readings = vec![];
+    let mut drop = vec![];
+    let mut kept_peaks = vec![];
+    let mut unusable = vec![];
+    for q in order {
+        let (_, top) = q.best();
+        let px = DVec2::new(q.u, q.v);
+        let rs: Vec<Reading> = (0..model.len().min(q.scores.len()))
+            .filter(|&l| {
+                q.scores[l] >= p.min_conf && q.scores[l] >= LABEL_RATIO * top && q.u.is_finite() && q.v.is_finite()
+            })
+            .filter_map(|l| {
+                let point = keypoint_point_base(setup, px, model.keypoints[l].zeta, p).ok()?;
+                let weight = q.scores[l].max(1e-3);
+                Some(Reading {
+                    label: l,
+                    point,
+                    weight,
+                    cost: LABEL_COST * weight * (top / q.scores[l]).ln(),
+                })
+            })
+            .collect();
+        if rs.is_empty() {
+            unusable.push(q);
+        } else {
+            drop.push(DROP_COST * top.max(1e-3));
+            readings.push(rs);
+            kept_peaks.push(q);
+        }
+    }
+    let passthrough = |q: &Peak| {
+        let (id, conf) = q.best();
+        KeypointObs::new(id, q.u, q.v, conf)
     };
-    let w: f64 = good.iter().map(|g| g.3).sum();
-    let centroid =
-        [good.iter().map(|g| g.3 * g.2.x).sum::<f64>() / w, good.iter().map(|g| g.3 * g.2.y).sum::<f64>() / w];
+    if readings.is_empty() || !yaw.yaw.is_finite() {
+        let out = kept_peaks.iter().chain(&unusable).map(|q| passthrough(q)).collect();
+        return (out, *yaw, Relabeling::default());
+    }
+    let pts: Vec<DVec3> = readings.iter().map(|r| r[0].point).collect();
+    let centroid = [
+        pts.iter().map(|x| x.x).sum::<f64>() / pts.len() as f64,
+        pts.iter().map(|x| x.y).sum::<f64>() / pts.len() as f64,
+    ];
     let theta0 = yaw_to_robot(setup, yaw, centroid);
-    let sigma = yaw.sigma.max(1e-3);
-    let mut best: Option<(f64, usize, bool)> = None;
-    for mask in 0..(1usize << pairs.len()) {
-        // A swap needs at least one keypoint of that pair, or it is the same hypothesis.
-        let relevant = pairs
-            .iter()
-            .enumerate()
-            .all(|(b, &(a, c))| mask >> b & 1 == 0 || good.iter().any(|g| g.1 == a || g.1 == c));
-        if !relevant {
-            continue;
-        }
-        let ids: Vec<usize> = good.iter().map(|g| swap_id(g.1, mask)).collect();
-        let mut seen = vec![false; model.len()];
-        if ids.iter().any(|&i| std::mem::replace(&mut seen[i], true)) {
-            continue; // two keypoints on one label
-        }
-        let pts: Vec<(usize, DVec3, f64)> = good.iter().zip(&ids).map(|(g, &id)| (id, g.2, g.3)).collect();
-        for flip in [false, true] {
-            let th = wrap_angle(theta0 + if flip { PI } else { 0.0 });
-            let (_, var, _) = centres(model, &pts, th);
-            let cost = var / (CENTRE_SIGMA * CENTRE_SIGMA)
-                + if flip { (PI / sigma).powi(2) } else { 0.0 }
-                + 1e-9 * mask.count_ones() as f64;
-            if best.is_none_or(|b| cost < b.0) {
-                best = Some((cost, mask, flip));
-            }
-        }
-    }
-    let Some((_, mask, flip)) = best else { return (kps.to_vec(), *yaw, none) };
-    let theta = wrap_angle(theta0 + if flip { PI } else { 0.0 });
-    let mut pts: Vec<(usize, usize, DVec3, f64)> = good.iter().map(|g| (g.0, swap_id(g.1, mask), g.2, g.3)).collect();
-    // Outliers: a keypoint whose centre is far from the mean of the others.
-    let mut dropped = vec![];
-    while pts.len() >= 3 {
-        let simple: Vec<(usize, DVec3, f64)> = pts.iter().map(|q| (q.1, q.2, q.3)).collect();
-        let (_, _, cs) = centres(model, &simple, theta);
-        let mut worst: Option<(usize, f64)> = None;
-        for i in 0..pts.len() {
-            let (mut mx, mut my, mut ww) = (0.0, 0.0, 0.0);
-            for (j, q) in pts.iter().enumerate() {
-                if j != i {
-                    mx += q.3 * cs[j][0];
-                    my += q.3 * cs[j][1];
-                    ww += q.3;
+    let n = readings.len();
+    let mut search = Search {
+        model,
+        readings,
+        drop,
+        thetas: [theta0, wrap_angle(theta0 + PI)],
+        flip_cost: (PI / yaw.sigma.max(1e-3)).powi(2),
+        used: vec![false; model.len()],
+        chosen: vec![None; n],
+        best: None,
+    };
+    search.run(0, 0.0);
+    let Some((_, chosen, f)) = search.best.take() else {
+        let out = kept_peaks.iter().chain(&unusable).map(|q| passthrough(q)).collect();
+        return (out, *yaw, Relabeling::default());
+    };
+    search.chosen = chosen.clone();
+    let spread = search.spread(search.thetas[f]).1;
+    let mut out = vec![];
+    let mut r = Relabeling { flipped: f == 1, spread, ..Default::default() };
+    for (i, ch) in chosen.iter().enumerate() {
+        let q = kept_peaks[i];
+        let own = q.best().0;
+        match ch.map(|k| search.readings[i][k]) {
+            Some(rd) => {
+                if rd.label != own {
+                    r.moved.push((own, rd.label));
                 }
+                out.push(KeypointObs::new(rd.label, q.u, q.v, q.scores[rd.label]));
             }
-            let d = (cs[i][0] - mx / ww).hypot(cs[i][1] - my / ww);
-            if worst.is_none_or(|b| d > b.1) {
-                worst = Some((i, d));
-            }
-        }
-        match worst {
-            Some((i, d)) if d > OUTLIER_DIST => dropped.push(pts.remove(i).1),
-            _ => break,
+            None => r.dropped.push(own),
         }
     }
-    let simple: Vec<(usize, DVec3, f64)> = pts.iter().map(|q| (q.1, q.2, q.3)).collect();
-    let (_, var, _) = centres(model, &simple, theta);
-    let kept: std::collections::HashMap<usize, usize> = pts.iter().map(|q| (q.0, q.1)).collect();
-    let screened_out: Vec<usize> = (0..kps.len()).filter(|i| !good.iter().any(|g| g.0 == *i)).collect();
-    let mut out: Vec<KeypointObs> = vec![];
-    for (i, k) in kps.iter().enumerate() {
-        if let Some(&id) = kept.get(&i) {
-            out.push(KeypointObs { id, ..*k });
-        } else if screened_out.contains(&i) {
-            out.push(*k);
+    for q in unusable {
+        let k = passthrough(q);
+        if !out.iter().any(|o| o.id == k.id) {
+            out.push(k);
         }
     }
-    let swapped: Vec<(usize, usize)> =
-        pairs.iter().enumerate().filter(|(b, _)| mask >> b & 1 == 1).map(|(_, p)| *p).collect();
+    out.sort_by_key(|k| k.id);
     let yaw_out = YawInput {
-        yaw: wrap_angle(yaw.yaw + if flip { PI } else { 0.0 }),
+        yaw: wrap_angle(yaw.yaw + if r.flipped { PI } else { 0.0 }),
         ..*yaw
     };
-    (out, yaw_out, Relabeling { swapped, flipped: flip, dropped, spread: var.sqrt() })
+    (out, yaw_out, r)
 }
 
 #[cfg(test)]
@@ -240,7 +350,9 @@ mod tests {
         // One wheel of the rear pair missing, so the mean centre is biased by the swap.
         swapped.retain(|k| k.id != 3);
         let (fixed, y, r) = resolve(&s, &m, &swapped, &robot_yaw(pose.theta, 0.05), &GeometryParams::default());
-        assert_eq!(r.swapped, vec![(0, 1), (4, 5)]);
+        let mut moved = r.moved.clone();
+        moved.sort();
+        assert_eq!(moved, vec![(0, 1), (1, 0), (4, 5), (5, 4)]);
         assert!(!r.flipped && r.changed() && r.spread < 1e-6, "{r:?}");
         for k in &fixed {
             let t = truth.iter().find(|t| t.id == k.id).unwrap();
@@ -287,5 +399,46 @@ mod tests {
         assert_eq!(o, one);
         assert!(!r.changed());
         assert!(resolve(&s, &m, &[], &robot_yaw(0.0, 0.05), &GeometryParams::default()).0.is_empty());
+    }
+
+    /// Peaks as a net that cannot tell the wheels (nor the handle ends) apart gives them: one
+    /// at each visible joint, responding equally to every label of its kind.
+    fn collapsed_peaks(s: &CameraSetup, m: &TrolleyModel, pose: &Pose2) -> Vec<Peak> {
+        observe(s, m, pose)
+            .iter()
+            .map(|k| {
+                let kind: Vec<usize> = if k.id < 4 { vec![0, 1, 2, 3] } else { vec![4, 5] };
+                let scores =
+                    (0..m.len()).map(|l| if kind.contains(&l) { 0.8 + 0.01 * l as f64 } else { 0.02 }).collect();
+                Peak { u: k.u, v: k.v, scores }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn collapsed_wheel_and_handle_maps_are_labelled_by_the_geometry() {
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        for pose in [Pose2::new(4.0, 0.4, 0.6), Pose2::new(3.0, -0.5, 2.5), Pose2::new(6.0, 1.0, -1.2)] {
+            let mut peaks = collapsed_peaks(&s, &m, &pose);
+            // A wheel of another trolley 1 m to the side, in the crop.
+            let other = observe(&s, &m, &Pose2::new(pose.x, pose.y + 1.0, pose.theta));
+            let o = other.iter().find(|k| k.id < 4).unwrap();
+            peaks.push(Peak {
+                u: o.u,
+                v: o.v,
+                scores: (0..m.len()).map(|l| if l < 4 { 0.7 } else { 0.0 }).collect(),
+            });
+            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+            let truth = observe(&s, &m, &pose);
+            assert_eq!(kps.len(), truth.len(), "{pose:?}: {r:?}");
+            for k in &kps {
+                let t = truth.iter().find(|t| t.id == k.id).unwrap();
+                assert!((t.u - k.u).abs() < 1e-9 && (t.v - k.v).abs() < 1e-9, "{pose:?}: label {} misplaced", k.id);
+            }
+            assert_eq!(r.dropped.len(), 1, "the other trolley's wheel is left out: {r:?}");
+            let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
+            assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 0.02, "{pose:?}: {:?}", e.pose);
+        }
     }
 }

@@ -9,6 +9,7 @@
 //! HRNet plus a separate orientation network (a MEBOW file whose heatmaps are not used).
 use crate::hrnet::{GraphOptions, PoseModel};
 use crate::runner::{extend, halve_on_limit};
+use hpps::relabel::Peak;
 use hpps_runtime::preprocess::{Crop, IMAGENET_MEAN, IMAGENET_STD};
 use hpps_runtime::{Error, Executable, Gpu, Image, Preprocessor, Result, Shape, Weights};
 use std::collections::HashMap;
@@ -37,6 +38,89 @@ pub struct Pose {
     pub keypoints: Vec<Keypoint>,
     /// Softmax over the bins (bin j = j·360/B degrees), when an orientation net is loaded.
     pub orientation: Option<Vec<f32>>,
+    /// Every distinct peak of the heatmaps, with each joint's response there
+    /// ([`heatmap_peaks`]): what [`hpps::relabel::resolve_peaks`] labels.
+    pub peaks: Vec<Peak>,
+}
+
+/// Heatmap local maxima below this value are not peaks (the geometry's `min_conf` is 0.2).
+pub const PEAK_MIN: f32 = 0.1;
+/// Local maxima of different joints' maps this close (heatmap cells, either axis) are one peak.
+pub const PEAK_MERGE_CELLS: usize = 2;
+/// Peaks kept per crop, strongest first.
+pub const MAX_PEAKS: usize = 12;
+
+/// The distinct peaks of one crop's heatmaps `hm` ([joints, h, w], row-major), in original
+/// image pixels: local maxima of every joint's map of at least [`PEAK_MIN`], strongest first,
+/// pooled across joints (within [`PEAK_MERGE_CELLS`] cells they are one place), each with the
+/// largest response of every joint's map within that distance. A net that cannot tell the
+/// wheels apart gives each wheel map a peak at every wheel; pooled, that is one peak per
+/// wheel, responding to all four wheel labels. Positions use HRNet's decode (quarter-cell
+/// shift towards the larger neighbour, then the crop's affine), so the strongest peak of a
+/// joint is where [`hpps_runtime::reference::heatmap_decode`] puts it.
+pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop) -> Vec<Peak> {
+    let plane = |j: usize| &hm[j * h * w..(j + 1) * h * w];
+    let mut maxima = vec![];
+    for j in 0..joints {
+        let p = plane(j);
+        for y in 0..h {
+            for x in 0..w {
+                let v = p[y * w + x];
+                if v.is_nan() || v < PEAK_MIN {
+                    continue;
+                }
+                // A plateau counts once: strictly above earlier neighbours, at least the later ones.
+                let is_max = (y.saturating_sub(1)..(y + 2).min(h)).all(|yy| {
+                    (x.saturating_sub(1)..(x + 2).min(w)).all(|xx| {
+                        let o = p[yy * w + xx];
+                        (yy, xx) == (y, x) || if (yy, xx) < (y, x) { v > o } else { v >= o }
+                    })
+                });
+                if is_max {
+                    maxima.push((v, j, x, y));
+                }
+            }
+        }
+    }
+    maxima.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let near = |a: (usize, usize), b: (usize, usize)| a.0.abs_diff(b.0).max(a.1.abs_diff(b.1)) <= PEAK_MERGE_CELLS;
+    let mut places: Vec<(usize, usize, usize)> = vec![];
+    for &(_, j, x, y) in &maxima {
+        if places.len() < MAX_PEAKS && !places.iter().any(|&(_, px, py)| near((px, py), (x, y))) {
+            places.push((j, x, y));
+        }
+    }
+    let sc = crop.scale[0] as f64 * 200.0 / w as f64;
+    places
+        .into_iter()
+        .map(|(j, x, y)| {
+            let p = plane(j);
+            let at = |x: usize, y: usize| p[y * w + x] as f64;
+            let (mut fx, mut fy) = (x as f64, y as f64);
+            if x > 1 && x < w - 1 && y > 1 && y < h - 1 {
+                fx += 0.25 * (at(x + 1, y) - at(x - 1, y)).signum() * ((at(x + 1, y) != at(x - 1, y)) as i32 as f64);
+                fy += 0.25 * (at(x, y + 1) - at(x, y - 1)).signum() * ((at(x, y + 1) != at(x, y - 1)) as i32 as f64);
+            }
+            let r = PEAK_MERGE_CELLS;
+            let scores = (0..joints)
+                .map(|k| {
+                    let q = plane(k);
+                    let mut m = f32::NEG_INFINITY;
+                    for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+                        for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
+                            m = m.max(q[yy * w + xx]);
+                        }
+                    }
+                    m as f64
+                })
+                .collect();
+            Peak {
+                u: crop.center[0] as f64 + (fx - w as f64 * 0.5) * sc,
+                v: crop.center[1] as f64 + (fy - h as f64 * 0.5) * sc,
+                scores,
+            }
+        })
+        .collect()
 }
 
 /// Check a box (x0, y0, x1, y1) in pixels of a `width` x `height` image and turn it into
@@ -146,7 +230,7 @@ impl PoseEstimator {
                 s,
                 &GraphOptions {
                     intermediates: false,
-                    heatmaps: false,
+                    heatmaps: true,
                     orientation: own,
                     decode: true,
                 },
@@ -207,9 +291,11 @@ impl PoseEstimator {
         let out = c.keypoints.run_with(|enc| pre.record(enc))?;
         let mut orientation = None;
         let mut kps = None;
+        let mut heat = None;
         for (name, t) in out {
             match name.as_str() {
                 "keypoints" => kps = Some(t),
+                "heatmaps" => heat = Some(t),
                 "orientation" => orientation = Some(t),
                 _ => {}
             }
@@ -221,6 +307,12 @@ impl PoseEstimator {
         }
         let kps = kps.ok_or_else(|| Error::invalid("internal: the keypoint graph has no `keypoints` output"))?;
         kps.check_finite("the keypoint network's output `keypoints`")?;
+        let heat = heat.ok_or_else(|| Error::invalid("internal: the keypoint graph has no `heatmaps` output"))?;
+        heat.check_finite("the keypoint network's output `heatmaps`")?;
+        let (hh, hw) = match heat.shape[..] {
+            [_, _, h, w] => (h, w),
+            _ => return Err(Error::invalid(format!("internal: heatmaps of shape {:?}, not [n, k, h, w]", heat.shape))),
+        };
         if let Some(o) = &orientation {
             o.check_finite("the orientation network's output `orientation`")?;
         }
@@ -237,7 +329,69 @@ impl PoseEstimator {
                     })
                     .collect(),
                 orientation: orientation.as_ref().zip(bins).map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
+                peaks: heatmap_peaks(&heat.data[i * k * hh * hw..(i + 1) * k * hh * hw], k, hh, hw, crop),
             })
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hpps_runtime::reference::{heatmap_decode, Tensor};
+    use hpps_runtime::Shape;
+
+    /// Heatmaps [joints, 64, 48] with Gaussian blobs (σ 2 cells) at `blobs`: (joint, x, y, peak).
+    fn maps(joints: usize, blobs: &[(usize, f32, f32, f32)]) -> Vec<f32> {
+        let (h, w) = (64, 48);
+        let mut hm = vec![0.0f32; joints * h * w];
+        for &(j, bx, by, a) in blobs {
+            for y in 0..h {
+                for x in 0..w {
+                    let d2 = (x as f32 - bx).powi(2) + (y as f32 - by).powi(2);
+                    let v = &mut hm[(j * h + y) * w + x];
+                    *v = v.max(a * (-d2 / 8.0).exp());
+                }
+            }
+        }
+        hm
+    }
+
+    #[test]
+    fn peaks_are_pooled_across_joints_and_the_strongest_is_where_the_decode_puts_it() {
+        let crop = Crop { center: [300.0, 200.0], scale: [0.96, 1.28] };
+        // Joints 0 and 1 see the same two wheels (as the bundled net's wheel maps do), joint 2
+        // one of them a cell off, joint 3 its own place; a faint bump stays under PEAK_MIN.
+        let blobs = [(0, 10.0, 50.0, 0.9), (0, 30.0, 52.0, 0.7), (1, 10.0, 50.0, 0.8), (1, 30.0, 52.0, 0.75)];
+        let hm = maps(4, &[&blobs[..], &[(2, 31.0, 52.0, 0.6), (3, 24.0, 8.0, 0.95), (3, 40.0, 20.0, 0.05)]].concat());
+        let peaks = heatmap_peaks(&hm, 4, 64, 48, &crop);
+        assert_eq!(peaks.len(), 3, "{peaks:?}");
+        // Strongest first: joint 3's own place, then the two wheels.
+        assert_eq!(peaks.iter().map(|p| p.best().0).collect::<Vec<_>>(), vec![3, 0, 1]);
+        let wheel = &peaks[2];
+        assert!((wheel.scores[0] - 0.7).abs() < 1e-6 && (wheel.scores[1] - 0.75).abs() < 1e-6, "{wheel:?}");
+        assert!((wheel.scores[2] - 0.6).abs() < 1e-6 && wheel.scores[3] < 0.01, "{wheel:?}");
+        // Each joint's strongest peak is the reference decode of that joint's map.
+        let t = Tensor::new(Shape::new(1, 4, 64, 48), hm.iter().map(|&v| v as f64).collect());
+        let decoded = heatmap_decode(&t, &[crop]);
+        for (j, d) in decoded.iter().enumerate() {
+            let p =
+                peaks.iter().filter(|p| p.scores[j] > 0.1).max_by(|a, b| a.scores[j].total_cmp(&b.scores[j])).unwrap();
+            if p.best().0 == j {
+                assert!((p.u - d[0]).abs() < 1e-4 && (p.v - d[1]).abs() < 1e-4, "joint {j}: {p:?} vs {d:?}");
+            }
+        }
+        // Pixels: the crop's affine (scale 0.96 * 200 / 48 = 4 px per cell).
+        assert!(
+            (peaks[0].u - (300.0 + (24.0 - 24.0) * 4.0)).abs() < 1.01
+                && (peaks[0].v - (200.0 + (8.0 - 32.0) * 4.0)).abs() < 1.01
+        );
+    }
+
+    #[test]
+    fn flat_maps_have_no_peaks() {
+        let crop = Crop { center: [100.0, 100.0], scale: [1.0, 1.33] };
+        assert!(heatmap_peaks(&vec![0.0; 2 * 64 * 48], 2, 64, 48, &crop).is_empty());
+        assert_eq!(heatmap_peaks(&vec![0.5; 64 * 48], 1, 64, 48, &crop).len(), 1, "a plateau is one peak");
     }
 }

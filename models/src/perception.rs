@@ -29,8 +29,9 @@ use crate::keypoints::{Keypoint, PoseEstimator};
 use crate::nms::{Detection, NmsConfig};
 use crate::yolov5::Yolov5;
 use hpps::filter::{rotate_covariance, Cov3};
-use hpps::geometry::{locate, GeometryParams, KeypointObs, TrolleyEstimate};
+use hpps::geometry::{locate_labelled, GeometryParams, KeypointObs, TrolleyEstimate};
 use hpps::orientation::{decode_standard, OrientationEstimate};
+use hpps::relabel::{resolve_peaks, Relabeling};
 use hpps::ros::{PoseWithCovarianceStamped, BASE_FOOTPRINT, ODOM};
 use hpps::tracker::{Tracker, TrackerParams};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
@@ -46,8 +47,12 @@ pub const MAX_IDLE: usize = 4;
 pub struct IdleTrolley {
     /// Its detection box, class and confidence (original pixels).
     pub detection: Detection,
-    /// The keypoints decoded in its box (original pixels).
+    /// The keypoints decoded in its box (original pixels): each joint's strongest peak.
     pub keypoints: Vec<Keypoint>,
+    /// The keypoints as the geometry labelled them from the heatmap peaks
+    /// ([`hpps::relabel::resolve_peaks`]; the decoded ones when relabeling is off): what the
+    /// estimate used.
+    pub labelled: Vec<KeypointObs>,
     /// The decoded orientation distribution, when the network has an orientation head.
     pub orientation: Option<OrientationEstimate>,
     /// The orientation network's bins (softmax), for evaluation and logging.
@@ -340,14 +345,22 @@ impl Perception {
                     let probs: Vec<f64> = probs.iter().map(|&x| x as f64).collect();
                     decode_standard(&probs).ok()
                 });
-                let kps = keypoint_obs(&p.keypoints);
-                let estimate = orientation
-                    .as_ref()
-                    .and_then(|o| locate(&self.setup, &self.model, &kps, &o.yaw_input(), &self.geometry).estimate);
+                let mut labelled = keypoint_obs(&p.keypoints);
+                let estimate = orientation.as_ref().and_then(|o| {
+                    let (mut yaw, mut relabel) = (o.yaw_input(), Relabeling::default());
+                    if self.geometry.relabel {
+                        (labelled, yaw, relabel) =
+                            resolve_peaks(&self.setup, &self.model, &p.peaks, &yaw, &self.geometry);
+                    }
+                    let mut e = locate_labelled(&self.setup, &self.model, &labelled, &yaw, &self.geometry).estimate?;
+                    e.relabel = relabel;
+                    Some(e)
+                });
                 let orientation_bins = p.orientation.unwrap_or_default();
                 IdleTrolley {
                     detection,
                     keypoints: p.keypoints,
+                    labelled,
                     orientation,
                     orientation_bins,
                     estimate,

@@ -9,7 +9,6 @@ use super::{CliResult, DeviceArgs, Progress};
 use crate::annotate;
 use crate::perception::NetworkArgs;
 use hpps::geometry::{locate, GeometryParams};
-use hpps::relabel::resolve;
 use hpps::tracker::Tracker;
 use hpps::Pose2;
 use hpps_models::nms::NmsConfig;
@@ -93,6 +92,7 @@ fn run_frame(
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(t, _)| {
                 let keypoints = t.keypoint_obs();
+                let net_keypoints = keypoints.clone();
                 let orientation: Vec<f64> = t.orientation_bins.iter().map(|&x| x as f64).collect();
                 let pose = t.estimate.as_ref().map(|e| e.pose);
                 let plain = GeometryParams { relabel: false, ..p.geometry };
@@ -101,17 +101,22 @@ fn run_frame(
                     .as_ref()
                     .and_then(|o| locate(&p.setup, &p.model, &keypoints, &o.yaw_input(), &plain).estimate)
                     .map(|e| e.pose);
-                // The keypoints as the geometry relabelled them (what the accuracy is scored on).
-                let (keypoints, relabel) = match &t.orientation {
-                    Some(o) if p.geometry.relabel => {
-                        let (k, _, r) = resolve(&p.setup, &p.model, &keypoints, &o.yaw_input(), &p.geometry);
-                        (k, Some(r))
-                    }
+                // The keypoints as the geometry labelled them (what the accuracy is scored on).
+                let (keypoints, relabel) = match t.estimate.as_ref() {
+                    Some(e) if p.geometry.relabel => (t.labelled.clone(), Some(e.relabel.clone())),
                     _ => (keypoints, None),
                 };
                 // The orientation network's own yaw (a relabeling flip is counted separately).
                 let yaw = t.orientation.map(|o| o.yaw);
-                NetTrolley { keypoints, orientation, yaw, pose, pose_plain, relabel }
+                NetTrolley {
+                    keypoints,
+                    net_keypoints,
+                    orientation,
+                    yaw,
+                    pose,
+                    pose_plain,
+                    relabel,
+                }
             })
     });
     Ok((NetFrame { detections, target }, poses))

@@ -43,8 +43,10 @@ pub struct NetDetection {
 /// What the networks gave for the evaluated trolley of a frame.
 #[derive(Clone, Debug, Default)]
 pub struct NetTrolley {
-    /// Keypoints after the pipeline (pixel centres), one per joint.
+    /// Keypoints after the pipeline (pixel centres), as the geometry labelled them.
     pub keypoints: Vec<KeypointObs>,
+    /// The network's own keypoints (each joint's strongest heatmap peak), one per joint.
+    pub net_keypoints: Vec<KeypointObs>,
     /// Orientation bins (viewing-ray convention).
     pub orientation: Vec<f64>,
     /// Decoded viewing-ray yaw, radians.
@@ -174,6 +176,8 @@ pub struct KeypointCounts {
     pub within_box: usize,
     /// |Δx| + |Δy| ≤ 6 px (the paper's criterion, 640×480 image).
     pub within_6px: usize,
+    /// Within 0.1 × the longer side, the network's own labels (before the geometry's).
+    pub within_box_net: usize,
 }
 
 /// Orientation errors of one bucket (degrees).
@@ -316,8 +320,8 @@ pub struct PerceptionTally {
     pub matched: [usize; 3],
     /// Frames where relabeling changed the answer.
     pub relabelled: usize,
-    /// Of those: frames with a mirror pair swapped.
-    pub swapped: usize,
+    /// Of those: frames with a keypoint given another label than the network's.
+    pub moved: usize,
     /// Of those: frames with the yaw flipped.
     pub flipped: usize,
     /// Of those: frames with a keypoint dropped.
@@ -353,6 +357,9 @@ impl PerceptionTally {
                     c.within_box += (dx.hypot(dy) <= 0.1 * side) as usize;
                     c.within_6px += (dx.abs() + dy.abs() <= 6.0) as usize;
                 }
+                if let Some(p) = n.net_keypoints.iter().find(|p| p.id == j) {
+                    c.within_box_net += ((p.u - k.u).hypot(p.v - k.v) <= 0.1 * side) as usize;
+                }
             }
         }
         if let Some(y) = n.yaw {
@@ -360,7 +367,7 @@ impl PerceptionTally {
         }
         if let Some(r) = n.relabel.as_ref().filter(|r| r.changed()) {
             self.relabelled += 1;
-            self.swapped += !r.swapped.is_empty() as usize;
+            self.moved += !r.moved.is_empty() as usize;
             self.flipped += r.flipped as usize;
             self.dropped += !r.dropped.is_empty() as usize;
             let e = |p: &Option<Pose2>| p.map(|p| (p.x - t.pose_base.x).hypot(p.y - t.pose_base.y));
@@ -390,25 +397,27 @@ impl PerceptionTally {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "Keypoints of the evaluated idle trolley (pipeline output: crop from the detected box), visible ones:"
+            "Keypoints of the evaluated idle trolley (pipeline output: crop from the detected box, labels chosen by the \
+             geometry from the heatmap peaks; the last column with the network's own labels), visible ones:"
         );
         let _ = writeln!(
             s,
-            "{:<10} {:>8} {:>8} {:>6} {:>14} {:>14}",
-            "visibility", "frames", "matched", "kps", "<=0.1 box", "|dx|+|dy|<=6"
+            "{:<10} {:>8} {:>8} {:>6} {:>14} {:>14} {:>14}",
+            "visibility", "frames", "matched", "kps", "<=0.1 box", "|dx|+|dy|<=6", "net's labels"
         );
         for (b, name) in BUCKETS.iter().enumerate() {
             let k = &self.keypoints[b];
             let r = |x: usize| if k.n == 0 { f64::NAN } else { x as f64 / k.n as f64 };
             let _ = writeln!(
                 s,
-                "{:<10} {:>8} {:>8} {:>6} {:>14.3} {:>14.3}",
+                "{:<10} {:>8} {:>8} {:>6} {:>14.3} {:>14.3} {:>14.3}",
                 name,
                 self.targets[b],
                 self.matched[b],
                 k.n,
                 r(k.within_box),
-                r(k.within_6px)
+                r(k.within_6px),
+                r(k.within_box_net)
             );
         }
         let _ = writeln!(s);
@@ -445,12 +454,12 @@ impl PerceptionTally {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "Symmetric relabeling changed the answer in {} of {} matched frames (a mirror pair swapped in {}, the yaw \
+            "Relabeling changed the answer in {} of {} matched frames (a keypoint given another label in {}, the yaw \
              flipped in {}, an outlier keypoint dropped in {}); position error on those frames {:.3} m with it, \
              {:.3} m without",
             self.relabelled,
             self.matched.iter().sum::<usize>(),
-            self.swapped,
+            self.moved,
             self.flipped,
             self.dropped,
             mean(&self.relabel_err),
@@ -472,7 +481,8 @@ impl PerceptionTally {
                 let k = &self.keypoints[b];
                 let r = |x: usize| nan_null(if k.n == 0 { f64::NAN } else { x as f64 / k.n as f64 });
                 serde_json::json!({"visibility": BUCKETS[b], "frames": self.targets[b], "matched": self.matched[b],
-                    "keypoints": k.n, "within_0.1_box": r(k.within_box), "within_6px_l1": r(k.within_6px)})
+                    "keypoints": k.n, "within_0.1_box": r(k.within_box), "within_6px_l1": r(k.within_6px),
+                    "within_0.1_box_net_labels": r(k.within_box_net)})
             })
             .collect();
         let or: Vec<serde_json::Value> = (0..3)
@@ -483,7 +493,7 @@ impl PerceptionTally {
             })
             .collect();
         serde_json::json!({"detector": det, "keypoints": kp, "orientation": or,
-            "relabeling": {"changed_frames": self.relabelled, "swapped_frames": self.swapped,
+            "relabeling": {"changed_frames": self.relabelled, "moved_frames": self.moved,
                 "flipped_frames": self.flipped, "dropped_frames": self.dropped, "err_with_m": nan_null(mean(&self.relabel_err)),
                 "err_without_m": nan_null(mean(&self.plain_err))}})
     }
