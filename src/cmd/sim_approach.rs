@@ -74,6 +74,7 @@ pub fn run(a: Args) -> CliResult {
     let mut rows = vec![];
     let mut done = 0;
     let mut views = vec![];
+    let mut episodes = vec![];
     for &c in &conditions {
         let mut eps = vec![];
         for seed in a.seed..a.seed + a.runs {
@@ -84,6 +85,13 @@ pub fn run(a: Args) -> CliResult {
             let lat = lp.latencies_ms.iter().sum::<f64>() / lp.latencies_ms.len().max(1) as f64;
             eps.push((lp.outcome, ep, eh.to_degrees(), lp.t, lp.path_length, lat, lp.filter.held_close()));
             views.extend_from_slice(&lp.views);
+            let est = lp.estimate_grasp_error();
+            episodes.push(serde_json::json!({
+                "condition": c.slug(), "seed": seed, "outcome": lp.outcome.name(),
+                "final_pos_err_m": ep, "final_yaw_err_deg": eh.to_degrees(),
+                "estimate_grasp_err_m": est.map(|e| e.0), "estimate_grasp_err_deg": est.map(|e| e.1.to_degrees()),
+                "time_s": lp.t, "path_m": lp.path_length,
+            }));
             done += 1;
             progress.update(done, total);
         }
@@ -110,7 +118,7 @@ pub fn run(a: Args) -> CliResult {
     let bands = by_range(&views);
     let json = serde_json::json!({
         "adapter": gpu.summary.name, "latency": a.latency, "min_range_m": a.nets.min_range, "rows": rows,
-        "views_by_range": bands,
+        "views_by_range": bands, "episodes": episodes,
     });
     std::fs::write(&summary_path, serde_json::to_string_pretty(&json)?)?;
     if a.json {

@@ -532,6 +532,14 @@ impl ApproachLoop {
         (self.pose.distance(&self.grasp_truth), angle_diff(self.grasp_truth.theta, self.pose.theta).abs())
     }
 
+    /// How far (m, rad) the grasp pose of the current estimate (world frame, odometry drift
+    /// undone) is from the true grasp pose: the perception share of [`ApproachLoop::final_error`];
+    /// the rest is the final manoeuvre's goal tolerance. None before the first estimate.
+    pub fn estimate_grasp_error(&self) -> Option<(f64, f64)> {
+        let g = grasp_pose(&self.estimate_world()?, &self.synth.model, self.cfg.standoff);
+        Some((g.distance(&self.grasp_truth), angle_diff(self.grasp_truth.theta, g.theta).abs()))
+    }
+
     /// The estimated trolley in the world frame (undoing the odometry drift), for drawing and errors.
     pub fn estimate_world(&self) -> Option<Pose2> {
         let to_world = odom_from_world(&self.odom, &self.pose).inverse();
