@@ -16,7 +16,7 @@
 //! does not pass through a short window.
 //!
 //! Progressive perception assumes views get better as the robot closes in; with the bundled
-//! networks that holds down to about 2.5 m and fails below (the trolley overflows the image).
+//! networks that holds down to about 1.5 m and fails below (the trolley overflows the image).
 //! So the world-frame filter and the tracker do not admit views closer than
 //! [`MmafParams::min_range`] once a farther one has been, and the estimate rides on odometry
 //! for the last metres.
@@ -58,12 +58,11 @@ pub struct MmafParams {
     /// Views of a trolley closer than this (m, robot frame) are not admitted once a view
     /// from at least this far has been ([`RangeGate`]); the estimate then rides on
     /// odometry. Close up the trolley fills and overflows the image: in `hpps sim-approach`
-    /// (seeds 1000–1019, 1,174 views, the bundled networks) the per-view centre error has a
-    /// median of 0.19–0.23 m under 1.5 m (where only 24–55 % of the views locate the trolley
-    /// at all), 0.11 m from 1.5 to 2.5 m and 0.03 m from 2.5 to 4 m. Since the mean weights
-    /// views by range ([`MmafParams::range_power`]), an admitted close view would outweigh
-    /// the better ones from farther; on the development seeds `--min-range 1.5` docked 67 %
-    /// where 2.5 docked 86 %. 0 admits every view.
+    /// (development seeds 3000–3006, the bundled networks, keypoints labelled from the
+    /// heatmap peaks) the per-view centre error has a median of 0.02 m from 1.5 to 4 m,
+    /// 0.055 m from 1 to 1.5 m (where a third of the views do not locate the trolley) and
+    /// 0.6 m under 1 m. Since the mean weights views by range ([`MmafParams::range_power`]),
+    /// an admitted close view outweighs the better ones from farther. 0 admits every view.
     #[serde(default = "default_min_range")]
     pub min_range: f64,
     /// p: an inlier's weight in the mean is range^−p (range in m, floored at 1 m). A
@@ -95,7 +94,7 @@ impl MmafParams {
     pub const DEFAULT: MmafParams = MmafParams {
         window: 10,
         z_threshold: 1.5,
-        min_range: 2.5,
+        min_range: 1.5,
         range_power: 4.0,
     };
 

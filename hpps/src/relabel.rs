@@ -10,12 +10,16 @@
 //! twice) × (yaw or yaw + π) of least cost: the confidence-weighted squared distances of the
 //! per-point centres from their mean in units of [`CENTRE_SIGMA`], plus for each peak left
 //! out its confidence × [`DROP_COST`], for each label a peak's own map ranks below its best
-//! [`LABEL_COST`] × ln(best / own), and for the flip (π/σ)² (a sharp orientation peak is not
-//! overturned). [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
+//! [`LABEL_COST`] × ln(best / own), for each joint the labelling puts inside the view (the
+//! crop) in front of the camera but no peak was given [`MISSING_COST`], and for the flip
+//! (π/σ)² (a sharp orientation peak is not overturned). The missing-joint cost is what tells
+//! the front wheels from the rear ones close up, where only one pair is in view: read as the
+//! near pair, the far pair would be in the picture too; read as the far pair, the near one
+//! is below the image's edge, as it is. [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
 //! free, other labels not allowed).
 use crate::camera::CameraSetup;
 use crate::geometry::{keypoint_point_base, yaw_to_robot, GeometryParams, KeypointObs, YawInput};
-use crate::pose::wrap_angle;
+use crate::pose::{wrap_angle, Pose2};
 use crate::trolley::TrolleyModel;
 use glam::{DVec2, DVec3};
 use std::f64::consts::PI;
@@ -33,6 +37,9 @@ pub const LABEL_COST: f64 = 4.0;
 pub const LABEL_RATIO: f64 = 0.5;
 /// Peaks considered per crop, strongest first (the search is exhaustive over labellings).
 pub const MAX_PEAKS: usize = 8;
+/// What a joint costs that the labelling puts in view but no peak was given to: less than
+/// leaving out a peak, since people and the trolley's own body hide joints.
+pub const MISSING_COST: f64 = 0.25 * DROP_COST;
 
 /// One heatmap peak: a place in the image (pixels) where the keypoint net sees a joint, and
 /// the response of every joint's map there (`scores[j]`, heatmap values).
@@ -129,7 +136,8 @@ pub fn resolve(
     if !yaw.yaw.is_finite() {
         return (kps.to_vec(), *yaw, Relabeling::default());
     }
-    resolve_peaks(setup, model, &peaks_from_labels(model, kps), yaw, p)
+    let image = [0.0, 0.0, setup.camera.width as f64, setup.camera.height as f64];
+    resolve_peaks(setup, model, &peaks_from_labels(model, kps), image, yaw, p)
 }
 
 /// One way a peak can be read: as label `label`, at ground point `point` (robot base frame).
@@ -142,7 +150,9 @@ struct Reading {
 }
 
 struct Search<'a> {
+    setup: &'a CameraSetup,
     model: &'a TrolleyModel,
+    region: [f64; 4],
     readings: Vec<Vec<Reading>>,
     drop: Vec<f64>,
     thetas: [f64; 2],
@@ -154,8 +164,8 @@ struct Search<'a> {
 
 impl Search<'_> {
     /// Weighted squared spread (in CENTRE_SIGMA units) of the chosen readings' centres for yaw θ,
-    /// and the weighted RMS spread in metres.
-    fn spread(&self, theta: f64) -> (f64, f64) {
+    /// the weighted RMS spread in metres, and the mean centre.
+    fn spread(&self, theta: f64) -> (f64, f64, [f64; 2]) {
         let (s, c) = theta.sin_cos();
         let mut pts = vec![];
         for (i, ch) in self.chosen.iter().enumerate() {
@@ -168,7 +178,22 @@ impl Search<'_> {
         let mx = pts.iter().map(|p| p.0 * p.1).sum::<f64>() / w;
         let my = pts.iter().map(|p| p.0 * p.2).sum::<f64>() / w;
         let ss: f64 = pts.iter().map(|p| p.0 * ((p.1 - mx).powi(2) + (p.2 - my).powi(2))).sum();
-        (ss / (CENTRE_SIGMA * CENTRE_SIGMA), (ss / w).sqrt())
+        (ss / (CENTRE_SIGMA * CENTRE_SIGMA), (ss / w).sqrt(), [mx, my])
+    }
+
+    /// [`MISSING_COST`] for every label not chosen whose joint, for the trolley at `centre`
+    /// with yaw θ, projects into the view region in front of the camera.
+    fn missing(&self, centre: [f64; 2], theta: f64) -> f64 {
+        let pose = Pose2::new(centre[0], centre[1], theta);
+        let [u0, v0, u1, v1] = self.region;
+        (0..self.model.len())
+            .filter(|&l| !self.used[l])
+            .filter(|&l| {
+                let px = self.model.point_at(l, &pose).and_then(|x| self.setup.project_base(x));
+                px.is_some_and(|q| q.x >= u0 && q.x < u1 && q.y >= v0 && q.y < v1)
+            })
+            .count() as f64
+            * MISSING_COST
     }
 
     fn run(&mut self, i: usize, cost: f64) {
@@ -180,7 +205,9 @@ impl Search<'_> {
                 return;
             }
             for f in 0..2 {
-                let total = cost + self.spread(self.thetas[f]).0 + if f == 1 { self.flip_cost } else { 0.0 };
+                let (spread, _, centre) = self.spread(self.thetas[f]);
+                let flip = if f == 1 { self.flip_cost } else { 0.0 };
+                let total = cost + spread + flip + self.missing(centre, self.thetas[f]);
                 if self.best.as_ref().is_none_or(|b| total < b.0) {
                     self.best = Some((total, self.chosen.clone(), f));
                 }
@@ -202,13 +229,15 @@ impl Search<'_> {
 }
 
 /// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
-/// returns the kept points as labelled keypoints (by label), the yaw input to use and what
+/// `region` (u0, v0, u1, v1, pixels) is where a joint could have been seen: the crop within
+/// the image. Returns the kept points as labelled keypoints (by label), the yaw input to use and what
 /// was done. A peak none of whose labels passes the geometry's guards is passed on with its
 /// best label (when free), so `locate` still reports why.
 pub fn resolve_peaks(
     setup: &CameraSetup,
     model: &TrolleyModel,
     peaks: &[Peak],
+    region: [f64; 4],
     yaw: &YawInput,
     p: &GeometryParams,
 ) -> (Vec<KeypointObs>, YawInput, Relabeling) {
@@ -261,7 +290,9 @@ pub fn resolve_peaks(
     let theta0 = yaw_to_robot(setup, yaw, centroid);
     let n = readings.len();
     let mut search = Search {
+        setup,
         model,
+        region,
         readings,
         drop,
         thetas: [theta0, wrap_angle(theta0 + PI)],
@@ -310,7 +341,7 @@ pub fn resolve_peaks(
 mod tests {
     use super::*;
     use crate::geometry::{locate, project_trolley, YawFrame};
-    use crate::pose::{angle_diff, Pose2};
+    use crate::pose::angle_diff;
 
     fn setup() -> (CameraSetup, TrolleyModel, Pose2) {
         (CameraSetup::example(), TrolleyModel::default(), Pose2::new(4.0, 0.4, 0.6))
@@ -429,7 +460,8 @@ mod tests {
                 v: o.v,
                 scores: (0..m.len()).map(|l| if l < 4 { 0.7 } else { 0.0 }).collect(),
             });
-            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+            let image = [0.0, 0.0, 640.0, 480.0];
+            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, image, &robot_yaw(pose.theta + 0.02, 0.05), &p);
             let truth = observe(&s, &m, &pose);
             assert_eq!(kps.len(), truth.len(), "{pose:?}: {r:?}");
             for k in &kps {
@@ -439,6 +471,27 @@ mod tests {
             assert_eq!(r.dropped.len(), 1, "the other trolley's wheel is left out: {r:?}");
             let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
             assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 0.02, "{pose:?}: {:?}", e.pose);
+        }
+    }
+
+    #[test]
+    fn close_up_the_one_wheel_pair_in_view_is_read_as_the_far_pair() {
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        for (pose, far) in [(Pose2::new(1.2, 0.05, PI), [2, 3]), (Pose2::new(1.2, -0.05, 0.0), [0, 1])] {
+            let inside = |k: &KeypointObs| k.u >= 0.0 && k.u < image[2] && k.v >= 0.0 && k.v < image[3];
+            let peaks: Vec<Peak> = collapsed_peaks(&s, &m, &pose)
+                .into_iter()
+                .filter(|q| inside(&KeypointObs::new(0, q.u, q.v, 1.0)))
+                .collect();
+            let wheels: Vec<&Peak> = peaks.iter().filter(|q| q.scores[0] > 0.5).collect();
+            assert_eq!(wheels.len(), 2, "{pose:?}: only one pair in view");
+            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, image, &robot_yaw(pose.theta, 0.05), &p);
+            let ids: Vec<usize> = kps.iter().filter(|k| k.id < 4).map(|k| k.id).collect();
+            assert_eq!(ids, far, "{pose:?}: {r:?}");
+            let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
+            assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 1e-6, "{pose:?}: {:?}", e.pose);
         }
     }
 }
