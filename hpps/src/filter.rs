@@ -73,6 +73,36 @@ pub struct MmafParams {
     /// observations pushed without a range (`Mmaf::push`) weigh 1.
     #[serde(default = "default_range_power")]
     pub range_power: f64,
+    /// Validation gate for views with a known range ([`Mmaf::push_view`]): once the window
+    /// holds [`GATE_AFTER`] views, a view whose centre is farther than
+    /// max(`gate_min`, `gate_per_metre` × range) m from the estimate is set aside, not
+    /// averaged in: a view's error grows with range, and a close, heavily weighted view
+    /// 0.5 m off (the trolley cut by the image edge, a mislabelled wheel pair) would
+    /// otherwise drag the estimate. Infinity turns the gate off.
+    #[serde(default = "default_gate_min")]
+    pub gate_min: f64,
+    /// See [`MmafParams::gate_min`].
+    #[serde(default = "default_gate_per_metre")]
+    pub gate_per_metre: f64,
+    /// This many views set aside in a row restart the window from them: the estimate, not
+    /// the views, was wrong.
+    #[serde(default = "default_gate_reset")]
+    pub gate_reset: usize,
+}
+
+/// Views in the window before the validation gate ([`MmafParams::gate_min`]) applies.
+pub const GATE_AFTER: usize = 3;
+
+fn default_gate_min() -> f64 {
+    MmafParams::DEFAULT.gate_min
+}
+
+fn default_gate_per_metre() -> f64 {
+    MmafParams::DEFAULT.gate_per_metre
+}
+
+fn default_gate_reset() -> usize {
+    MmafParams::DEFAULT.gate_reset
 }
 
 fn default_min_range() -> f64 {
@@ -96,7 +126,15 @@ impl MmafParams {
         z_threshold: 1.5,
         min_range: 1.5,
         range_power: 4.0,
+        gate_min: 0.25,
+        gate_per_metre: 0.1,
+        gate_reset: 3,
     };
+
+    /// The validation gate's radius (m) for a view from `range` m.
+    pub fn gate(&self, range: f64) -> f64 {
+        self.gate_min.max(self.gate_per_metre * range)
+    }
 
     /// The weight of a view from `range` m ([`MmafParams::range_power`]); 1 when that is not
     /// a finite positive number (a NaN range or power).
@@ -140,6 +178,9 @@ pub struct Mmaf {
     max_age: Option<f64>,
     last_inliers: usize,
     inlier_mask: Vec<bool>,
+    /// Views set aside by the gate since the last admitted one: (pose, covariance, weight).
+    set_aside: Vec<(Pose2, Option<Cov3>, f64)>,
+    gated: usize,
 }
 
 impl Mmaf {
@@ -155,6 +196,8 @@ impl Mmaf {
             max_age: None,
             last_inliers: 0,
             inlier_mask: vec![],
+            set_aside: vec![],
+            gated: 0,
         }
     }
 
@@ -183,9 +226,38 @@ impl Mmaf {
     /// Adds a view from `range` m (robot frame), weighted in the mean by
     /// [`MmafParams::weight`], with its covariance (same frame as `obs`) when there is one,
     /// so that [`Mmaf::covariance`] can propagate it.
+    /// A view outside the validation gate ([`MmafParams::gate_min`]) is set aside and the
+    /// estimate returned unchanged, until [`MmafParams::gate_reset`] in a row restart the
+    /// window from them.
     pub fn push_view(&mut self, obs: Pose2, range: f64, cov: Option<Cov3>) -> Pose2 {
         let w = self.params.weight(range);
+        if self.window.len() >= GATE_AFTER {
+            if let Some(est) = self.estimate() {
+                if (obs.x - est.x).hypot(obs.y - est.y) > self.params.gate(range) {
+                    self.gated += 1;
+                    self.set_aside.push((obs, cov, w));
+                    if self.set_aside.len() < self.params.gate_reset.max(1) {
+                        return est;
+                    }
+                    self.window.clear();
+                    self.times.clear();
+                    self.covs.clear();
+                    self.weights.clear();
+                    let mut out = est;
+                    for (o, c, w) in std::mem::take(&mut self.set_aside) {
+                        out = self.push_inner(f64::NAN, o, c, w);
+                    }
+                    return out;
+                }
+            }
+        }
+        self.set_aside.clear();
         self.push_inner(f64::NAN, obs, cov, w)
+    }
+
+    /// Views the validation gate set aside so far (restarts included).
+    pub fn gated(&self) -> usize {
+        self.gated
     }
 
     /// The parameters in use (window at least 1).

@@ -232,7 +232,7 @@ fn the_tracker_keeps_a_far_estimate_through_close_views_and_counts_them_as_hits(
     for step in 0..16 {
         let robot = Pose2::new(0.15 * step as f64, 0.0, 0.0);
         let mut obs = robot.between(&trolley);
-        let close = obs.x.hypot(obs.y) < 2.5;
+        let close = obs.x.hypot(obs.y) < MmafParams::DEFAULT.min_range;
         if close {
             obs = Pose2::new(obs.x - 0.3, obs.y, obs.theta + PI);
         }
@@ -252,8 +252,47 @@ fn the_tracker_keeps_a_far_estimate_through_close_views_and_counts_them_as_hits(
 fn filter_settings_without_the_range_read_its_default() {
     let p: MmafParams = toml::from_str("window = 7\nz_threshold = 1.0").unwrap();
     assert_eq!(p, MmafParams { window: 7, z_threshold: 1.0, ..MmafParams::DEFAULT });
-    assert_eq!(MmafParams::default().min_range, 2.5);
+    assert_eq!(MmafParams::default().min_range, 1.5);
     assert_eq!(MmafParams::default().range_power, 4.0);
+    assert_eq!((p.gate_min, p.gate_per_metre, p.gate_reset), (0.25, 0.1, 3));
+}
+
+#[test]
+fn a_view_outside_the_gate_is_set_aside_until_enough_in_a_row_restart_the_window() {
+    // Far views scatter ±0.2 m across the trolley; then a close view puts it 0.4 m off
+    // (heavily weighted and within the scatter's z-score, it would drag the mean); then three
+    // agree on a place 0.7 m away: the estimate was wrong.
+    let trolley = Pose2::new(6.0, 0.5, 0.3);
+    let robot = |x: f64| Pose2::new(x, 0.0, 0.0);
+    let far = |wf: &mut WorldFilter| {
+        let mut e = Pose2::default();
+        for k in 0..4 {
+            let seen = Pose2::new(trolley.x, trolley.y + if k % 2 == 0 { 0.2 } else { -0.2 }, trolley.theta);
+            e = wf.push(robot(0.5 * k as f64).between(&seen), robot(0.5 * k as f64));
+        }
+        e
+    };
+    let off = Pose2::new(trolley.x, trolley.y - 0.4, trolley.theta);
+    let mut wf = WorldFilter::new(MmafParams::default());
+    let e0 = far(&mut wf);
+    let e = wf.push(robot(4.0).between(&off), robot(4.0));
+    assert!(e.distance(&e0) < 1e-12, "set aside: {e:?} vs {e0:?}");
+    assert_eq!(wf.mmaf().gated(), 1);
+    // A view within the gate ends the run of set-aside views.
+    wf.push(robot(4.1).between(&trolley), robot(4.1));
+    let e1 = wf.world().unwrap();
+    let moved = Pose2::new(trolley.x + 0.7, trolley.y, trolley.theta);
+    for k in 0..2 {
+        let e = wf.push(robot(4.2).between(&moved), robot(4.2));
+        assert!(e.distance(&e1) < 1e-12, "view {k} set aside: {e:?}");
+    }
+    let e = wf.push(robot(4.2).between(&moved), robot(4.2));
+    assert!(e.distance(&moved) < 1e-9, "three in a row restart the window: {e:?}");
+    assert_eq!(wf.mmaf().gated(), 4);
+    // With the gate off, the close view is averaged in and drags the estimate.
+    let mut open = WorldFilter::new(MmafParams { gate_min: f64::INFINITY, ..MmafParams::default() });
+    let e0 = far(&mut open);
+    assert!(open.push(robot(4.0).between(&off), robot(4.0)).distance(&e0) > 0.2);
 }
 
 #[test]
