@@ -208,3 +208,24 @@ fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
     let bare = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
     assert_eq!(bare.outcome, Outcome::Collision, "seed {seed}: no collision without the guard either");
 }
+
+/// Loitering seeds (outside the README's seed sets) on which Multi-Risk-RRT waited until the
+/// time limit: people drifting on small loops at 0.3 m/s were extrapolated at constant
+/// velocity for up to 15 s, with an uncertainty growing all along, so their predicted
+/// paths swept every place the robot could brake and stand near the opening and the handle
+/// (`planner.path_hold`, `planner.hold`). A person slower than `risk.loiter_speed` is now
+/// predicted for `risk.loiter_horizon` only. The control run extrapolates them as before.
+#[test]
+fn no_wait_until_the_time_limit_behind_loitering_people() {
+    let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
+    let mut old = SimConfig::default();
+    old.risk.loiter_speed = 0.0;
+    let seed = 20026;
+    let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &old).unwrap();
+    assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the loiter horizon either");
+    for seed in [20024, 20026] {
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
+        assert!(ep.exec_time < 60.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
+    }
+}

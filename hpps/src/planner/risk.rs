@@ -1,6 +1,7 @@
 //! Collision risk of the robot disc at a place and time, from the static map
 //! (plus box obstacles such as the trolley itself) and from pedestrians
-//! predicted at constant velocity: P = P_s + (1 − P_s)·(1 − ∏(1 − P_i(t))).
+//! predicted at constant velocity (people slower than a walk only for a short
+//! look-ahead): P = P_s + (1 − P_s)·(1 − ∏(1 − P_i(t))).
 use super::dist;
 use super::map::OccupancyMap;
 use crate::pose::Pose2;
@@ -58,6 +59,14 @@ pub struct RiskParams {
     pub ped_margin: f64,
     /// Look-ahead (s) after which the constant-velocity prediction stops moving.
     pub horizon: f64,
+    /// A person tracked slower than this (m/s) is milling about, not walking
+    /// somewhere: their constant-velocity prediction only holds for `loiter_horizon`.
+    pub loiter_speed: f64,
+    /// Look-ahead (s) after which the prediction of a person slower than
+    /// `loiter_speed` stops moving and stops spreading: over a longer look-ahead a
+    /// loitering person turns, and extrapolating their drift (with an uncertainty
+    /// still growing) swept a standing robot's every waiting place.
+    pub loiter_horizon: f64,
 }
 
 impl Default for RiskParams {
@@ -68,6 +77,8 @@ impl Default for RiskParams {
             sigma_rate: 0.1,
             ped_margin: 0.15,
             horizon: 15.0,
+            loiter_speed: 0.5,
+            loiter_horizon: 2.0,
         }
     }
 }
@@ -147,12 +158,21 @@ impl<'a> SceneRisk<'a> {
     /// Risk from pedestrians alone at (x, y, t).
     pub fn pedestrian_risk(&self, x: f64, y: f64, t: f64) -> f64 {
         // Past the horizon the prediction is frozen at its last position, so
-        // standing groups stay obstacles for the whole tree depth.
-        let dt = (t - self.now).clamp(0.0, self.params.horizon);
-        let sigma = self.params.sigma0 + self.params.sigma_rate * dt;
-        let inv = 1.0 / (2.0 * sigma * sigma);
+        // standing groups stay obstacles for the whole tree depth. People slower
+        // than `loiter_speed` are frozen after `loiter_horizon` instead.
+        let ahead = (t - self.now).max(0.0);
+        let walk = ahead.min(self.params.horizon);
+        let loiter = walk.min(self.params.loiter_horizon.max(0.0));
+        let spread = |dt: f64| {
+            let sigma = self.params.sigma0 + self.params.sigma_rate * dt;
+            (sigma, 1.0 / (2.0 * sigma * sigma))
+        };
+        let (sw, iw) = spread(walk);
+        let (sl, il) = spread(loiter);
+        let slow2 = self.params.loiter_speed * self.params.loiter_speed;
         let mut free = 1.0;
         for p in &self.pedestrians {
+            let (dt, sigma, inv) = if p.vx * p.vx + p.vy * p.vy < slow2 { (loiter, sl, il) } else { (walk, sw, iw) };
             let px = p.x + p.vx * dt;
             let py = p.y + p.vy * dt;
             let reach = self.robot_radius + p.radius + self.params.ped_margin;
@@ -244,5 +264,28 @@ mod tests {
         };
         assert_eq!(b.distance(5.0, 2.0), 0.0);
         assert!((b.distance(5.0 + 1.4 * 0.5f64.cos(), 2.0 + 1.4 * 0.5f64.sin()) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_loitering_persons_drift_is_extrapolated_only_for_the_loiter_horizon() {
+        let map = OccupancyMap::from_fn(200, 100, 0.1, [0.0, 0.0], |_, _| false);
+        let field = |ped: PedestrianTrack| SceneRisk {
+            map: &map,
+            boxes: vec![],
+            pedestrians: vec![ped],
+            now: 0.0,
+            robot_radius: 0.3,
+            params: RiskParams::default(),
+        };
+        // Drifting at 0.3 m/s (under `loiter_speed`): 2 s ahead the prediction has
+        // moved 0.6 m, and there it stays, with the spread it had then.
+        let slow = field(PedestrianTrack { x: 5.0, y: 5.0, vx: 0.3, vy: 0.0, radius: 0.25 });
+        assert!(slow.risk(5.6, 5.0, 2.0) > 0.99);
+        assert_eq!(slow.risk(7.0, 5.0, 8.0), slow.risk(7.0, 5.0, 2.0));
+        assert!(slow.risk(7.4, 5.0, 8.0) < 0.1, "a loiterer's 8 s drift is still extrapolated");
+        // Walking at 1 m/s: the constant-velocity prediction goes on to `horizon`.
+        let walker = field(PedestrianTrack { x: 5.0, y: 5.0, vx: 1.0, vy: 0.0, radius: 0.25 });
+        assert!(walker.risk(13.0, 5.0, 8.0) > 0.99);
+        assert!(walker.risk(7.0, 5.0, 8.0) < 1e-3);
     }
 }
