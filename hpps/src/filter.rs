@@ -15,6 +15,10 @@
 //! than 90° from the window's majority (a front/rear flip) are set aside, so a 180° jump
 //! does not pass through a short window.
 //!
+//! Views with a known range also pass a validation gate first ([`MmafParams::gate_min`]): one
+//! whose centre is far from the estimate for its range is set aside, and a run of them restarts
+//! the window (the estimate was what was wrong).
+//!
 //! Progressive perception assumes views get better as the robot closes in; with the bundled
 //! networks that holds down to about 1.5 m and fails below (the trolley overflows the image).
 //! So the world-frame filter and the tracker do not admit views closer than

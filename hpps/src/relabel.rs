@@ -125,7 +125,10 @@ pub fn peaks_from_labels(model: &TrolleyModel, kps: &[KeypointObs]) -> Vec<Peak>
         .collect()
 }
 
-/// [`resolve_peaks`] for labelled keypoints, one per joint ([`peaks_from_labels`]).
+/// [`resolve_peaks`] for labelled keypoints, one per joint ([`peaks_from_labels`]). A joint
+/// the caller did not give is not evidence that it was out of sight (keypoints are dropped for
+/// low confidence, or given as a subset), so no missing-joint cost applies; a keypoint with
+/// the same label as a better one is passed on as it is, for `locate` to report.
 pub fn resolve(
     setup: &CameraSetup,
     model: &TrolleyModel,
@@ -136,8 +139,15 @@ pub fn resolve(
     if !yaw.yaw.is_finite() {
         return (kps.to_vec(), *yaw, Relabeling::default());
     }
-    let image = [0.0, 0.0, setup.camera.width as f64, setup.camera.height as f64];
-    resolve_peaks(setup, model, &peaks_from_labels(model, kps), image, yaw, p)
+    let better_elsewhere = |i: usize, k: &KeypointObs| {
+        kps.iter().enumerate().any(|(j, o)| j != i && o.id == k.id && (o.conf > k.conf || (o.conf == k.conf && j < i)))
+    };
+    let (dups, firsts): (Vec<(usize, &KeypointObs)>, Vec<(usize, &KeypointObs)>) =
+        kps.iter().enumerate().partition(|&(i, k)| better_elsewhere(i, k));
+    let firsts: Vec<KeypointObs> = firsts.into_iter().map(|(_, k)| *k).collect();
+    let (mut out, yaw, r) = resolve_peaks(setup, model, &peaks_from_labels(model, &firsts), [0.0; 4], yaw, p);
+    out.extend(dups.into_iter().map(|(_, k)| *k));
+    (out, yaw, r)
 }
 
 /// One way a peak can be read: as label `label`, at ground point `point` (robot base frame).

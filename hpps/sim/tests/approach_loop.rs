@@ -1,6 +1,7 @@
 //! The closed perception loop with a stand-in for the networks that sees the target's true
-//! pose from afar and a wrong one up close (0.5 m off, turned by π), as the bundled networks
-//! do: with close views kept out of the filter the robot docks, admitting them it does not.
+//! pose from afar and a wrong one up close (0.5 m off, turned by π, under the default
+//! `min_range`, where the bundled networks fail): with close views kept out of the filter the
+//! robot docks, admitting them it does not.
 use hpps::filter::MmafParams;
 use hpps::pose::Pose2;
 use hpps_sim::eval::scene::Condition;
@@ -24,7 +25,7 @@ fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
             let truth = lp.pose.inverse().compose(&lp.target_truth);
             let range = truth.x.hypot(truth.y);
             closest = closest.min(range);
-            let seen = if range < 2.5 { Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI) } else { truth };
+            let seen = if range < MmafParams::DEFAULT.min_range { Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI) } else { truth };
             lp.deliver(Seen { idle: vec![seen], compute_ms: 0.0 });
         }
         lp.tick();
@@ -36,7 +37,7 @@ fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
 fn close_views_wrong_as_the_networks_are_do_not_stop_the_robot_docking() {
     let (outcome, held, closest) = run(MmafParams::DEFAULT.min_range, 1000);
     assert_eq!(outcome, LoopOutcome::Docked, "held {held}, closest view {closest:.2} m");
-    assert!(held > 0 && closest < 1.5, "the robot saw the trolley close up: held {held}, closest {closest:.2} m");
+    assert!(held > 0 && closest < 1.0, "the robot saw the trolley close up: held {held}, closest {closest:.2} m");
     let (outcome, held, _) = run(0.0, 1000);
     assert_eq!(held, 0);
     assert_ne!(outcome, LoopOutcome::Docked, "admitting the close views must send the robot wrong");
