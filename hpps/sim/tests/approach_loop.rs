@@ -25,7 +25,11 @@ fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
             let truth = lp.pose.inverse().compose(&lp.target_truth);
             let range = truth.x.hypot(truth.y);
             closest = closest.min(range);
-            let seen = if range < MmafParams::DEFAULT.min_range { Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI) } else { truth };
+            let seen = if range < MmafParams::DEFAULT.min_range {
+                Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI)
+            } else {
+                truth
+            };
             lp.deliver(Seen { idle: vec![seen], compute_ms: 0.0 });
         }
         lp.tick();
