@@ -142,11 +142,11 @@ pub fn resolve(
     let better_elsewhere = |i: usize, k: &KeypointObs| {
         kps.iter().enumerate().any(|(j, o)| j != i && o.id == k.id && (o.conf > k.conf || (o.conf == k.conf && j < i)))
     };
-    let (dups, firsts): (Vec<(usize, &KeypointObs)>, Vec<(usize, &KeypointObs)>) =
-        kps.iter().enumerate().partition(|&(i, k)| better_elsewhere(i, k));
-    let firsts: Vec<KeypointObs> = firsts.into_iter().map(|(_, k)| *k).collect();
-    let (mut out, yaw, r) = resolve_peaks(setup, model, &peaks_from_labels(model, &firsts), [0.0; 4], yaw, p);
-    out.extend(dups.into_iter().map(|(_, k)| *k));
+    let is_dup: Vec<bool> = kps.iter().enumerate().map(|(i, k)| better_elsewhere(i, k)).collect();
+    let pick =
+        |dup: bool| -> Vec<KeypointObs> { kps.iter().zip(&is_dup).filter(|d| *d.1 == dup).map(|d| *d.0).collect() };
+    let (mut out, yaw, r) = resolve_peaks(setup, model, &peaks_from_labels(model, &pick(false)), [0.0; 4], yaw, p);
+    out.extend(pick(true));
     (out, yaw, r)
 }
 
