@@ -119,8 +119,25 @@ impl OccupancyMap {
         self.cells[j * self.width + i] != Cell::Free
     }
 
-    /// Clearance (m) from (x, y) to the nearest obstacle; 0 outside the map.
+    /// Clearance (m) from (x, y) to the nearest obstacle, never more than the true
+    /// distance; 0 outside the map. The field holds a lower bound at each cell centre;
+    /// a point elsewhere in the cell is up to half a cell diagonal closer to an obstacle,
+    /// so its distance from the centre is subtracted (the distance to a set changes by at
+    /// most the distance moved). Reading the centre's value for the whole cell once
+    /// overstated the clearance by up to 0.035 m at 5 cm cells, and a robot turning on the
+    /// spot 0.302 m from a pillar, where the lookup said 0.315 m, touched it with a corner
+    /// of its 0.306 m disc (loitering, seed 60002).
     pub fn clearance(&self, x: f64, y: f64) -> f64 {
+        self.cell_of(x, y).map_or(0.0, |(i, j)| {
+            let cx = self.origin[0] + (i as f64 + 0.5) * self.resolution;
+            let cy = self.origin[1] + (j as f64 + 0.5) * self.resolution;
+            (self.clearance[j * self.width + i] as f64 - (x - cx).hypot(y - cy)).max(0.0)
+        })
+    }
+
+    /// The field's value at the centre of the cell holding (x, y) (a lower bound of the
+    /// clearance there, not at (x, y)); 0 outside the map.
+    pub fn cell_clearance(&self, x: f64, y: f64) -> f64 {
         self.cell_of(x, y).map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
     }
 

@@ -369,7 +369,7 @@ impl Planner {
     /// not bring the robot closer to a static obstacle counts as just free, so it can
     /// back out of a wall's margin, turning on the spot first if it must; the waiver
     /// never covers pedestrians (it once let a robot inside a pedestrian's reach
-    /// drive on into them).
+    /// drive on into them) nor a place where the disc may touch a static obstacle.
     fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
         let half = 0.5 * self.params.dt;
         let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
@@ -380,7 +380,11 @@ impl Planner {
             let c0 = risk.clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
-            if c1 >= c0 - 1e-9 && people <= th {
+            // Never into contact: where the disc may touch a static obstacle (static risk 1,
+            // from a clearance that is a lower bound), even turning on the spot can put a
+            // corner of the body into it.
+            let contact = risk.static_risk(pose.x, pose.y).max(risk.static_risk(mid.x, mid.y)) >= 1.0;
+            if c1 >= c0 - 1e-9 && people <= th && !contact {
                 return th;
             }
         }
