@@ -114,3 +114,27 @@ fn a_robot_whose_disc_may_touch_a_pillar_does_not_turn_on_the_spot() {
         }
     }
 }
+
+#[test]
+fn only_the_ends_of_a_wall_hide_people_from_the_side() {
+    // A wall x ∈ [5, 5.3] from the bottom border up to y = 3: its end is a convex corner,
+    // its faces and the map border are not.
+    let m = OccupancyMap::from_fn(200, 120, 0.05, [0.0, 0.0], |x, y| (5.0..5.3).contains(&x) && y < 3.0);
+    let end = |x: f64, y: f64| (x - 5.0).hypot(y - 3.0).min((x - 5.3).hypot(y - 3.0));
+    for (x, y) in [(4.5, 1.5), (4.5, 3.5), (2.0, 5.0), (5.15, 4.0), (1.0, 1.0)] {
+        let d = m.corner_distance(x, y);
+        assert!(d <= end(x, y) + 1e-9, "({x}, {y}): {d:.3} past the wall's end at {:.3}", end(x, y));
+        assert!(d > end(x, y) - 0.15, "({x}, {y}): {d:.3}, the wall's end is {:.3} away", end(x, y));
+    }
+    // Beside the face, 0.5 m from it: the corner is 1.5 m up, the face does not count.
+    assert!(m.corner_distance(4.5, 1.5) > 1.4);
+    let open = open_map(10.0, 6.0);
+    assert!(open.corner_distance(5.0, 3.0).is_infinite(), "nothing hides anyone in an empty hall");
+    let risk = scene(&m, vec![]);
+    let lim = RobotLimits::default();
+    let p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 1).unwrap();
+    // Far from the end: no limit below full speed; right by it: the crawl.
+    assert!(p.occlusion_speed(&Pose2::new(2.0, 5.0, 0.0), &risk) >= lim.v_max);
+    let near = p.occlusion_speed(&Pose2::new(4.6, 3.2, 0.0), &risk);
+    assert_eq!(near, PlannerParams::default().occlusion_min_speed);
+}

@@ -229,3 +229,21 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
         assert!(ep.exec_time < 60.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
     }
 }
+
+/// Doorway-counterflow seeds (outside the README's seed sets) on which people hidden by the
+/// door's wall ends stepped into view within the robot's braking distance and it drove into
+/// them while braking (as seed 20017, and the two collisions at seeds 40000). Near a convex
+/// corner of the map the robot now keeps a speed from which it can stop before the corner
+/// (`planner.occlusion`); the control runs without it collide.
+#[test]
+fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
+    let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
+    let mut off = SimConfig::default();
+    off.planner.occlusion = false;
+    for seed in [30040, 30059] {
+        let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
+        assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
+    }
+}

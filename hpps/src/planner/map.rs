@@ -32,6 +32,10 @@ pub struct OccupancyMap {
     cells: Vec<Cell>,
     /// Distance (m) from each cell centre to the nearest blocked cell's edge.
     clearance: Vec<f32>,
+    /// Distance (m) from each cell centre to the nearest convex corner of an obstacle
+    /// (a blocked cell with a free neighbour along x and one along y: a wall's end, a
+    /// pillar's outline), where people hidden behind it can step into view.
+    corners: Vec<f32>,
 }
 
 impl OccupancyMap {
@@ -66,9 +70,38 @@ impl OccupancyMap {
             origin,
             cells,
             clearance: Vec::new(),
+            corners: Vec::new(),
         };
-        m.clearance = clearance_field(&m);
+        m.clearance = distance_field(&m, true, |i, j| m.blocked_ij(i, j));
+        m.corners = distance_field(&m, false, |i, j| m.convex_corner(i, j));
         m
+    }
+
+    /// Whether blocked cell (i, j) has a free 4-neighbour along x and one along y.
+    fn convex_corner(&self, i: usize, j: usize) -> bool {
+        if !self.blocked_ij(i, j) {
+            return false;
+        }
+        let free = |di: i64, dj: i64| {
+            let (a, b) = (i as i64 + di, j as i64 + dj);
+            a >= 0
+                && b >= 0
+                && (a as usize) < self.width
+                && (b as usize) < self.height
+                && !self.blocked_ij(a as usize, b as usize)
+        };
+        (free(-1, 0) || free(1, 0)) && (free(0, -1) || free(0, 1))
+    }
+
+    /// Distance (m) from (x, y) to the nearest convex obstacle corner, never more than
+    /// the true distance (as [`OccupancyMap::clearance`]); infinite on a map without one,
+    /// 0 outside the map.
+    pub fn corner_distance(&self, x: f64, y: f64) -> f64 {
+        self.cell_of(x, y).map_or(0.0, |(i, j)| {
+            let cx = self.origin[0] + (i as f64 + 0.5) * self.resolution;
+            let cy = self.origin[1] + (j as f64 + 0.5) * self.resolution;
+            (self.corners[j * self.width + i] as f64 - (x - cx).hypot(y - cy)).max(0.0)
+        })
     }
 
     /// Loads a `map_server` YAML file and the PGM/PNG image it names, each pixel thresholded
@@ -193,16 +226,17 @@ impl OccupancyMap {
     }
 }
 
-/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) over a grid
-/// padded by one blocked cell, so the map border acts as a wall.
-fn clearance_field(m: &OccupancyMap) -> Vec<f32> {
+/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) to the cells where
+/// `site` holds, over a grid padded by one cell that is a site too when `border` (so the
+/// map border acts as a wall). No site at all: infinite.
+fn distance_field(m: &OccupancyMap, border: bool, site: impl Fn(usize, usize) -> bool) -> Vec<f32> {
     let (w, h) = (m.width + 2, m.height + 2);
     let inf = 1e20f64;
     let mut f = vec![inf; w * h];
     for j in 0..h {
         for i in 0..w {
-            let border = i == 0 || j == 0 || i == w - 1 || j == h - 1;
-            if border || m.blocked_ij(i - 1, j - 1) {
+            let edge = i == 0 || j == 0 || i == w - 1 || j == h - 1;
+            if (edge && border) || (!edge && site(i - 1, j - 1)) {
                 f[j * w + i] = 0.0;
             }
         }
@@ -227,7 +261,12 @@ fn clearance_field(m: &OccupancyMap) -> Vec<f32> {
     let half_diag = 0.5 * std::f64::consts::SQRT_2 * m.resolution;
     for j in 0..m.height {
         for i in 0..m.width {
-            let d = f[(j + 1) * w + (i + 1)].sqrt() * m.resolution;
+            let f2 = f[(j + 1) * w + (i + 1)];
+            if f2 >= inf {
+                c[j * m.width + i] = f32::INFINITY;
+                continue;
+            }
+            let d = f2.sqrt() * m.resolution;
             // Centre-to-centre distance minus half a cell diagonal: never more than the true clearance.
             c[j * m.width + i] = (d - half_diag).max(0.0) as f32;
         }
