@@ -390,11 +390,14 @@ mod tests {
     fn clearance_matches_geometry() {
         // 10 m × 6 m map, a wall at x ∈ [5, 5.2].
         let m = OccupancyMap::from_fn(200, 120, 0.05, [0.0, 0.0], |x, _| (5.0..5.2).contains(&x));
+        // A lower bound within a cell diagonal (3.0 is a cell corner, the worst place).
+        let diag = 0.05 * std::f64::consts::SQRT_2;
         let c = m.clearance(3.0, 3.0);
-        assert!((c - 2.0).abs() < 0.06, "{c}");
+        assert!(c <= 2.0 && c > 2.0 - diag - 1e-6, "{c}");
         assert!(m.clearance(5.1, 3.0) == 0.0);
         // Border acts as a wall: 1 m from the bottom edge.
-        assert!((m.clearance(2.0, 1.0) - 1.0).abs() < 0.06);
+        let c = m.clearance(2.0, 1.0);
+        assert!(c <= 1.0 && c > 1.0 - diag - 1e-6, "{c}");
         assert!(m.segment_clear([1.0, 3.0], [4.0, 3.0], 0.3));
         assert!(!m.segment_clear([1.0, 3.0], [8.0, 3.0], 0.3));
         assert!(!m.connected([1.0, 3.0], [8.0, 3.0], 0.3));
