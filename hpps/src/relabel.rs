@@ -18,7 +18,9 @@
 //! is below the image's edge, as it is. [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
 //! free, other labels not allowed).
 use crate::camera::CameraSetup;
-use crate::geometry::{keypoint_point_base, yaw_to_robot, GeometryParams, KeypointObs, YawInput};
+use crate::geometry::{
+    keypoint_point_base, screen_keypoints, yaw_to_robot, GeometryParams, KeypointObs, Rejection, YawInput,
+};
 use crate::pose::{wrap_angle, Pose2};
 use crate::trolley::TrolleyModel;
 use glam::{DVec2, DVec3};
@@ -139,10 +141,8 @@ pub fn resolve(
     if !yaw.yaw.is_finite() {
         return (kps.to_vec(), *yaw, Relabeling::default());
     }
-    let better_elsewhere = |i: usize, k: &KeypointObs| {
-        kps.iter().enumerate().any(|(j, o)| j != i && o.id == k.id && (o.conf > k.conf || (o.conf == k.conf && j < i)))
-    };
-    let is_dup: Vec<bool> = kps.iter().enumerate().map(|(i, k)| better_elsewhere(i, k)).collect();
+    let is_dup: Vec<bool> =
+        screen_keypoints(setup, model, kps, p).iter().map(|o| o.result == Err(Rejection::Duplicate)).collect();
     let pick =
         |dup: bool| -> Vec<KeypointObs> { kps.iter().zip(&is_dup).filter(|d| *d.1 == dup).map(|d| *d.0).collect() };
     let (mut out, yaw, r) = resolve_peaks(setup, model, &peaks_from_labels(model, &pick(false)), [0.0; 4], yaw, p);

@@ -11,6 +11,7 @@ use crate::hrnet::{GraphOptions, PoseModel};
 use crate::runner::{extend, halve_on_limit};
 use hpps::relabel::Peak;
 use hpps_runtime::preprocess::{Crop, IMAGENET_MEAN, IMAGENET_STD};
+use hpps_runtime::reference::decode_peak;
 use hpps_runtime::{Error, Executable, Gpu, Image, Preprocessor, Result, Shape, Weights};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -90,17 +91,10 @@ pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop)
             places.push((j, x, y));
         }
     }
-    let sc = crop.scale[0] as f64 * 200.0 / w as f64;
     places
         .into_iter()
         .map(|(j, x, y)| {
-            let p = plane(j);
-            let at = |x: usize, y: usize| p[y * w + x] as f64;
-            let (mut fx, mut fy) = (x as f64, y as f64);
-            if x > 1 && x < w - 1 && y > 1 && y < h - 1 {
-                fx += 0.25 * (at(x + 1, y) - at(x - 1, y)).signum() * ((at(x + 1, y) != at(x - 1, y)) as i32 as f64);
-                fy += 0.25 * (at(x, y + 1) - at(x, y - 1)).signum() * ((at(x, y + 1) != at(x, y - 1)) as i32 as f64);
-            }
+            let [u, v] = decode_peak(plane(j), w, h, x, y, crop);
             let r = PEAK_MERGE_CELLS;
             let scores = (0..joints)
                 .map(|k| {
@@ -114,11 +108,7 @@ pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop)
                     m as f64
                 })
                 .collect();
-            Peak {
-                u: crop.center[0] as f64 + (fx - w as f64 * 0.5) * sc,
-                v: crop.center[1] as f64 + (fy - h as f64 * 0.5) * sc,
-                scores,
-            }
+            Peak { u, v, scores }
         })
         .collect()
 }

@@ -9,7 +9,7 @@ use crate::ir::Shape;
 pub use crate::ops::conv2d::conv2d;
 pub use crate::ops::detect::detect;
 pub use crate::ops::elementwise::{activation, add, upsample};
-pub use crate::ops::heatmap::heatmap_decode;
+pub use crate::ops::heatmap::{decode_peak, heatmap_decode};
 pub use crate::ops::linear::{linear, softmax};
 pub use crate::ops::pool::{global_avg, maxpool};
 pub use crate::ops::preprocess::{affine_crop, letterbox};

@@ -77,6 +77,21 @@ impl Graph {
 
 // CPU reference: f64, written for clarity, not speed; re-exported by `crate::reference`.
 
+/// HRNet's position of the peak at cell (x, y) of a `w` x `h` map: a quarter cell towards the
+/// larger neighbour on each axis (away from the border), then the crop's affine back to image
+/// pixels. Shared by [`heatmap_decode`] and callers that decode more than the argmax.
+pub fn decode_peak<T: Copy + Into<f64>>(plane: &[T], w: usize, h: usize, x: usize, y: usize, c: &Crop) -> [f64; 2] {
+    let at = |x: usize, y: usize| plane[y * w + x].into();
+    let (mut fx, mut fy) = (x as f64, y as f64);
+    if x > 1 && x < w - 1 && y > 1 && y < h - 1 {
+        let (dx, dy) = (at(x + 1, y) - at(x - 1, y), at(x, y + 1) - at(x, y - 1));
+        fx += 0.25 * dx.signum() * (dx != 0.0) as i32 as f64;
+        fy += 0.25 * dy.signum() * (dy != 0.0) as i32 as f64;
+    }
+    let sc = c.scale[0] as f64 * 200.0 / w as f64;
+    [c.center[0] as f64 + (fx - w as f64 * 0.5) * sc, c.center[1] as f64 + (fy - h as f64 * 0.5) * sc]
+}
+
 /// CPU reference of [`Graph::heatmap_decode`]: HRNet's get_final_preds without flip, rows
 /// (x, y, maxval) per (crop, joint).
 pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
@@ -97,23 +112,8 @@ pub fn heatmap_decode(hm: &Tensor, crops: &[Crop]) -> Vec<[f64; 3]> {
                 px = 0.0;
                 py = 0.0;
             }
-            let (ix, iy) = (px as usize, py as usize);
-            let (mut fx, mut fy) = (px, py);
-            if ix > 1 && ix < s.w - 1 && iy > 1 && iy < s.h - 1 {
-                let at = |x: usize, y: usize| plane[y * s.w + x];
-                fx += 0.25
-                    * (at(ix + 1, iy) - at(ix - 1, iy)).signum()
-                    * ((at(ix + 1, iy) - at(ix - 1, iy)) != 0.0) as i32 as f64;
-                fy += 0.25
-                    * (at(ix, iy + 1) - at(ix, iy - 1)).signum()
-                    * ((at(ix, iy + 1) - at(ix, iy - 1)) != 0.0) as i32 as f64;
-            }
-            let sc = c.scale[0] as f64 * 200.0 / s.w as f64;
-            out.push([
-                c.center[0] as f64 + (fx - s.w as f64 * 0.5) * sc,
-                c.center[1] as f64 + (fy - s.h as f64 * 0.5) * sc,
-                bv,
-            ]);
+            let [x, y] = decode_peak(plane, s.w, s.h, px as usize, py as usize, c);
+            out.push([x, y, bv]);
         }
     }
     out
