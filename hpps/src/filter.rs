@@ -8,7 +8,9 @@
 //! inliers (circular mean for θ) or, if there are none, the latest observation.
 //! Where the range of each view is known (the world-frame filter, the tracker), the mean
 //! weights each inlier by range^−p ([`MmafParams::range_power`]), so the estimate sharpens
-//! as the robot closes in instead of carrying the window's far views along.
+//! as the robot closes in instead of carrying the window's far views along; the position's
+//! z-scores take the same weights, so the close views also decide what is an outlier. The
+//! heading, whose error does not grow with range, keeps the plain statistics.
 //! A component with σ_Δ ≈ 0 gives Z = 0. Note that with n samples no z-score can
 //! exceed (n − 1)/√n, so outliers are only rejected once the window holds enough
 //! samples (n ≥ 6 for Θz = 2). Before the z-scores, observations whose heading is more
@@ -73,8 +75,12 @@ pub struct MmafParams {
     /// ground-plane depth's error grows as the range squared (one pixel is d²/(f·Δh) metres),
     /// its variance as range⁴: with p = 4 a view from 3 m counts 16 times one from 6 m. The
     /// geometry's own covariance is not used for this: it models pixel noise only and is
-    /// overconfident when the network misplaces a keypoint. 0 is the paper's plain mean;
-    /// observations pushed without a range (`Mmaf::push`) weigh 1.
+    /// overconfident when the network misplaces a keypoint. The same weights give the
+    /// position's z-scores their mean and σ, so a window of far views sharing one bias does
+    /// not outvote the close view that is right. The heading is not weighted: its error does
+    /// not grow with range (`hpps sim-approach`'s view table: a median of 1.0–1.3° from
+    /// 1.5 m to beyond 4 m). 0 is the paper's plain mean; observations pushed without a
+    /// range (`Mmaf::push`) weigh 1.
     #[serde(default = "default_range_power")]
     pub range_power: f64,
     /// Validation gate for views with a known range ([`Mmaf::push_view`]): once the window
@@ -154,14 +160,18 @@ impl MmafParams {
 
 /// Which views of one trolley enter its filter ([`MmafParams::min_range`]): every view from at
 /// least `min_range`, and closer ones only until such a far view has come (with nothing
-/// better, close views are used).
+/// better, close views are used). A view's range is the closer of where it puts the trolley
+/// and where the estimate has it: a close view the network gets wrong can put the trolley
+/// farther than it is (in `hpps sim-approach`, views from 1–1.5 m were 0.3–0.4 m off), and a
+/// robot lingering there would otherwise feed the filter a run of them.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RangeGate {
     far_seen: bool,
 }
 
 impl RangeGate {
-    /// Whether a view from `range` m (robot frame) is admitted; a far one is remembered.
+    /// Whether a view from `range` m (robot frame; the closer of the view's and the
+    /// estimate's range) is admitted; a far one is remembered.
     pub fn admit(&mut self, params: &MmafParams, range: f64) -> bool {
         if range >= params.min_range {
             self.far_seen = true;
@@ -386,12 +396,19 @@ impl Mmaf {
         let latest = *self.window.back()?;
         let idx = self.heading_consensus();
         let win: Vec<Pose2> = idx.iter().map(|&i| self.window[i]).collect();
+        // The z-scores use the mean's own weights: with unweighted statistics a window of
+        // far views sharing one bias outvotes the close view that is right, and the mean
+        // never sees it. Equal weights give the paper's plain z-scores.
+        let wsum: f64 = idx.iter().map(|&i| self.weights[i]).sum();
+        let om: Vec<f64> = idx.iter().map(|&i| self.weights[i] / wsum).collect();
+        let wmean = |f: &dyn Fn(&Pose2) -> f64| win.iter().zip(&om).map(|(o, w)| w * f(o)).sum::<f64>();
+        let mx = wmean(&|o| o.x);
+        let my = wmean(&|o| o.y);
+        let sx = wmean(&|o| (o.x - mx).powi(2)).sqrt();
+        let sy = wmean(&|o| (o.y - my).powi(2)).sqrt();
+        // The heading's error does not grow with range: its statistics and mean are plain.
         let n = win.len() as f64;
-        let mx = win.iter().map(|o| o.x).sum::<f64>() / n;
-        let my = win.iter().map(|o| o.y).sum::<f64>() / n;
         let mt = circular_mean(win.iter().map(|o| (o.theta, 1.0))).unwrap_or(latest.theta);
-        let sx = (win.iter().map(|o| (o.x - mx).powi(2)).sum::<f64>() / n).sqrt();
-        let sy = (win.iter().map(|o| (o.y - my).powi(2)).sum::<f64>() / n).sqrt();
         let st = (win.iter().map(|o| angle_diff(o.theta, mt).powi(2)).sum::<f64>() / n).sqrt();
         let z = |d: f64, s: f64| if s > 1e-12 { d.abs() / s } else { 0.0 };
         let th = self.params.z_threshold;
@@ -416,7 +433,7 @@ impl Mmaf {
         let wsum: f64 = inliers.iter().map(|(_, w)| w).sum();
         let x = inliers.iter().map(|(o, w)| w * o.x).sum::<f64>() / wsum;
         let y = inliers.iter().map(|(o, w)| w * o.y).sum::<f64>() / wsum;
-        let theta = circular_mean(inliers.iter().map(|(o, w)| (o.theta, *w))).unwrap_or(latest.theta);
+        let theta = circular_mean(inliers.iter().map(|(o, _)| (o.theta, 1.0))).unwrap_or(latest.theta);
         Some(Pose2::new(x, y, theta))
     }
 }
@@ -450,7 +467,8 @@ impl WorldFilter {
     pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
         let world = robot_world.compose(&obs_robot);
         let range = obs_robot.x.hypot(obs_robot.y);
-        if !self.gate.admit(&self.mmaf.params(), range) {
+        let est_range = self.mmaf.estimate().map_or(f64::INFINITY, |e| robot_world.distance(&e));
+        if !self.gate.admit(&self.mmaf.params(), range.min(est_range)) {
             // Not admitted means a far view was, so there is an estimate to return.
             if let Some(held) = self.mmaf.estimate() {
                 self.held_close += 1;

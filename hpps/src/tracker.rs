@@ -149,7 +149,7 @@ impl Tracker {
             det_used[di] = true;
             let t = &mut self.tracks[ti];
             // A close view after a far one is a hit, not an observation (see `MmafParams::min_range`).
-            if t.gate.admit(&self.params.mmaf, range(&detections[di])) {
+            if t.gate.admit(&self.params.mmaf, range(&detections[di]).min(robot_world.distance(&t.pose))) {
                 t.pose = push(&mut t.filter, di, dets[di]);
                 t.covariance = t.filter.covariance();
             }

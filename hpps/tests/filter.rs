@@ -304,12 +304,18 @@ fn the_world_filter_weights_a_view_from_half_the_range_sixteen_times() {
         f.push(Pose2::new(6.17, 0.0, 0.1), Pose2::new(0.0, 0.0, 0.0));
         f.push(Pose2::new(3.0, 0.0, 0.2), Pose2::new(3.0, 0.0, 0.0))
     };
-    let got = views(MmafParams::DEFAULT);
+    // A loose z-threshold keeps both views inliers, to see the weights alone.
+    let loose = MmafParams { z_threshold: 10.0, ..MmafParams::DEFAULT };
+    let got = views(loose);
     let (w_far, w_near) = (6.17f64.powi(-4), 3.0f64.powi(-4));
     assert!((got.x - (w_far * 6.17 + w_near * 6.0) / (w_far + w_near)).abs() < 1e-12, "{got:?}");
-    assert!((got.theta - (w_far * 0.1 + w_near * 0.2) / (w_far + w_near)).abs() < 1e-3, "{got:?}");
+    assert!((got.theta - 0.15).abs() < 1e-9, "the heading is not weighted by range: {got:?}");
     let plain = views(MmafParams { range_power: 0.0, ..MmafParams::DEFAULT });
     assert!((plain.x - 6.085).abs() < 1e-12, "the paper's plain mean: {plain:?}");
+    // With the default Θz the weighted statistics make a view with a seventeenth of the
+    // weight an outlier (its z is √(ω_near/ω_far) ≈ 4.2 whatever the distance): the near view.
+    let strict = views(MmafParams::DEFAULT);
+    assert!((strict.x - 6.0).abs() < 1e-12 && (strict.theta - 0.2).abs() < 1e-12, "{strict:?}");
     // Under 1 m the weight stops growing, and the raw MMAF (no range) weighs every view alike.
     let p = MmafParams::DEFAULT;
     assert_eq!((p.weight(0.3), p.weight(1.0), p.weight(2.0)), (1.0, 1.0, 1.0 / 16.0));
@@ -319,12 +325,32 @@ fn the_world_filter_weights_a_view_from_half_the_range_sixteen_times() {
 }
 
 #[test]
-fn an_outlier_is_rejected_before_the_weights_count() {
-    // A close view far off the others is still an outlier: weighting comes after the z-scores.
-    let mut f = Mmaf::new(MmafParams::DEFAULT);
-    for i in 0..8 {
-        f.push_view(Pose2::new(5.0 + 0.01 * (i % 3) as f64, 1.0, 0.0), 5.0, None);
+fn close_views_that_agree_outvote_a_window_of_far_views_sharing_a_bias() {
+    // Seven views from 6–7 m put the trolley 0.12 m off along the depth (the far views'
+    // error in `hpps sim-approach` is mostly such a shared bias); then two from 2–2.5 m
+    // see it where it is. With unweighted z-scores the close views were the outliers of
+    // the window and the estimate stayed 0.1 m off.
+    let trolley = Pose2::new(7.0, 0.3, 0.5);
+    let mut wf = WorldFilter::new(MmafParams::DEFAULT);
+    for k in 0..7 {
+        let robot = Pose2::new(0.15 * k as f64, 0.0, 0.0);
+        let seen = Pose2::new(trolley.x + 0.12 + 0.01 * (k % 3) as f64, trolley.y, trolley.theta + 0.01);
+        wf.push(robot.between(&seen), robot);
     }
-    let got = f.push_view(Pose2::new(5.8, 1.0, 0.0), 1.2, None);
-    assert!((got.x - 5.01).abs() < 0.02 && f.last_inliers() == 8, "{got:?}, {} inliers", f.last_inliers());
+    assert!(wf.world().unwrap().distance(&trolley) > 0.1);
+    let mut est = Pose2::default();
+    for (x, dy) in [(4.5, 0.01), (5.0, -0.01)] {
+        let robot = Pose2::new(x, 0.0, 0.0);
+        est = wf.push(robot.between(&Pose2::new(trolley.x, trolley.y + dy, trolley.theta)), robot);
+    }
+    assert_eq!(wf.mmaf().gated(), 0, "within the gate");
+    assert!(est.distance(&trolley) < 0.015, "{est:?}");
+    // The paper's plain statistics, for contrast: the close views are the outliers.
+    let mut plain = Mmaf::new(MmafParams { range_power: 0.0, ..MmafParams::DEFAULT });
+    for k in 0..7 {
+        plain.push(Pose2::new(trolley.x + 0.12 + 0.01 * (k % 3) as f64, trolley.y, trolley.theta));
+    }
+    plain.push(Pose2::new(trolley.x, trolley.y + 0.01, trolley.theta));
+    let e = plain.push(Pose2::new(trolley.x, trolley.y - 0.01, trolley.theta));
+    assert!(e.distance(&trolley) > 0.1 && plain.last_inliers() == 7, "{e:?}, {} inliers", plain.last_inliers());
 }

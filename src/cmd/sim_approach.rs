@@ -29,6 +29,13 @@ pub struct Args {
     /// Perception result delay in simulated time: `measured` or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
+    /// Progressive perception's slow band: within this distance (m) of the estimated trolley,
+    /// down to `--min-range`, the robot drives no faster than `--look-speed`.
+    #[arg(long, default_value_t = LoopConfig::default().look_range)]
+    pub look_range: f64,
+    /// Top speed (m/s) in the slow band; the robot's top speed (0.8) turns the band off.
+    #[arg(long, default_value_t = LoopConfig::default().look_speed)]
+    pub look_speed: f64,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -58,6 +65,13 @@ pub fn run(a: Args) -> CliResult {
     } else {
         a.condition.iter().map(|s| parse_condition(s)).collect::<Result<_, _>>()?
     };
+    if !(a.look_range.is_finite() && a.look_range >= 0.0 && a.look_speed.is_finite() && a.look_speed > 0.0) {
+        return Err(format!(
+            "--look-range {} and --look-speed {} must be finite, the range at least 0 and the speed above 0",
+            a.look_range, a.look_speed
+        )
+        .into());
+    }
     if a.runs == 0 || a.seed.checked_add(a.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
@@ -78,7 +92,14 @@ pub fn run(a: Args) -> CliResult {
     for &c in &conditions {
         let mut eps = vec![];
         for seed in a.seed..a.seed + a.runs {
-            let cfg = LoopConfig { latency, condition: c, mmaf, ..LoopConfig::default() };
+            let cfg = LoopConfig {
+                latency,
+                condition: c,
+                mmaf,
+                look_range: a.look_range,
+                look_speed: a.look_speed,
+                ..LoopConfig::default()
+            };
             let mut lp = ApproachLoop::new(&synth, cfg, seed)?;
             lp.run(|r| perceive(&mut perception, r).map(|x| x.0), |_, _| Ok::<(), Box<dyn std::error::Error>>(()))?;
             let (ep, eh) = lp.final_error();

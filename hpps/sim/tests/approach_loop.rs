@@ -9,22 +9,30 @@ use hpps_sim::sim::approach_loop::{ApproachLoop, Latency, LoopConfig, LoopOutcom
 use hpps_sim::synth::scene::SynthConfig;
 use std::f64::consts::PI;
 
-fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
+/// What one stand-in run saw: the outcome, close views held out, the closest view, the
+/// views from the slow band, and the top speed in it once braked (from 0.5 m inside it).
+struct Run {
+    outcome: LoopOutcome,
+    held: usize,
+    closest: f64,
+    band_views: usize,
+    band_speed: f64,
+}
+
+fn run_with(cfg: LoopConfig, seed: u64) -> Run {
     let synth = SynthConfig::default();
-    let cfg = LoopConfig {
-        latency: Latency::Fixed(0.4),
-        condition: Condition::NoOcclusion,
-        mmaf: MmafParams { min_range, ..MmafParams::DEFAULT },
-        time_limit: 60.0,
-        ..LoopConfig::default()
-    };
+    let (min_range, look_range) = (cfg.mmaf.min_range, cfg.look_range);
     let mut lp = ApproachLoop::new(&synth, cfg, seed).unwrap();
-    let mut closest = f64::INFINITY;
+    let (mut closest, mut band_views, mut band_speed) = (f64::INFINITY, 0, 0.0f64);
     while !lp.done() {
+        let truth = lp.pose.inverse().compose(&lp.target_truth);
+        let range = truth.x.hypot(truth.y);
+        if range > min_range + 0.1 && range < look_range - 0.5 {
+            band_speed = band_speed.max(lp.v);
+        }
         if lp.camera_due().is_some() {
-            let truth = lp.pose.inverse().compose(&lp.target_truth);
-            let range = truth.x.hypot(truth.y);
             closest = closest.min(range);
+            band_views += (range > min_range && range <= look_range) as usize;
             let seen = if range < MmafParams::DEFAULT.min_range {
                 Pose2::new(truth.x + 0.5, truth.y, truth.theta + PI)
             } else {
@@ -34,7 +42,28 @@ fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
         }
         lp.tick();
     }
-    (lp.outcome, lp.filter.held_close(), closest)
+    Run {
+        outcome: lp.outcome,
+        held: lp.filter.held_close(),
+        closest,
+        band_views,
+        band_speed,
+    }
+}
+
+fn stand_in(min_range: f64) -> LoopConfig {
+    LoopConfig {
+        latency: Latency::Fixed(0.4),
+        condition: Condition::NoOcclusion,
+        mmaf: MmafParams { min_range, ..MmafParams::DEFAULT },
+        time_limit: 60.0,
+        ..LoopConfig::default()
+    }
+}
+
+fn run(min_range: f64, seed: u64) -> (LoopOutcome, usize, f64) {
+    let r = run_with(stand_in(min_range), seed);
+    (r.outcome, r.held, r.closest)
 }
 
 #[test]
@@ -63,4 +92,20 @@ fn a_robot_standing_still_reads_no_odometry_motion() {
     assert_eq!(lp.outcome, LoopOutcome::TimedOut);
     assert!(lp.pose.distance(&start) < 1e-12, "the robot did not move");
     assert_eq!((lp.odom.x, lp.odom.y, lp.odom.theta), (start.x, start.y, start.theta));
+}
+
+#[test]
+fn the_robot_slows_down_where_the_views_are_best_and_gets_more_of_them() {
+    let cfg = stand_in(MmafParams::DEFAULT.min_range);
+    let slow = run_with(cfg.clone(), 1001);
+    assert_eq!(slow.outcome, LoopOutcome::Docked);
+    assert!(slow.band_speed <= cfg.look_speed + 1e-9, "top speed in the band {:.2} m/s", slow.band_speed);
+    let fast = run_with(LoopConfig { look_speed: cfg.limits.v_max, ..cfg.clone() }, 1001);
+    assert!(fast.band_speed > cfg.look_speed + 0.2, "without the band: {:.2} m/s", fast.band_speed);
+    assert!(
+        2 * slow.band_views >= 3 * fast.band_views,
+        "views from the band: {} slow, {} at full speed",
+        slow.band_views,
+        fast.band_views
+    );
 }

@@ -81,8 +81,10 @@ impl RobotLimits {
     pub fn clamp_command(&self, v0: f64, w0: f64, v: f64, w: f64, dt: f64) -> (f64, f64) {
         let dv = self.a_max * dt;
         let dw = self.alpha_max * dt;
-        let v = v.clamp(v0 - dv, v0 + dv).clamp(self.v_min, self.v_max);
-        let w = w.clamp(w0 - dw, w0 + dw).clamp(-self.w_max, self.w_max);
+        // The accelerations are physics and win: above a (lowered) top speed the robot
+        // brakes toward it at `a_max` rather than jumping to it.
+        let v = v.clamp(self.v_min, self.v_max).clamp(v0 - dv, v0 + dv);
+        let w = w.clamp(-self.w_max, self.w_max).clamp(w0 - dw, w0 + dw);
         (v, w)
     }
 }
@@ -125,7 +127,14 @@ pub fn control_window(lim: &RobotLimits, v0: f64, w0: f64, dt: f64, nv: usize, n
 fn axis(c: f64, half: f64, lo: f64, hi: f64, n: usize) -> Vec<f64> {
     let a = (c - half).max(lo);
     let b = (c + half).min(hi);
-    let (a, b) = if a <= b { (a, b) } else { (c.clamp(lo, hi), c.clamp(lo, hi)) };
+    // Outside [lo, hi] (a lowered top speed) the window is the one reachable value nearest it.
+    let (a, b) = if a <= b {
+        (a, b)
+    } else if a > hi {
+        (a, a)
+    } else {
+        (b, b)
+    };
     if n <= 1 || b - a < 1e-12 {
         return vec![0.5 * (a + b)];
     }
@@ -165,5 +174,19 @@ mod tests {
         assert!(c.iter().any(|&(_, w)| w == 0.0));
         let vmax = c.iter().map(|x| x.0).fold(f64::MIN, f64::max);
         assert!((vmax - (0.1 + lim.a_max * 0.3)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn above_a_lowered_top_speed_the_robot_brakes_at_its_limit_instead_of_jumping() {
+        let lim = RobotLimits { v_max: 0.3, ..RobotLimits::default() };
+        let dt = 0.1;
+        let (v, _) = lim.clamp_command(0.8, 0.0, 0.8, 0.0, dt);
+        assert!((v - (0.8 - lim.a_max * dt)).abs() < 1e-12, "{v}");
+        // The planner's window from there is that one speed, not the cap.
+        let c = control_window(&lim, 0.8, 0.0, 0.3, 3, 3);
+        assert!(c.iter().all(|&(v, _)| (v - (0.8 - lim.a_max * 0.3)).abs() < 1e-12), "{c:?}");
+        // Within the limits nothing changed: the order of the clamps does not matter there.
+        let (v, w) = lim.clamp_command(0.2, 0.1, 0.9, -2.0, dt);
+        assert!((v - 0.26).abs() < 1e-12 && (w - (0.1 - lim.alpha_max * dt)).abs() < 1e-12, "{v} {w}");
     }
 }

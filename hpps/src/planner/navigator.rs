@@ -57,6 +57,14 @@ impl Navigator {
         plan
     }
 
+    /// Caps the linear speed of the plans and of the tracking ([`Planner::set_speed_cap`]).
+    pub fn set_speed_cap(&mut self, cap: Option<f64>) {
+        if cap.is_some_and(|c| c < self.planner.limits().v_max - 1e-9) {
+            self.trajectory.clear();
+        }
+        self.planner.set_speed_cap(cap);
+    }
+
     /// Fresher pedestrian tracks (observed at `t`) for the guard, between planning cycles.
     pub fn watch(&mut self, pedestrians: Vec<PedestrianTrack>, t: f64) {
         self.watched = (pedestrians, t);

@@ -79,6 +79,8 @@ pub struct Planner {
     kind: PlannerKind,
     params: PlannerParams,
     limits: RobotLimits,
+    /// The robot's own top speed; `limits.v_max` is this or a cap below it.
+    full_v_max: f64,
     rng: Rng,
     tree: Tree,
     goal: Option<Pose2>,
@@ -119,6 +121,7 @@ impl Planner {
             kind,
             params,
             limits,
+            full_v_max: limits.v_max,
             rng: Rng::new(seed),
             tree: Tree::default(),
             goal: None,
@@ -146,6 +149,19 @@ impl Planner {
     /// The robot's velocity, acceleration and body limits.
     pub fn limits(&self) -> &RobotLimits {
         &self.limits
+    }
+    /// Caps the linear speed below the robot's own top speed (`None` lifts it), e.g. where
+    /// the camera's views are best and the approach should give it more of them. A lower
+    /// cap drops the tree, whose faster nodes the robot would otherwise keep following; it
+    /// then brakes to the cap at its acceleration limit ([`RobotLimits::clamp_command`]).
+    pub fn set_speed_cap(&mut self, cap: Option<f64>) {
+        let v = cap.map_or(self.full_v_max, |c| c.clamp(0.0, self.full_v_max));
+        if v < self.limits.v_max - 1e-9 {
+            self.tree = Tree::default();
+            self.path.clear();
+            self.prev_end = None;
+        }
+        self.limits.v_max = v;
     }
     /// The rooted tree (index 0 is the root).
     pub fn tree(&self) -> &Tree {

@@ -94,8 +94,22 @@ pub struct LoopConfig {
     pub standoff: f64,
     /// Extra room (m) the planner keeps around the estimated trolley.
     pub trolley_margin: f64,
+    /// Progressive perception's slow band: while the estimated trolley is between
+    /// `mmaf.min_range` and this far (m, robot centre to trolley centre), the robot drives
+    /// no faster than [`LoopConfig::look_speed`]. The views from there are the best ones
+    /// (the view table of `hpps sim-approach`), and at full speed with a result a second
+    /// the band gave the filter one or two of them.
+    pub look_range: f64,
+    /// Top speed (m/s) in the slow band ([`LoopConfig::look_range`]); the robot's own
+    /// `limits.v_max` or more turns the band off.
+    pub look_speed: f64,
     /// Simulated seconds before the episode is given up.
     pub time_limit: f64,
+    /// Simulated seconds the estimated goal must stay unreachable before the robot gives
+    /// up; until then it holds and keeps looking. A first estimate can be wrong (a 180° flip
+    /// from afar puts the grasp pose inside the occupied trolley beside it), and later views
+    /// correct it.
+    pub unreachable_patience: f64,
     /// Docked: within this distance (m) and heading (rad) of the true grasp pose.
     pub dock_tol: (f64, f64),
     /// What hides the trolley: nothing; the two people standing on the line of
@@ -121,7 +135,10 @@ impl Default for LoopConfig {
             mmaf: MmafParams::default(),
             standoff: 0.55,
             trolley_margin: 0.1,
+            look_range: 3.0,
+            look_speed: 0.3,
             time_limit: 90.0,
+            unreachable_patience: 5.0,
             dock_tol: (0.10, 5f64.to_radians()),
             condition: Condition::OccupiedTrolley,
         }
@@ -233,6 +250,8 @@ pub struct ApproachLoop {
     /// Every delivered view of the target scored against the truth at capture.
     pub views: Vec<ViewScore>,
     tracker: PedTracker,
+    /// Since when the estimated goal has been unreachable, if it is.
+    unreachable_since: Option<f64>,
     pending: Option<Pending>,
     next_capture: f64,
     tick: u64,
@@ -345,6 +364,7 @@ impl ApproachLoop {
             min_ped_gap: f64::INFINITY,
             views: vec![],
             tracker,
+            unreachable_since: None,
             pending: None,
             next_capture: 0.0,
             tick: 0,
@@ -459,6 +479,9 @@ impl ApproachLoop {
                     robot_radius: c.limits.radius(),
                     params: c.risk,
                 };
+                let range = self.odom.distance(&est);
+                let slow = range > c.mmaf.min_range && range <= c.look_range;
+                self.nav.set_speed_cap(slow.then_some(c.look_speed));
                 let state = RobotState { pose: self.odom, v: self.v, w: self.w, t: self.t };
                 let plan = self.nav.plan(grasp_pose(&est, &self.synth.model, c.standoff), &state, &risk);
                 let status = plan.status;
@@ -471,10 +494,13 @@ impl ApproachLoop {
                         return;
                     }
                     PlanStatus::Unreachable => {
-                        self.outcome = LoopOutcome::Unreachable;
-                        return;
+                        let since = *self.unreachable_since.get_or_insert(self.t);
+                        if self.t - since >= c.unreachable_patience {
+                            self.outcome = LoopOutcome::Unreachable;
+                            return;
+                        }
                     }
-                    _ => {}
+                    _ => self.unreachable_since = None,
                 }
             }
         }
