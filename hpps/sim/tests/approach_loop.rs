@@ -3,6 +3,7 @@
 //! `min_range`, where the bundled networks fail): with close views kept out of the filter the
 //! robot docks, admitting them it does not.
 use hpps::filter::MmafParams;
+use hpps::planner::grasp_pose;
 use hpps::pose::Pose2;
 use hpps_sim::eval::scene::Condition;
 use hpps_sim::sim::approach_loop::{ApproachLoop, Latency, LoopConfig, LoopOutcome, Seen};
@@ -108,4 +109,40 @@ fn the_robot_slows_down_where_the_views_are_best_and_gets_more_of_them() {
         slow.band_views,
         fast.band_views
     );
+}
+
+/// The occupied-trolley scene of seed 1011 with the target's first views turned by π and
+/// put where their grasp pose falls on the occupied trolley beside it (the networks read
+/// it 1.1 m off and turned by 166° from 7 m, half hidden): that goal is not reachable.
+fn flipped_first(patience: f64) -> LoopOutcome {
+    let cfg = LoopConfig {
+        latency: Latency::Fixed(0.4),
+        condition: Condition::OccupiedTrolley,
+        unreachable_patience: patience,
+        time_limit: 60.0,
+        ..LoopConfig::default()
+    };
+    let synth = SynthConfig::default();
+    let standoff = cfg.standoff;
+    let mut lp = ApproachLoop::new(&synth, cfg, 1011).unwrap();
+    let flipped = Pose2::new(lp.target_truth.x, lp.target_truth.y, lp.target_truth.theta + PI);
+    let grasp_in_trolley = Pose2::default().between(&grasp_pose(&Pose2::default(), &synth.model, standoff));
+    let on_box = Pose2 { theta: flipped.theta, ..lp.known_boxes[0].pose };
+    let wrong = on_box.compose(&grasp_in_trolley.inverse());
+    eprintln!("wrong estimate {:.2} m from the target", wrong.distance(&lp.target_truth));
+    while !lp.done() {
+        if lp.camera_due().is_some() {
+            let truth = lp.pose.inverse().compose(&lp.target_truth);
+            let seen = if lp.frames < 3 { lp.pose.inverse().compose(&wrong) } else { truth };
+            lp.deliver(Seen { idle: vec![seen], compute_ms: 0.0 });
+        }
+        lp.tick();
+    }
+    lp.outcome
+}
+
+#[test]
+fn a_wrong_first_estimate_with_an_unreachable_goal_is_waited_out() {
+    assert_eq!(flipped_first(0.0), LoopOutcome::Unreachable, "without patience the robot gives up at once");
+    assert_eq!(flipped_first(LoopConfig::default().unreachable_patience), LoopOutcome::Docked);
 }
