@@ -42,6 +42,9 @@ pub struct Args {
     /// manifest, are replaced; other files are kept; a folder the demo did not write is refused).
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// The slow band of the approach.
+    #[command(flatten)]
+    pub look: LookArgs,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -76,6 +79,7 @@ impl Default for Args {
             frames: 0,
             seed: 7,
             out: PathBuf::from("out/demo"),
+            look: LookArgs::default(),
             nets: NetworkArgs::default(),
             conf: 0.25,
             latency: "measured".into(),
@@ -106,6 +110,39 @@ fn planned_files(frames: usize) -> Vec<String> {
 
 fn frame_file(k: usize) -> String {
     format!("frames/{k:04}.png")
+}
+
+/// Progressive perception's slow band ([`LoopConfig::look_range`]).
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct LookArgs {
+    /// Within this distance (m) of the estimated trolley, down to `--min-range`, the robot
+    /// drives no faster than `--look-speed`, so the camera gets more of its best views.
+    #[arg(long, default_value_t = LoopConfig::default().look_range)]
+    pub look_range: f64,
+    /// Top speed (m/s) in the slow band; the robot's top speed (0.8) turns the band off.
+    #[arg(long, default_value_t = LoopConfig::default().look_speed)]
+    pub look_speed: f64,
+}
+
+impl Default for LookArgs {
+    fn default() -> Self {
+        let c = LoopConfig::default();
+        LookArgs { look_range: c.look_range, look_speed: c.look_speed }
+    }
+}
+
+impl LookArgs {
+    /// A clear error for a range or speed that is not a usable number.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.look_range.is_finite() && self.look_range >= 0.0 && self.look_speed.is_finite() && self.look_speed > 0.0
+        {
+            return Ok(());
+        }
+        Err(format!(
+            "--look-range {} and --look-speed {} must be finite, the range at least 0 and the speed above 0",
+            self.look_range, self.look_speed
+        ))
+    }
 }
 
 /// `--latency`: `measured` or seconds ≥ 0.
@@ -163,6 +200,7 @@ pub fn run(a: Args) -> CliResult {
         return Err("--perception-hz must be > 0".into());
     }
     let mmaf = a.nets.mmaf()?;
+    a.look.validate()?;
     OutputDir::check(&a.out, OWNER, &planned_files(a.frames))?;
     let gpu = a.device.open()?;
     let t_load = Instant::now();
@@ -179,6 +217,8 @@ pub fn run(a: Args) -> CliResult {
         mmaf,
         condition,
         kind: PlannerKind::MultiRiskRrt,
+        look_range: a.look.look_range,
+        look_speed: a.look.look_speed,
         ..LoopConfig::default()
     };
     let mut lp = ApproachLoop::new(&synth, cfg, a.seed)?;

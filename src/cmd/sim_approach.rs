@@ -2,7 +2,7 @@
 //! three occlusion conditions, networks on the GPU runtime in the loop: docked
 //! share, final error at the handle against the true grasp pose, collisions,
 //! stalls, time and perception latency, as a table and `summary.json`.
-use super::demo::{parse_condition, parse_latency, perceive};
+use super::demo::{parse_condition, parse_latency, perceive, LookArgs};
 use super::{CliResult, DeviceArgs};
 use crate::perception::NetworkArgs;
 use hpps_models::nms::NmsConfig;
@@ -29,13 +29,9 @@ pub struct Args {
     /// Perception result delay in simulated time: `measured` or seconds.
     #[arg(long, default_value = "measured")]
     pub latency: String,
-    /// Progressive perception's slow band: within this distance (m) of the estimated trolley,
-    /// down to `--min-range`, the robot drives no faster than `--look-speed`.
-    #[arg(long, default_value_t = LoopConfig::default().look_range)]
-    pub look_range: f64,
-    /// Top speed (m/s) in the slow band; the robot's top speed (0.8) turns the band off.
-    #[arg(long, default_value_t = LoopConfig::default().look_speed)]
-    pub look_speed: f64,
+    /// The slow band of the approach.
+    #[command(flatten)]
+    pub look: LookArgs,
     /// The networks to load.
     #[command(flatten)]
     pub nets: NetworkArgs,
@@ -65,13 +61,7 @@ pub fn run(a: Args) -> CliResult {
     } else {
         a.condition.iter().map(|s| parse_condition(s)).collect::<Result<_, _>>()?
     };
-    if !(a.look_range.is_finite() && a.look_range >= 0.0 && a.look_speed.is_finite() && a.look_speed > 0.0) {
-        return Err(format!(
-            "--look-range {} and --look-speed {} must be finite, the range at least 0 and the speed above 0",
-            a.look_range, a.look_speed
-        )
-        .into());
-    }
+    a.look.validate()?;
     if a.runs == 0 || a.seed.checked_add(a.runs).is_none() {
         return Err("--runs must be at least 1 and --seed + --runs must fit in 64 bits".into());
     }
@@ -96,8 +86,8 @@ pub fn run(a: Args) -> CliResult {
                 latency,
                 condition: c,
                 mmaf,
-                look_range: a.look_range,
-                look_speed: a.look_speed,
+                look_range: a.look.look_range,
+                look_speed: a.look.look_speed,
                 ..LoopConfig::default()
             };
             let mut lp = ApproachLoop::new(&synth, cfg, seed)?;
