@@ -9,7 +9,10 @@
 //! is *confirmed* after `min_hits` matches and dropped after `max_misses` consecutive
 //! frames in which it should have been seen but was not (frames where it is out of
 //! view do not count). The target is kept while it lives; when it is lost the nearest
-//! confirmed track to the robot becomes the target.
+//! confirmed track to the robot becomes the target. In the tracker's first frames a
+//! track matched in every one of them is eligible too (SORT's start-up rule): there is
+//! no history yet to confirm against, and waiting for `min_hits` left the first frames
+//! of every approach without a pose.
 use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams, RangeGate};
 use crate::pose::Pose2;
 use serde::{Deserialize, Serialize};
@@ -70,12 +73,14 @@ pub struct Tracker {
     tracks: Vec<Track>,
     next_id: u32,
     target: Option<u32>,
+    /// Updates so far.
+    frames: usize,
 }
 
 impl Tracker {
     /// A tracker with no tracks.
     pub fn new(params: TrackerParams) -> Self {
-        Tracker { params, tracks: vec![], next_id: 1, target: None }
+        Tracker { params, tracks: vec![], next_id: 1, target: None, frames: 0 }
     }
 
     /// The settings.
@@ -126,6 +131,7 @@ impl Tracker {
         covs: Option<&[Cov3]>,
         in_view: impl Fn(&Pose2) -> bool,
     ) {
+        self.frames += 1;
         let range = |d: &Pose2| d.x.hypot(d.y);
         let push = |f: &mut Mmaf, di: usize, d: Pose2| f.push_view(d, range(&detections[di]), covs.map(|c| c[di]));
         let dets: Vec<Pose2> = detections.iter().map(|d| robot_world.compose(d)).collect();
@@ -190,10 +196,11 @@ impl Tracker {
             self.target = None;
         }
         if self.target.is_none() {
+            let frames = self.frames;
             self.target = self
                 .tracks
                 .iter()
-                .filter(|t| t.confirmed(&self.params))
+                .filter(|t| t.confirmed(&self.params) || t.hits == frames)
                 .min_by(|a, b| {
                     let da = a.pose.distance(&robot_world);
                     let db = b.pose.distance(&robot_world);

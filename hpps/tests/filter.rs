@@ -139,6 +139,27 @@ fn tracker_associates_creates_loses_and_picks_target() {
 }
 
 #[test]
+fn a_trolley_seen_from_the_first_frame_is_the_target_at_once_a_late_one_after_min_hits() {
+    let params = TrackerParams { min_hits: 3, ..Default::default() };
+    let trolley = Pose2::new(5.0, 0.5, 0.2);
+    let mut tr = Tracker::new(params);
+    tr.update(Pose2::IDENTITY, &[trolley]);
+    assert!(tr.target().is_some_and(|t| t.pose.distance(&trolley) < 1e-9), "matched in every frame so far");
+    // A tracker that saw nothing at first waits for min_hits, as any tracker after its start.
+    let mut late = Tracker::new(params);
+    late.update(Pose2::IDENTITY, &[]);
+    for k in 1..=3 {
+        late.update(Pose2::IDENTITY, &[trolley]);
+        assert_eq!(late.target().is_some(), k >= 3, "hit {k}");
+    }
+    // A second trolley appearing later is not eligible before min_hits either.
+    let other = Pose2::new(3.0, -1.0, 0.0);
+    tr.release_target();
+    tr.update(Pose2::IDENTITY, &[other]);
+    assert!(tr.target().is_none(), "one hit in the tracker's second frame");
+}
+
+#[test]
 fn max_age_drops_stale_observations() {
     let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0, ..MmafParams::default() }).with_max_age(0.5);
     for i in 0..5 {
