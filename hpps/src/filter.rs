@@ -94,8 +94,10 @@ pub struct MmafParams {
     /// See [`MmafParams::gate_min`].
     #[serde(default = "default_gate_per_metre")]
     pub gate_per_metre: f64,
-    /// This many views set aside in a row restart the window from them: the estimate, not
-    /// the views, was wrong.
+    /// This many views set aside in a row, each within its own gate of their mean, restart
+    /// the window from them: the estimate, not the views, was wrong. A run that does not agree
+    /// with itself (in `hpps sim-approach` seed 7001, three wrong views 0.4–1.1 m off after the
+    /// occupied trolley hid the target) restarts nothing.
     #[serde(default = "default_gate_reset")]
     pub gate_reset: usize,
 }
@@ -181,6 +183,24 @@ impl RangeGate {
     }
 }
 
+/// A view the validation gate set aside, with what it needs to enter the window later.
+#[derive(Clone, Copy, Debug)]
+struct SetAside {
+    obs: Pose2,
+    cov: Option<Cov3>,
+    weight: f64,
+    /// Its gate radius (m), for the agreement test.
+    radius: f64,
+}
+
+/// Whether every view of `run` is within its own gate radius of the run's mean centre.
+fn agree(run: &[SetAside]) -> bool {
+    let n = run.len() as f64;
+    let mx = run.iter().map(|v| v.obs.x).sum::<f64>() / n;
+    let my = run.iter().map(|v| v.obs.y).sum::<f64>() / n;
+    run.iter().all(|v| (v.obs.x - mx).hypot(v.obs.y - my) <= v.radius)
+}
+
 /// The MMAF over poses in one fixed frame.
 #[derive(Clone, Debug)]
 pub struct Mmaf {
@@ -193,7 +213,7 @@ pub struct Mmaf {
     last_inliers: usize,
     inlier_mask: Vec<bool>,
     /// Views set aside by the gate since the last admitted one: (pose, covariance, weight).
-    set_aside: Vec<(Pose2, Option<Cov3>, f64)>,
+    set_aside: Vec<SetAside>,
     gated: usize,
 }
 
@@ -247,10 +267,17 @@ impl Mmaf {
         let w = self.params.weight(range);
         if self.window.len() >= GATE_AFTER {
             if let Some(est) = self.estimate() {
-                if (obs.x - est.x).hypot(obs.y - est.y) > self.params.gate(range) {
+                let radius = self.params.gate(range);
+                if (obs.x - est.x).hypot(obs.y - est.y) > radius {
                     self.gated += 1;
-                    self.set_aside.push((obs, cov, w));
-                    if self.set_aside.len() < self.params.gate_reset.max(1) {
+                    self.set_aside.push(SetAside { obs, cov, weight: w, radius });
+                    let n = self.params.gate_reset.max(1);
+                    if self.set_aside.len() > n {
+                        self.set_aside.remove(0);
+                    }
+                    // Only a run that agrees with itself says the estimate was wrong; views
+                    // scattered around it are each wrong in their own way.
+                    if self.set_aside.len() < n || !agree(&self.set_aside) {
                         return est;
                     }
                     self.window.clear();
@@ -258,8 +285,8 @@ impl Mmaf {
                     self.covs.clear();
                     self.weights.clear();
                     let mut out = est;
-                    for (o, c, w) in std::mem::take(&mut self.set_aside) {
-                        out = self.push_inner(f64::NAN, o, c, w);
+                    for v in std::mem::take(&mut self.set_aside) {
+                        out = self.push_inner(f64::NAN, v.obs, v.cov, v.weight);
                     }
                     return out;
                 }

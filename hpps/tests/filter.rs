@@ -317,6 +317,25 @@ fn a_view_outside_the_gate_is_set_aside_until_enough_in_a_row_restart_the_window
 }
 
 #[test]
+fn views_set_aside_that_scatter_do_not_restart_the_window() {
+    // A good estimate from afar, then views each 0.4–1 m off in its own direction (a trolley
+    // that was hidden and came back cut by the image edge): no restart, however many.
+    let trolley = Pose2::new(6.0, 0.5, 0.3);
+    let robot = |x: f64| Pose2::new(x, 0.0, 0.0);
+    let mut wf = WorldFilter::new(MmafParams::default());
+    for k in 0..4 {
+        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
+    }
+    let offs = [(1.0, 0.2), (-0.1, 0.45), (0.3, -0.5), (-0.45, -0.1), (0.6, 0.4)];
+    for (k, (dx, dy)) in offs.into_iter().enumerate() {
+        let wrong = Pose2::new(trolley.x + dx, trolley.y + dy, trolley.theta);
+        let e = wf.push(robot(3.0).between(&wrong), robot(3.0));
+        assert!(e.distance(&trolley) < 1e-9, "view {k}: {e:?}");
+    }
+    assert_eq!(wf.mmaf().gated(), offs.len());
+}
+
+#[test]
 fn the_world_filter_weights_a_view_from_half_the_range_sixteen_times() {
     // The robot at the origin facing +x sees the trolley from 6 m, drives 3 m closer and
     // sees it again; the two views disagree by 0.17 m along the depth.
