@@ -191,22 +191,24 @@ fn no_stall_on_the_seeds_that_used_to_stall() {
     }
 }
 
-/// A doorway-counterflow seed (outside the other tests' range) on which the moving robot runs
-/// into a pedestrian it tracked unless the navigator's control-rate guard brakes in time.
-/// Without it the same episode collides, so the guard is what this checks. (The
-/// crossing-crowd seeds 20006 and 20008 this used before no longer need the guard: the
-/// planner stopped committing to trajectories it could not brake on, planner_passive.)
+/// A doorway-counterflow seed (outside the other tests' range) on which the navigator's
+/// control-rate guard brakes (9 times) and the robot does not collide. Seed 20020, on which the
+/// same episode without the guard collided, no longer does since the planner reads the map's
+/// clearance as a lower bound, and no seed in 20020..20100 collides without the guard now, so the
+/// control run is gone: this checks that the guard acts and does no harm. (Before that, the
+/// crossing-crowd seeds 20006 and 20008 stopped needing the guard once the planner stopped
+/// committing to trajectories it could not brake on, planner_passive.)
 #[test]
 fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
-    let seed = 20020;
-    let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+    let seed = 20027;
+    // Without the occlusion speed, which keeps the robot slow enough near the door that the
+    // guard has less to do.
+    let mut base = SimConfig::default();
+    base.planner.occlusion = false;
+    let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &base).unwrap();
     assert_ne!(guarded.outcome, Outcome::Collision, "seed {seed}: collided with the guard on");
     assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
-    let mut cfg = SimConfig::default();
-    cfg.planner.guard = false;
-    let bare = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
-    assert_eq!(bare.outcome, Outcome::Collision, "seed {seed}: no collision without the guard either");
 }
 
 /// Loitering seeds (outside the README's seed sets) on which Multi-Risk-RRT waited until the
@@ -220,6 +222,7 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
     let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
     let mut old = SimConfig::default();
     old.risk.loiter_speed = 0.0;
+    old.planner.occlusion = false;
     let seed = 20026;
     let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &old).unwrap();
     assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the loiter horizon either");
@@ -227,5 +230,23 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
         assert!(ep.exec_time < 60.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
+    }
+}
+
+/// Doorway-counterflow seeds (outside the README's seed sets) on which people hidden by the
+/// door's wall ends stepped into view within the robot's braking distance and it drove into
+/// them while braking (as seed 20017, and the two collisions at seeds 40000). Near a convex
+/// corner of the map the robot now keeps a speed from which it can stop before the corner
+/// (`planner.occlusion`); the control runs without it collide.
+#[test]
+fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
+    let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
+    let mut off = SimConfig::default();
+    off.planner.occlusion = false;
+    for seed in [30040, 30059] {
+        let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
+        assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
     }
 }

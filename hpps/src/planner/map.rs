@@ -32,6 +32,10 @@ pub struct OccupancyMap {
     cells: Vec<Cell>,
     /// Distance (m) from each cell centre to the nearest blocked cell's edge.
     clearance: Vec<f32>,
+    /// Distance (m) from each cell centre to the nearest convex corner of an obstacle
+    /// (a blocked cell with a free neighbour along x and one along y: a wall's end, a
+    /// pillar's outline), where people hidden behind it can step into view.
+    corners: Vec<f32>,
 }
 
 impl OccupancyMap {
@@ -66,9 +70,38 @@ impl OccupancyMap {
             origin,
             cells,
             clearance: Vec::new(),
+            corners: Vec::new(),
         };
-        m.clearance = clearance_field(&m);
+        m.clearance = distance_field(&m, true, |i, j| m.blocked_ij(i, j));
+        m.corners = distance_field(&m, false, |i, j| m.convex_corner(i, j));
         m
+    }
+
+    /// Whether blocked cell (i, j) has a free 4-neighbour along x and one along y.
+    fn convex_corner(&self, i: usize, j: usize) -> bool {
+        if !self.blocked_ij(i, j) {
+            return false;
+        }
+        let free = |di: i64, dj: i64| {
+            let (a, b) = (i as i64 + di, j as i64 + dj);
+            a >= 0
+                && b >= 0
+                && (a as usize) < self.width
+                && (b as usize) < self.height
+                && !self.blocked_ij(a as usize, b as usize)
+        };
+        (free(-1, 0) || free(1, 0)) && (free(0, -1) || free(0, 1))
+    }
+
+    /// Distance (m) from (x, y) to the nearest convex obstacle corner, never more than
+    /// the true distance (as [`OccupancyMap::clearance`]); infinite on a map without one,
+    /// 0 outside the map.
+    pub fn corner_distance(&self, x: f64, y: f64) -> f64 {
+        self.cell_of(x, y).map_or(0.0, |(i, j)| {
+            let cx = self.origin[0] + (i as f64 + 0.5) * self.resolution;
+            let cy = self.origin[1] + (j as f64 + 0.5) * self.resolution;
+            (self.corners[j * self.width + i] as f64 - (x - cx).hypot(y - cy)).max(0.0)
+        })
     }
 
     /// Loads a `map_server` YAML file and the PGM/PNG image it names, each pixel thresholded
@@ -119,8 +152,25 @@ impl OccupancyMap {
         self.cells[j * self.width + i] != Cell::Free
     }
 
-    /// Clearance (m) from (x, y) to the nearest obstacle; 0 outside the map.
+    /// Clearance (m) from (x, y) to the nearest obstacle, never more than the true
+    /// distance; 0 outside the map. The field holds a lower bound at each cell centre;
+    /// a point elsewhere in the cell is up to half a cell diagonal closer to an obstacle,
+    /// so its distance from the centre is subtracted (the distance to a set changes by at
+    /// most the distance moved). Reading the centre's value for the whole cell once
+    /// overstated the clearance by up to 0.035 m at 5 cm cells, and a robot turning on the
+    /// spot 0.302 m from a pillar, where the lookup said 0.315 m, touched it with a corner
+    /// of its 0.306 m disc (loitering, seed 60002).
     pub fn clearance(&self, x: f64, y: f64) -> f64 {
+        self.cell_of(x, y).map_or(0.0, |(i, j)| {
+            let cx = self.origin[0] + (i as f64 + 0.5) * self.resolution;
+            let cy = self.origin[1] + (j as f64 + 0.5) * self.resolution;
+            (self.clearance[j * self.width + i] as f64 - (x - cx).hypot(y - cy)).max(0.0)
+        })
+    }
+
+    /// The field's value at the centre of the cell holding (x, y) (a lower bound of the
+    /// clearance there, not at (x, y)); 0 outside the map.
+    pub fn cell_clearance(&self, x: f64, y: f64) -> f64 {
         self.cell_of(x, y).map_or(0.0, |(i, j)| self.clearance[j * self.width + i] as f64)
     }
 
@@ -176,16 +226,17 @@ impl OccupancyMap {
     }
 }
 
-/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) over a grid
-/// padded by one blocked cell, so the map border acts as a wall.
-fn clearance_field(m: &OccupancyMap) -> Vec<f32> {
+/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) to the cells where
+/// `site` holds, over a grid padded by one cell that is a site too when `border` (so the
+/// map border acts as a wall). No site at all: infinite.
+fn distance_field(m: &OccupancyMap, border: bool, site: impl Fn(usize, usize) -> bool) -> Vec<f32> {
     let (w, h) = (m.width + 2, m.height + 2);
     let inf = 1e20f64;
     let mut f = vec![inf; w * h];
     for j in 0..h {
         for i in 0..w {
-            let border = i == 0 || j == 0 || i == w - 1 || j == h - 1;
-            if border || m.blocked_ij(i - 1, j - 1) {
+            let edge = i == 0 || j == 0 || i == w - 1 || j == h - 1;
+            if (edge && border) || (!edge && site(i - 1, j - 1)) {
                 f[j * w + i] = 0.0;
             }
         }
@@ -210,7 +261,12 @@ fn clearance_field(m: &OccupancyMap) -> Vec<f32> {
     let half_diag = 0.5 * std::f64::consts::SQRT_2 * m.resolution;
     for j in 0..m.height {
         for i in 0..m.width {
-            let d = f[(j + 1) * w + (i + 1)].sqrt() * m.resolution;
+            let f2 = f[(j + 1) * w + (i + 1)];
+            if f2 >= inf {
+                c[j * m.width + i] = f32::INFINITY;
+                continue;
+            }
+            let d = f2.sqrt() * m.resolution;
             // Centre-to-centre distance minus half a cell diagonal: never more than the true clearance.
             c[j * m.width + i] = (d - half_diag).max(0.0) as f32;
         }
@@ -334,11 +390,14 @@ mod tests {
     fn clearance_matches_geometry() {
         // 10 m × 6 m map, a wall at x ∈ [5, 5.2].
         let m = OccupancyMap::from_fn(200, 120, 0.05, [0.0, 0.0], |x, _| (5.0..5.2).contains(&x));
+        // A lower bound within a cell diagonal (3.0 is a cell corner, the worst place).
+        let diag = 0.05 * std::f64::consts::SQRT_2;
         let c = m.clearance(3.0, 3.0);
-        assert!((c - 2.0).abs() < 0.06, "{c}");
+        assert!(c <= 2.0 && c > 2.0 - diag - 1e-6, "{c}");
         assert!(m.clearance(5.1, 3.0) == 0.0);
         // Border acts as a wall: 1 m from the bottom edge.
-        assert!((m.clearance(2.0, 1.0) - 1.0).abs() < 0.06);
+        let c = m.clearance(2.0, 1.0);
+        assert!(c <= 1.0 && c > 1.0 - diag - 1e-6, "{c}");
         assert!(m.segment_clear([1.0, 3.0], [4.0, 3.0], 0.3));
         assert!(!m.segment_clear([1.0, 3.0], [8.0, 3.0], 0.3));
         assert!(!m.connected([1.0, 3.0], [8.0, 3.0], 0.3));

@@ -90,6 +90,20 @@ pub struct PlannerParams {
     pub guard: bool,
     /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
     pub guard_margin: f64,
+    /// Occlusion-aware speed: a step may not be faster than the speed from which the robot,
+    /// reacting after `occlusion_reaction`, brakes to a stop before the nearest convex
+    /// corner of the map (a wall's end, a pillar), behind which a person can be hidden
+    /// from the sensor and step out unseen (braking steps are always allowed). Project
+    /// addition: at the doorway, people behind the wall ends were seen only within braking
+    /// distance.
+    pub occlusion: bool,
+    /// Time (s) from a person stepping into view to the robot braking: the tracker's latency
+    /// plus one planning cycle.
+    pub occlusion_reaction: f64,
+    /// The occlusion speed limit never goes below this (m/s): a crawl that still passes a
+    /// door or a pillar (without it the robot crept through openings among loitering people
+    /// until the time limit).
+    pub occlusion_min_speed: f64,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
 }
@@ -120,6 +134,9 @@ impl Default for PlannerParams {
             evade_lead: 2.0,
             guard: true,
             guard_margin: 0.05,
+            occlusion: true,
+            occlusion_reaction: 0.3,
+            occlusion_min_speed: 0.4,
             multi: MultiParams::default(),
         }
     }
@@ -210,6 +227,8 @@ impl PlannerParams {
             ("planner.rot_weight", self.rot_weight),
             ("planner.window", self.window),
             ("planner.guard_margin", self.guard_margin),
+            ("planner.occlusion_reaction", self.occlusion_reaction),
+            ("planner.occlusion_min_speed", self.occlusion_min_speed),
             ("planner.path_hold", self.path_hold),
         ] {
             if !(v.is_finite() && v >= 0.0) {

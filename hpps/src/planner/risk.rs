@@ -23,6 +23,12 @@ pub trait RiskField {
     fn clearance(&self, _x: f64, _y: f64) -> f64 {
         f64::INFINITY
     }
+    /// Distance (m) from the robot's disc at (x, y) to the nearest place where a person
+    /// hidden by a static obstacle can step into view (a convex obstacle corner); the
+    /// planner keeps the speed at which it can stop within it. Infinite: nothing hides.
+    fn occlusion_gap(&self, _x: f64, _y: f64) -> f64 {
+        f64::INFINITY
+    }
     /// Whether `b` can be reached from `a` at all past static obstacles.
     fn reachable(&self, _a: [f64; 2], _b: [f64; 2]) -> bool {
         true
@@ -224,6 +230,11 @@ impl RiskField for SceneRisk<'_> {
 
     fn clearance(&self, x: f64, y: f64) -> f64 {
         self.static_clearance(x, y)
+    }
+
+    fn occlusion_gap(&self, x: f64, y: f64) -> f64 {
+        // Only the map hides people; the trolley is low and seen over.
+        self.map.corner_distance(x, y) - self.robot_radius
     }
 
     fn reachable(&self, a: [f64; 2], b: [f64; 2]) -> bool {

@@ -329,7 +329,7 @@ impl Planner {
             let pose = propagate(&parent.pose, v, w, p.dt);
             let mid = propagate(&parent.pose, v, w, 0.5 * p.dt);
             let t = parent.t + p.dt;
-            let own = self.step_risk(parent, &pose, &mid, t, risk);
+            let own = self.step_risk(parent, &pose, &mid, v, t, risk);
             let inherited = if chain.is_empty() { 0.0 } else { parent.risk };
             if own.max(inherited) > th {
                 return;
@@ -369,8 +369,14 @@ impl Planner {
     /// not bring the robot closer to a static obstacle counts as just free, so it can
     /// back out of a wall's margin, turning on the spot first if it must; the waiver
     /// never covers pedestrians (it once let a robot inside a pedestrian's reach
-    /// drive on into them).
-    fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
+    /// drive on into them) nor a place where the disc may touch a static obstacle.
+    ///
+    /// A step faster than [`Planner::occlusion_speed`] at its end, and not slower than its
+    /// parent's, has risk 1.
+    fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, v: f64, t: f64, risk: &dyn RiskField) -> f64 {
+        if self.params.occlusion && v.abs() > parent.v.abs() + 1e-9 && v.abs() > self.occlusion_speed(pose, risk) {
+            return 1.0;
+        }
         let half = 0.5 * self.params.dt;
         let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
         let th = self.params.threshold;
@@ -380,11 +386,28 @@ impl Planner {
             let c0 = risk.clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
-            if c1 >= c0 - 1e-9 && people <= th {
+            // Never into contact: where the disc may touch a static obstacle (static risk 1,
+            // from a clearance that is a lower bound), even turning on the spot can put a
+            // corner of the body into it.
+            let contact = risk.static_risk(pose.x, pose.y).max(risk.static_risk(mid.x, mid.y)) >= 1.0;
+            if c1 >= c0 - 1e-9 && people <= th && !contact {
                 return th;
             }
         }
         own
+    }
+
+    /// The fastest speed (m/s) at `pose` from which the robot, braking at `a_max` after
+    /// `occlusion_reaction`, stops before the nearest place where a hidden person can
+    /// step into view: v·L + v²/2a ≤ gap, and never below `occlusion_min_speed`.
+    pub fn occlusion_speed(&self, pose: &Pose2, risk: &dyn RiskField) -> f64 {
+        let g = risk.occlusion_gap(pose.x, pose.y);
+        if !g.is_finite() {
+            return f64::INFINITY;
+        }
+        let (a, l) = (self.limits.a_max, self.params.occlusion_reaction);
+        let al = a * l;
+        (-al + (al * al + 2.0 * a * g.max(0.0)).sqrt()).max(self.params.occlusion_min_speed)
     }
 
     /// Recomputes own and propagated risk of every node (parents come first).
@@ -401,7 +424,7 @@ impl Planner {
             }
             let p = &self.tree.nodes[n.parent as usize];
             let mid = propagate(&p.pose, n.v, n.w, half);
-            let own = self.step_risk(p, &n.pose, &mid, n.t, risk);
+            let own = self.step_risk(p, &n.pose, &mid, n.v, n.t, risk);
             let inherited = if n.parent == 0 { 0.0 } else { p.risk };
             let n = &mut self.tree.nodes[i];
             n.own_risk = own;
@@ -498,7 +521,7 @@ impl Planner {
         let (v, w) = ctrls[k];
         let t = node.t + p.dt;
         let mid = propagate(&node.pose, v, w, 0.5 * p.dt);
-        let own = self.step_risk(&node, &bpose, &mid, t, risk);
+        let own = self.step_risk(&node, &bpose, &mid, v, t, risk);
         let inherited = if bi == 0 { 0.0 } else { node.risk };
         let child = Node {
             pose: bpose,

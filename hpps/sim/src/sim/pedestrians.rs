@@ -121,12 +121,12 @@ pub fn step(peds: &mut [Pedestrian], dt: f64, robot: ([f64; 2], f64), map: &Occu
                     }
                 }
                 push(robot.0, ped.radius + robot.1, A_ROBOT, B_ROBOT);
-                // Walls: along the clearance gradient.
-                let c = map.clearance(ped.p[0], ped.p[1]);
+                // Walls: along the clearance gradient (the per-cell field, as the world was built with).
+                let c = map.cell_clearance(ped.p[0], ped.p[1]);
                 if c < ped.radius + 6.0 * B_WALL {
                     let h = map.resolution;
-                    let gx = map.clearance(ped.p[0] + h, ped.p[1]) - map.clearance(ped.p[0] - h, ped.p[1]);
-                    let gy = map.clearance(ped.p[0], ped.p[1] + h) - map.clearance(ped.p[0], ped.p[1] - h);
+                    let gx = map.cell_clearance(ped.p[0] + h, ped.p[1]) - map.cell_clearance(ped.p[0] - h, ped.p[1]);
+                    let gy = map.cell_clearance(ped.p[0], ped.p[1] + h) - map.cell_clearance(ped.p[0], ped.p[1] - h);
                     let gl = gx.hypot(gy);
                     if gl > 1e-9 {
                         let m = A_WALL * ((ped.radius - c) / B_WALL).exp();

@@ -1,0 +1,140 @@
+//! Static obstacles known from the map: the clearance the planner reads is never more
+//! than the true distance, and a robot whose disc may already touch an obstacle does not
+//! turn on the spot (loitering seed 60002: a corner of the body touched a pillar).
+mod planner_support;
+use hpps::planner::*;
+use hpps::pose::Pose2;
+use planner_support::*;
+
+/// A 10 m × 6 m hall at 5 cm with a round pillar of radius 0.4 m at (5, 3).
+fn pillar_map() -> OccupancyMap {
+    OccupancyMap::from_fn(200, 120, 0.05, [0.0, 0.0], |x, y| (x - 5.0).hypot(y - 3.0) < 0.4)
+}
+
+/// Distance from (x, y) to the nearest blocked cell's square (brute force).
+fn true_clearance(m: &OccupancyMap, x: f64, y: f64) -> f64 {
+    let mut best = f64::INFINITY;
+    for j in 0..m.height {
+        for i in 0..m.width {
+            if !m.blocked_ij(i, j) {
+                continue;
+            }
+            let x0 = m.origin[0] + i as f64 * m.resolution;
+            let y0 = m.origin[1] + j as f64 * m.resolution;
+            let dx = (x0 - x).max(x - x0 - m.resolution).max(0.0);
+            let dy = (y0 - y).max(y - y0 - m.resolution).max(0.0);
+            best = best.min(dx.hypot(dy));
+        }
+    }
+    best
+}
+
+/// Whether the rectangular body at `pose` overlaps a blocked cell (the simulator's test).
+fn body_touches(m: &OccupancyMap, pose: &Pose2, lim: &RobotLimits) -> bool {
+    let (hl, hw) = (0.5 * lim.length, 0.5 * lim.width);
+    let n = 40;
+    (0..=n).any(|k| {
+        let s = -1.0 + 2.0 * k as f64 / n as f64;
+        [[s * hl, hw], [s * hl, -hw], [hl, s * hw], [-hl, s * hw]].iter().any(|&q| {
+            let [x, y] = pose.transform_point(q);
+            m.cell(x, y) != Cell::Free
+        })
+    })
+}
+
+#[test]
+fn clearance_is_never_more_than_the_distance_to_the_nearest_obstacle() {
+    let m = pillar_map();
+    let mut worst: f64 = 0.0;
+    // A 1 cm grid around the pillar, off the cell centres.
+    for a in 0..120 {
+        for b in 0..120 {
+            let (x, y) = (4.4 + 0.01 * a as f64 + 0.003, 2.4 + 0.01 * b as f64 + 0.007);
+            let over = m.clearance(x, y) - true_clearance(&m, x, y);
+            worst = worst.max(over);
+        }
+    }
+    assert!(worst <= 1e-6, "the lookup overstates the clearance by {worst:.3} m");
+    // And it stays useful: within a cell diagonal of the truth 1 m out.
+    let (x, y) = (6.4, 3.0);
+    assert!(true_clearance(&m, x, y) - m.clearance(x, y) < m.resolution * std::f64::consts::SQRT_2);
+}
+
+#[test]
+fn a_robot_whose_disc_may_touch_a_pillar_does_not_turn_on_the_spot() {
+    // Where the cell-centre value said the disc was clear but it was not (the closed loop
+    // put the robot there by tracking error), facing away from the goal: turning on the spot
+    // sweeps the body's corners through the pillar. The robot must drive out first.
+    let m = pillar_map();
+    let lim = RobotLimits::default();
+    let r = lim.radius();
+    let (x, y) = (0..400)
+        .flat_map(|k| {
+            let a = 0.01 * k as f64;
+            (0..30).map(move |d| {
+                let rho = 0.4 + r - 0.03 + 0.002 * d as f64;
+                (5.0 + rho * a.cos(), 3.0 + rho * a.sin())
+            })
+        })
+        .find(|&(x, y)| {
+            let tc = true_clearance(&m, x, y);
+            m.cell_clearance(x, y) > r + 0.005 && tc < r && tc > r - 0.01
+        })
+        .expect("a place where the per-cell value overstates the clearance past the disc");
+    // Facing the pillar's centre, body touching nothing yet, the goal behind.
+    let heading = (3.0 - y).atan2(5.0 - x);
+    let goals = [heading + std::f64::consts::PI, heading + 0.5 * std::f64::consts::PI];
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        for (g, &away) in goals.iter().enumerate() {
+            for seed in 0..3 {
+                // Heading turned by 45° so the corners, not the faces, are nearest; not touching.
+                let start = [heading, heading + 0.785]
+                    .into_iter()
+                    .map(|th| Pose2::new(x, y, th))
+                    .find(|p| !body_touches(&m, p, &lim))
+                    .expect("a start heading that does not touch");
+                let risk = scene(&m, vec![]);
+                let mut p = Planner::new(kind, PlannerParams::default(), lim, seed).unwrap();
+                p.set_goal(Pose2::new(x + 2.0 * away.cos(), y + 2.0 * away.sin(), away));
+                let states = drive_ideal(&mut p, &risk, start, 20);
+                for w in states.windows(2) {
+                    // Intermediate headings of each step too (a turn sweeps the corners).
+                    for k in 0..=10 {
+                        let s = k as f64 / 10.0;
+                        let q = propagate(&w[0].pose, w[1].v, w[1].w, s * p.params().dt);
+                        if w[1].t > w[0].t && (w[1].v != 0.0 || w[1].w != 0.0) {
+                            assert!(
+                                !body_touches(&m, &q, &lim),
+                                "{kind:?} goal {g} seed {seed}: the moving body touches the pillar at {q:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn only_the_ends_of_a_wall_hide_people_from_the_side() {
+    // A wall x ∈ [5, 5.3] from the bottom border up to y = 3: its end is a convex corner,
+    // its faces and the map border are not.
+    let m = OccupancyMap::from_fn(200, 120, 0.05, [0.0, 0.0], |x, y| (5.0..5.3).contains(&x) && y < 3.0);
+    let end = |x: f64, y: f64| (x - 5.0).hypot(y - 3.0).min((x - 5.3).hypot(y - 3.0));
+    for (x, y) in [(4.5, 1.5), (4.5, 3.5), (2.0, 5.0), (5.15, 4.0), (1.0, 1.0)] {
+        let d = m.corner_distance(x, y);
+        assert!(d <= end(x, y) + 1e-9, "({x}, {y}): {d:.3} past the wall's end at {:.3}", end(x, y));
+        assert!(d > end(x, y) - 0.15, "({x}, {y}): {d:.3}, the wall's end is {:.3} away", end(x, y));
+    }
+    // Beside the face, 0.5 m from it: the corner is 1.5 m up, the face does not count.
+    assert!(m.corner_distance(4.5, 1.5) > 1.4);
+    let open = open_map(10.0, 6.0);
+    assert!(open.corner_distance(5.0, 3.0).is_infinite(), "nothing hides anyone in an empty hall");
+    let risk = scene(&m, vec![]);
+    let lim = RobotLimits::default();
+    let p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 1).unwrap();
+    // Far from the end: no limit below full speed; right by it: the crawl.
+    assert!(p.occlusion_speed(&Pose2::new(2.0, 5.0, 0.0), &risk) >= lim.v_max);
+    let near = p.occlusion_speed(&Pose2::new(4.6, 3.2, 0.0), &risk);
+    assert_eq!(near, PlannerParams::default().occlusion_min_speed);
+}
