@@ -154,7 +154,9 @@ impl MmafParams {
 
 /// Which views of one trolley enter its filter ([`MmafParams::min_range`]): every view from at
 /// least `min_range`, and closer ones only until such a far view has come (with nothing
-/// better, close views are used).
+/// better, close views are used). Callers with an estimate pass the closer of the view's
+/// range and the estimate's: a view from where the networks fail can put the
+/// trolley farther off than it is, and so read as a far view.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct RangeGate {
     far_seen: bool,
@@ -450,7 +452,8 @@ impl WorldFilter {
     pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
         let world = robot_world.compose(&obs_robot);
         let range = obs_robot.x.hypot(obs_robot.y);
-        if !self.gate.admit(&self.mmaf.params(), range) {
+        let near = self.mmaf.estimate().map_or(range, |e| range.min(robot_world.distance(&e)));
+        if !self.gate.admit(&self.mmaf.params(), near) {
             // Not admitted means a far view was, so there is an estimate to return.
             if let Some(held) = self.mmaf.estimate() {
                 self.held_close += 1;

@@ -149,7 +149,8 @@ impl Tracker {
             det_used[di] = true;
             let t = &mut self.tracks[ti];
             // A close view after a far one is a hit, not an observation (see `MmafParams::min_range`).
-            if t.gate.admit(&self.params.mmaf, range(&detections[di])) {
+            let near = range(&detections[di]).min(robot_world.distance(&t.pose));
+            if t.gate.admit(&self.params.mmaf, near) {
                 t.pose = push(&mut t.filter, di, dets[di]);
                 t.covariance = t.filter.covariance();
             }
