@@ -133,8 +133,20 @@ fn only_the_ends_of_a_wall_hide_people_from_the_side() {
     let risk = scene(&m, vec![]);
     let lim = RobotLimits::default();
     let p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 1).unwrap();
-    // Far from the end: no limit below full speed; right by it: the crawl.
-    assert!(p.occlusion_speed(&Pose2::new(2.0, 5.0, 0.0), &risk) >= lim.v_max);
-    let near = p.occlusion_speed(&Pose2::new(4.6, 3.2, 0.0), &risk);
-    assert_eq!(near, PlannerParams::default().occlusion_min_speed);
+    // Far from the end: full speed; right by it, driving toward it: only the crawl.
+    let crawl = PlannerParams::default().occlusion_min_speed;
+    assert!(p.occlusion_allows(&Pose2::new(2.0, 5.0, 0.0), lim.v_max, &risk));
+    let toward = Pose2::new(4.6, 3.2, 0.0);
+    assert!(p.occlusion_allows(&toward, crawl, &risk));
+    assert!(!p.occlusion_allows(&toward, crawl + 0.1, &risk));
+    // Reversing toward it is limited too; driving away from it (it is behind) is not.
+    assert!(!p.occlusion_allows(&Pose2::new(4.6, 3.2, std::f64::consts::PI), -(crawl + 0.1), &risk));
+    assert!(p.occlusion_allows(&Pose2::new(4.6, 3.2, std::f64::consts::PI), lim.v_max, &risk));
+    // Just past the end, moving on (the end beside and behind): full speed.
+    assert!(p.occlusion_allows(&Pose2::new(5.6, 3.4, 0.0), lim.v_max, &risk));
+    // The gap ahead: the nearest corner cell in front, none past `reach`.
+    let d = m.corner_distance_ahead(4.0, 3.0, [1.0, 0.0], 2.0);
+    assert!(d <= 1.0 && d > 0.9, "{d}");
+    assert!(m.corner_distance_ahead(4.0, 3.0, [-1.0, 0.0], 2.0).is_infinite());
+    assert!(m.corner_distance_ahead(4.0, 3.0, [1.0, 0.0], 0.5).is_infinite());
 }

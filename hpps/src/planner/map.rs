@@ -36,7 +36,14 @@ pub struct OccupancyMap {
     /// (a blocked cell with a free neighbour along x and one along y: a wall's end, a
     /// pillar's outline), where people hidden behind it can step into view.
     corners: Vec<f32>,
+    /// Centres of the convex corner cells, bucketed in squares of [`CORNER_BUCKET`] cells
+    /// (row-major over `corner_cols` columns), for the corners ahead of a moving robot.
+    corner_buckets: Vec<Vec<[f64; 2]>>,
+    corner_cols: usize,
 }
+
+/// Side (cells) of the squares that bucket the convex corners.
+const CORNER_BUCKET: usize = 20;
 
 impl OccupancyMap {
     /// Builds a map from a predicate `blocked(x, y)` evaluated at cell centres.
@@ -71,9 +78,22 @@ impl OccupancyMap {
             cells,
             clearance: Vec::new(),
             corners: Vec::new(),
+            corner_buckets: Vec::new(),
+            corner_cols: width.div_ceil(CORNER_BUCKET),
         };
         m.clearance = distance_field(&m, true, |i, j| m.blocked_ij(i, j));
         m.corners = distance_field(&m, false, |i, j| m.convex_corner(i, j));
+        let rows = height.div_ceil(CORNER_BUCKET);
+        let mut buckets = vec![Vec::new(); m.corner_cols * rows];
+        for j in 0..height {
+            for i in 0..width {
+                if m.convex_corner(i, j) {
+                    let c = [origin[0] + (i as f64 + 0.5) * resolution, origin[1] + (j as f64 + 0.5) * resolution];
+                    buckets[(j / CORNER_BUCKET) * m.corner_cols + i / CORNER_BUCKET].push(c);
+                }
+            }
+        }
+        m.corner_buckets = buckets;
         m
     }
 
@@ -102,6 +122,39 @@ impl OccupancyMap {
             let cy = self.origin[1] + (j as f64 + 0.5) * self.resolution;
             (self.corners[j * self.width + i] as f64 - (x - cx).hypot(y - cy)).max(0.0)
         })
+    }
+
+    /// Distance (m) from (x, y) to the nearest convex obstacle corner within `reach` that
+    /// lies ahead along the unit vector `dir` (its cell centre in front of the point), never
+    /// more than the true distance; infinite if there is none. A corner beside or behind a
+    /// moving robot hides no one it could still stop for.
+    pub fn corner_distance_ahead(&self, x: f64, y: f64, dir: [f64; 2], reach: f64) -> f64 {
+        if self.corner_buckets.is_empty() || self.corner_distance(x, y) > reach {
+            return f64::INFINITY;
+        }
+        let half_diag = 0.5 * std::f64::consts::SQRT_2 * self.resolution;
+        let span = (reach + half_diag) / (CORNER_BUCKET as f64 * self.resolution);
+        let (bx, by) = (
+            (x - self.origin[0]) / (CORNER_BUCKET as f64 * self.resolution),
+            (y - self.origin[1]) / (CORNER_BUCKET as f64 * self.resolution),
+        );
+        let rows = self.corner_buckets.len() / self.corner_cols.max(1);
+        let range = |c: f64, n: usize| {
+            ((c - span).floor().max(0.0) as usize, ((c + span).floor().max(0.0) as usize).min(n.saturating_sub(1)))
+        };
+        let ((i0, i1), (j0, j1)) = (range(bx, self.corner_cols), range(by, rows));
+        let mut best = f64::INFINITY;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                for c in &self.corner_buckets[j * self.corner_cols + i] {
+                    let (dx, dy) = (c[0] - x, c[1] - y);
+                    if dx * dir[0] + dy * dir[1] > 0.0 {
+                        best = best.min((dx.hypot(dy) - half_diag).max(0.0));
+                    }
+                }
+            }
+        }
+        best
     }
 
     /// Loads a `map_server` YAML file and the PGM/PNG image it names, each pixel thresholded

@@ -90,12 +90,11 @@ pub struct PlannerParams {
     pub guard: bool,
     /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
     pub guard_margin: f64,
-    /// Occlusion-aware speed: a step may not be faster than the speed from which the robot,
+    /// Occlusion-aware speed: a step may not speed up beyond the speed from which the robot,
     /// reacting after `occlusion_reaction`, brakes to a stop before the nearest convex
-    /// corner of the map (a wall's end, a pillar), behind which a person can be hidden
-    /// from the sensor and step out unseen (braking steps are always allowed). Project
-    /// addition: at the doorway, people behind the wall ends were seen only within braking
-    /// distance.
+    /// corner of the map ahead of it (a wall's end, a pillar), behind which a person can be
+    /// hidden from the sensor and step out unseen. Project addition: at the doorway, people
+    /// behind the wall ends were seen only within braking distance.
     pub occlusion: bool,
     /// Time (s) from a person stepping into view to the robot braking: the tracker's latency
     /// plus one planning cycle.

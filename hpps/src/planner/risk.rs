@@ -23,10 +23,11 @@ pub trait RiskField {
     fn clearance(&self, _x: f64, _y: f64) -> f64 {
         f64::INFINITY
     }
-    /// Distance (m) from the robot's disc at (x, y) to the nearest place where a person
-    /// hidden by a static obstacle can step into view (a convex obstacle corner); the
-    /// planner keeps the speed at which it can stop within it. Infinite: nothing hides.
-    fn occlusion_gap(&self, _x: f64, _y: f64) -> f64 {
+    /// Distance (m) from the robot's disc at (x, y) to the nearest place ahead along the
+    /// unit vector `dir`, within `reach`, where a person hidden by a static obstacle can
+    /// step into view (a convex obstacle corner); the planner keeps the speed at which it
+    /// can stop within it. Infinite: nothing hides there.
+    fn occlusion_gap(&self, _x: f64, _y: f64, _dir: [f64; 2], _reach: f64) -> f64 {
         f64::INFINITY
     }
     /// Whether `b` can be reached from `a` at all past static obstacles.
@@ -232,9 +233,9 @@ impl RiskField for SceneRisk<'_> {
         self.static_clearance(x, y)
     }
 
-    fn occlusion_gap(&self, x: f64, y: f64) -> f64 {
+    fn occlusion_gap(&self, x: f64, y: f64, dir: [f64; 2], reach: f64) -> f64 {
         // Only the map hides people; the trolley is low and seen over.
-        self.map.corner_distance(x, y) - self.robot_radius
+        self.map.corner_distance_ahead(x, y, dir, reach + self.robot_radius) - self.robot_radius
     }
 
     fn reachable(&self, a: [f64; 2], b: [f64; 2]) -> bool {

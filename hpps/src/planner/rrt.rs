@@ -371,10 +371,9 @@ impl Planner {
     /// never covers pedestrians (it once let a robot inside a pedestrian's reach
     /// drive on into them) nor a place where the disc may touch a static obstacle.
     ///
-    /// A step faster than [`Planner::occlusion_speed`] at its end, and not slower than its
-    /// parent's, has risk 1.
+    /// A step that speeds up past what [`Planner::occlusion_allows`] at its end has risk 1.
     fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, v: f64, t: f64, risk: &dyn RiskField) -> f64 {
-        if self.params.occlusion && v.abs() > parent.v.abs() + 1e-9 && v.abs() > self.occlusion_speed(pose, risk) {
+        if self.params.occlusion && v.abs() > parent.v.abs() + 1e-9 && !self.occlusion_allows(pose, v, risk) {
             return 1.0;
         }
         let half = 0.5 * self.params.dt;
@@ -397,17 +396,20 @@ impl Planner {
         own
     }
 
-    /// The fastest speed (m/s) at `pose` from which the robot, braking at `a_max` after
-    /// `occlusion_reaction`, stops before the nearest place where a hidden person can
-    /// step into view: v·L + v²/2a ≤ gap, and never below `occlusion_min_speed`.
-    pub fn occlusion_speed(&self, pose: &Pose2, risk: &dyn RiskField) -> f64 {
-        let g = risk.occlusion_gap(pose.x, pose.y);
-        if !g.is_finite() {
-            return f64::INFINITY;
+    /// Whether the robot may drive at speed `v` (forward, or backward when negative) at
+    /// `pose`: at most `occlusion_min_speed`, or braking at `a_max` after
+    /// `occlusion_reaction` it stops before the nearest place ahead where a hidden person
+    /// can step into view (v·L + v²/2a ≤ gap). Corners beside or behind do not count: the
+    /// robot is moving away from whoever steps out there.
+    pub fn occlusion_allows(&self, pose: &Pose2, v: f64, risk: &dyn RiskField) -> bool {
+        let s = v.abs();
+        if s <= self.params.occlusion_min_speed {
+            return true;
         }
-        let (a, l) = (self.limits.a_max, self.params.occlusion_reaction);
-        let al = a * l;
-        (-al + (al * al + 2.0 * a * g.max(0.0)).sqrt()).max(self.params.occlusion_min_speed)
+        let stop = s * self.params.occlusion_reaction + s * s / (2.0 * self.limits.a_max);
+        let (sn, cs) = pose.theta.sin_cos();
+        let dir = if v < 0.0 { [-cs, -sn] } else { [cs, sn] };
+        risk.occlusion_gap(pose.x, pose.y, dir, stop) >= stop
     }
 
     /// Recomputes own and propagated risk of every node (parents come first).
