@@ -235,9 +235,9 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
 
 /// Doorway-counterflow seeds (outside the README's seed sets) on which people hidden by the
 /// door's wall ends stepped into view within the robot's braking distance and it drove into
-/// them while braking (as seed 20017, and the two collisions at seeds 40000). Near a convex
-/// corner of the map the robot now keeps a speed from which it can stop before the corner
-/// (`planner.occlusion`); the control runs without it collide.
+/// them while braking (as seed 20017, and the two collisions at seeds 40000). Driving toward a
+/// convex corner of the map the robot now keeps a speed from which it can stop before the
+/// corner (`planner.occlusion`); the control runs without it collide.
 #[test]
 fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();

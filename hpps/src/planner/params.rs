@@ -90,7 +90,7 @@ pub struct PlannerParams {
     pub guard: bool,
     /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
     pub guard_margin: f64,
-    /// Occlusion-aware speed: a step may not speed up beyond the speed from which the robot,
+    /// Occlusion-aware speed: a step that does not brake may not be faster than the speed from which the robot,
     /// reacting after `occlusion_reaction`, brakes to a stop before the nearest convex
     /// corner of the map ahead of it (a wall's end, a pillar), behind which a person can be
     /// hidden from the sensor and step out unseen. Project addition: at the doorway, people

@@ -371,9 +371,10 @@ impl Planner {
     /// never covers pedestrians (it once let a robot inside a pedestrian's reach
     /// drive on into them) nor a place where the disc may touch a static obstacle.
     ///
-    /// A step that speeds up past what [`Planner::occlusion_allows`] at its end has risk 1.
+    /// A step that does not slow down, at a speed [`Planner::occlusion_allows`] forbids at its
+    /// end, has risk 1 (cruising on toward a corner is as fast as speeding up to it).
     fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, v: f64, t: f64, risk: &dyn RiskField) -> f64 {
-        if self.params.occlusion && v.abs() > parent.v.abs() + 1e-9 && !self.occlusion_allows(pose, v, risk) {
+        if self.params.occlusion && v.abs() >= parent.v.abs() - 1e-9 && !self.occlusion_allows(pose, v, risk) {
             return 1.0;
         }
         let half = 0.5 * self.params.dt;
