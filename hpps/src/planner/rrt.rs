@@ -345,7 +345,7 @@ impl Planner {
             let pose = propagate(&parent.pose, v, w, p.dt);
             let mid = propagate(&parent.pose, v, w, 0.5 * p.dt);
             let t = parent.t + p.dt;
-            let own = self.step_risk(parent, &pose, &mid, t, risk);
+            let own = self.step_risk(parent, &pose, &mid, v, t, risk);
             let inherited = if chain.is_empty() { 0.0 } else { parent.risk };
             if own.max(inherited) > th {
                 return;
@@ -385,8 +385,14 @@ impl Planner {
     /// not bring the robot closer to a static obstacle counts as just free, so it can
     /// back out of a wall's margin, turning on the spot first if it must; the waiver
     /// never covers pedestrians (it once let a robot inside a pedestrian's reach
-    /// drive on into them).
-    fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, t: f64, risk: &dyn RiskField) -> f64 {
+    /// drive on into them) nor a place where the disc may touch a static obstacle.
+    ///
+    /// A step that does not slow down, at a speed [`Planner::occlusion_allows`] forbids at its
+    /// end, has risk 1 (cruising on toward a corner is as fast as speeding up to it).
+    fn step_risk(&self, parent: &Node, pose: &Pose2, mid: &Pose2, v: f64, t: f64, risk: &dyn RiskField) -> f64 {
+        if self.params.occlusion && v.abs() >= parent.v.abs() - 1e-9 && !self.occlusion_allows(pose, v, risk) {
+            return 1.0;
+        }
         let half = 0.5 * self.params.dt;
         let own = risk.risk(pose.x, pose.y, t).max(risk.risk(mid.x, mid.y, t - half));
         let th = self.params.threshold;
@@ -396,11 +402,31 @@ impl Planner {
             let c0 = risk.clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
-            if c1 >= c0 - 1e-9 && people <= th {
+            // Never into contact: where the disc may touch a static obstacle (static risk 1,
+            // from a clearance that is a lower bound), even turning on the spot can put a
+            // corner of the body into it.
+            let contact = risk.static_risk(pose.x, pose.y).max(risk.static_risk(mid.x, mid.y)) >= 1.0;
+            if c1 >= c0 - 1e-9 && people <= th && !contact {
                 return th;
             }
         }
         own
+    }
+
+    /// Whether the robot may drive at speed `v` (forward, or backward when negative) at
+    /// `pose`: at most `occlusion_min_speed`, or braking at `a_max` after
+    /// `occlusion_reaction` it stops before the nearest place ahead where a hidden person
+    /// can step into view (v·L + v²/2a ≤ gap). Corners beside or behind do not count: the
+    /// robot is moving away from whoever steps out there.
+    pub fn occlusion_allows(&self, pose: &Pose2, v: f64, risk: &dyn RiskField) -> bool {
+        let s = v.abs();
+        if s <= self.params.occlusion_min_speed {
+            return true;
+        }
+        let stop = s * self.params.occlusion_reaction + s * s / (2.0 * self.limits.a_max);
+        let (sn, cs) = pose.theta.sin_cos();
+        let dir = if v < 0.0 { [-cs, -sn] } else { [cs, sn] };
+        risk.occlusion_gap(pose.x, pose.y, dir, stop) >= stop
     }
 
     /// Recomputes own and propagated risk of every node (parents come first).
@@ -417,7 +443,7 @@ impl Planner {
             }
             let p = &self.tree.nodes[n.parent as usize];
             let mid = propagate(&p.pose, n.v, n.w, half);
-            let own = self.step_risk(p, &n.pose, &mid, n.t, risk);
+            let own = self.step_risk(p, &n.pose, &mid, n.v, n.t, risk);
             let inherited = if n.parent == 0 { 0.0 } else { p.risk };
             let n = &mut self.tree.nodes[i];
             n.own_risk = own;
@@ -514,7 +540,7 @@ impl Planner {
         let (v, w) = ctrls[k];
         let t = node.t + p.dt;
         let mid = propagate(&node.pose, v, w, 0.5 * p.dt);
-        let own = self.step_risk(&node, &bpose, &mid, t, risk);
+        let own = self.step_risk(&node, &bpose, &mid, v, t, risk);
         let inherited = if bi == 0 { 0.0 } else { node.risk };
         let child = Node {
             pose: bpose,
