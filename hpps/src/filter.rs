@@ -212,7 +212,7 @@ pub struct Mmaf {
     max_age: Option<f64>,
     last_inliers: usize,
     inlier_mask: Vec<bool>,
-    /// Views set aside by the gate since the last admitted one: (pose, covariance, weight).
+    /// The last views set aside by the gate since the last admitted one (at most `gate_reset`).
     set_aside: Vec<SetAside>,
     gated: usize,
 }
@@ -494,10 +494,11 @@ impl WorldFilter {
     pub fn push(&mut self, obs_robot: Pose2, robot_world: Pose2) -> Pose2 {
         let world = robot_world.compose(&obs_robot);
         let range = obs_robot.x.hypot(obs_robot.y);
-        let est_range = self.mmaf.estimate().map_or(f64::INFINITY, |e| robot_world.distance(&e));
+        let est = self.mmaf.estimate();
+        let est_range = est.map_or(f64::INFINITY, |e| robot_world.distance(&e));
         if !self.gate.admit(&self.mmaf.params(), range.min(est_range)) {
             // Not admitted means a far view was, so there is an estimate to return.
-            if let Some(held) = self.mmaf.estimate() {
+            if let Some(held) = est {
                 self.held_close += 1;
                 return held;
             }

@@ -58,11 +58,11 @@ impl Navigator {
     }
 
     /// Caps the linear speed of the plans and of the tracking ([`Planner::set_speed_cap`]).
+    /// A lower cap also drops the committed trajectory, which was planned faster.
     pub fn set_speed_cap(&mut self, cap: Option<f64>) {
-        if cap.is_some_and(|c| c < self.planner.limits().v_max - 1e-9) {
+        if self.planner.set_speed_cap(cap) {
             self.trajectory.clear();
         }
-        self.planner.set_speed_cap(cap);
     }
 
     /// Fresher pedestrian tracks (observed at `t`) for the guard, between planning cycles.

@@ -154,14 +154,17 @@ impl Planner {
     /// the camera's views are best and the approach should give it more of them. A lower
     /// cap drops the tree, whose faster nodes the robot would otherwise keep following; it
     /// then brakes to the cap at its acceleration limit ([`RobotLimits::clamp_command`]).
-    pub fn set_speed_cap(&mut self, cap: Option<f64>) {
+    /// Returns whether the top speed went down.
+    pub fn set_speed_cap(&mut self, cap: Option<f64>) -> bool {
         let v = cap.map_or(self.full_v_max, |c| c.clamp(0.0, self.full_v_max));
-        if v < self.limits.v_max - 1e-9 {
+        let lowered = v < self.limits.v_max - 1e-9;
+        if lowered {
             self.tree = Tree::default();
             self.path.clear();
             self.prev_end = None;
         }
         self.limits.v_max = v;
+        lowered
     }
     /// The rooted tree (index 0 is the root).
     pub fn tree(&self) -> &Tree {
