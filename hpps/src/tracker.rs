@@ -12,7 +12,9 @@
 //! confirmed track to the robot becomes the target. In the tracker's first frames a
 //! track matched in every one of them is eligible too (SORT's start-up rule): there is
 //! no history yet to confirm against, and waiting for `min_hits` left the first frames
-//! of every approach without a pose.
+//! of every approach without a pose. Two tracks within one gate of each other are one trolley
+//! seen twice: when one of them is missed while the other is matched, the missed one is dropped
+//! and the target, if it was that one, passes to the other.
 use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams, RangeGate};
 use crate::pose::Pose2;
 use serde::{Deserialize, Serialize};
@@ -167,10 +169,25 @@ impl Tracker {
                 t.misses += 1;
             }
         }
+        // Two tracks within one gate of each other are one trolley seen twice (a duplicate box,
+        // a wrong first view that the right ones no longer reach): the one missed this frame is
+        // dropped and, if it was the target, the target passes to the one matched.
+        let matched: Vec<&Track> = (self.tracks.iter().zip(&track_used)).filter(|(_, &u)| u).map(|(t, _)| t).collect();
+        let mut absorbed: Vec<(u32, u32)> = vec![];
+        for (t, _) in self.tracks.iter().zip(&track_used).filter(|(_, &u)| !u) {
+            let gap = |m: &&Track| m.pose.distance(&t.pose);
+            let beside = matched.iter().filter(|m| gap(m) <= self.params.gate).min_by(|a, b| gap(a).total_cmp(&gap(b)));
+            if let Some(m) = beside {
+                absorbed.push((t.id, m.id));
+            }
+        }
+        if let Some(&(_, into)) = absorbed.iter().find(|a| Some(a.0) == self.target) {
+            self.target = Some(into);
+        }
         let (p, target) = (self.params, self.target);
         self.tracks.retain(|t| {
             let tentative_dead = !t.confirmed(&p) && t.misses > 1;
-            let dead = t.misses > p.max_misses || tentative_dead;
+            let dead = t.misses > p.max_misses || tentative_dead || absorbed.iter().any(|a| a.0 == t.id);
             !dead || (Some(t.id) == target && t.misses <= p.max_misses)
         });
         for (di, d) in dets.iter().enumerate() {

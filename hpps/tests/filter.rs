@@ -160,6 +160,34 @@ fn a_trolley_seen_from_the_first_frame_is_the_target_at_once_a_late_one_after_mi
 }
 
 #[test]
+fn a_target_started_on_wrong_views_passes_to_the_track_that_sees_the_trolley() {
+    // Seed 102 of `hpps eval-pipeline` with the round-4 detector: the first views from 7.5 m put
+    // the trolley 0.45 m aside, a duplicate box kept that track fed one frame more, and the right
+    // views then made a second track beside it while the first stayed the target, missed, for
+    // max_misses frames.
+    let params = TrackerParams::default();
+    let trolley = Pose2::new(7.0, 1.0, 0.4);
+    let aside = Pose2::new(7.0, 0.55, 0.4);
+    let mut tr = Tracker::new(params);
+    for _ in 0..3 {
+        tr.update(Pose2::IDENTITY, &[aside]);
+    }
+    tr.update(Pose2::IDENTITY, &[Pose2::new(7.05, 0.6, 0.4), trolley]);
+    assert!(tr.target().unwrap().pose.distance(&aside) < 0.1, "the wrong track is still fed");
+    tr.update(Pose2::IDENTITY, &[trolley]);
+    let t = tr.target().expect("a target");
+    assert!(t.pose.distance(&trolley) < 1e-6, "the target follows the views: {:?}", t.pose);
+    assert_eq!(tr.tracks().len(), 1, "the two tracks were one trolley");
+    // Two trolleys farther apart than the gate stay two tracks when one of them is missed.
+    let other = Pose2::new(7.0, 1.0 + params.gate + 0.05, 0.4);
+    tr.update(Pose2::IDENTITY, &[trolley, other]);
+    tr.update(Pose2::IDENTITY, &[trolley, other]);
+    tr.update(Pose2::IDENTITY, &[trolley, other]);
+    tr.update(Pose2::IDENTITY, &[trolley]);
+    assert_eq!(tr.tracks().len(), 2);
+}
+
+#[test]
 fn max_age_drops_stale_observations() {
     let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0, ..MmafParams::default() }).with_max_age(0.5);
     for i in 0..5 {
