@@ -11,11 +11,16 @@
 //! per-point centres from their mean in units of [`CENTRE_SIGMA`], plus for each peak left
 //! out its confidence × [`DROP_COST`], for each label a peak's own map ranks below its best
 //! [`LABEL_COST`] × ln(best / own), for each joint the labelling puts inside the view (the
-//! crop) in front of the camera but no peak was given [`MISSING_COST`], and for the flip
+//! picture) in front of the camera but no peak was given [`MISSING_COST`], and for the flip
 //! (π/σ)² (a sharp orientation peak is not overturned). The missing-joint cost is what tells
 //! the front wheels from the rear ones close up, where only one pair is in view: read as the
 //! near pair, the far pair would be in the picture too; read as the far pair, the near one
-//! is below the image's edge, as it is. [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
+//! is below the image's edge, as it is. The view is the whole picture, not the crop: the crop
+//! is cut from the detector's visible box, so of a trolley half hidden the crop shows little
+//! more than the visible half, and reading that half as the hidden side puts the trolley
+//! beside where it stands with the rest of it outside the crop, where nothing would count
+//! it missing; the detector saw the whole picture and boxed no more of the trolley.
+//! [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
 //! free, other labels not allowed).
 use crate::camera::CameraSetup;
 use crate::geometry::{
@@ -239,8 +244,7 @@ impl Search<'_> {
 }
 
 /// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
-/// `region` (u0, v0, u1, v1, pixels) is where a joint could have been seen: the crop within
-/// the image. Returns the kept points as labelled keypoints (by label), the yaw input to use and what
+/// `region` (u0, v0, u1, v1, pixels) is where a joint could have been seen: the picture. Returns the kept points as labelled keypoints (by label), the yaw input to use and what
 /// was done. A peak none of whose labels passes the geometry's guards is passed on with its
 /// best label (when free), so `locate` still reports why.
 pub fn resolve_peaks(
@@ -350,7 +354,7 @@ pub fn resolve_peaks(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::{locate, project_trolley, YawFrame};
+    use crate::geometry::{locate, locate_labelled, project_trolley, YawFrame};
     use crate::pose::angle_diff;
 
     fn setup() -> (CameraSetup, TrolleyModel, Pose2) {
@@ -503,5 +507,42 @@ mod tests {
             let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
             assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 1e-6, "{pose:?}: {:?}", e.pose);
         }
+    }
+    #[test]
+    fn a_half_hidden_trolley_is_read_against_the_whole_picture_not_its_crop() {
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let mut beside = 0;
+        for pose in [Pose2::new(7.5, 1.0, 0.55), Pose2::new(6.0, -0.8, -0.4), Pose2::new(5.0, 0.3, 2.8)] {
+            let all = observe(&s, &m, &pose);
+            let (umin, umax) = all.iter().fold((f64::MAX, f64::MIN), |a, k| (a.0.min(k.u), a.1.max(k.u)));
+            // Something the detector does not know hides the left half of the trolley.
+            let cut = 0.5 * (umin + umax);
+            let mut peaks: Vec<Peak> = collapsed_peaks(&s, &m, &pose).into_iter().filter(|q| q.u >= cut).collect();
+            assert!(peaks.len() >= 2 && peaks.len() < all.len(), "{pose:?}");
+            // Every label of a kind responds alike: nothing but the view tells the sides apart.
+            for q in &mut peaks {
+                let top = q.best().1;
+                q.scores.iter_mut().filter(|x| **x > 0.5).for_each(|x| *x = top);
+            }
+            // The crop the keypoint stage cuts from the visible box: 3:4, padded by 1.25.
+            let seen: Vec<&KeypointObs> = all.iter().filter(|k| k.u >= cut).collect();
+            let (v0, v1) = seen.iter().fold((f64::MAX, f64::MIN), |a, k| (a.0.min(k.v), a.1.max(k.v)));
+            let (cu, cv) = (0.5 * (cut + umax), 0.5 * (v0 + v1));
+            let h = 1.25 * (v1 - v0).max((umax - cut) / 0.75);
+            let crop = [cu - 0.375 * h, cv - 0.5 * h, cu + 0.375 * h, cv + 0.5 * h];
+            let yaw = robot_yaw(pose.theta + 0.02, 0.05);
+            let off = |region: [f64; 4]| {
+                let (kps, y, _) = resolve_peaks(&s, &m, &peaks, region, &yaw, &p);
+                let e = locate_labelled(&s, &m, &kps, &y, &p).estimate.unwrap();
+                (e.pose.x - pose.x).hypot(e.pose.y - pose.y)
+            };
+            assert!(off(image) < 0.02, "{pose:?}: {} m off", off(image));
+            if off(crop) > 0.2 {
+                beside += 1;
+            }
+        }
+        assert!(beside > 0, "against the crop alone, the hidden side's labels fit at least once");
     }
 }

@@ -72,13 +72,6 @@ fn keypoint_obs(kps: &[Keypoint]) -> Vec<KeypointObs> {
     kps.iter().enumerate().map(|(j, k)| KeypointObs::new(j, k.x as f64, k.y as f64, k.conf as f64)).collect()
 }
 
-/// The pixels (u0, v0, u1, v1) a crop saw: its rectangle within the image.
-fn crop_region(c: &hpps_runtime::preprocess::Crop, width: u32, height: u32) -> [f64; 4] {
-    let (hw, hh) = (c.scale[0] as f64 * 100.0, c.scale[1] as f64 * 100.0);
-    let (cx, cy) = (c.center[0] as f64, c.center[1] as f64);
-    [(cx - hw).max(0.0), (cy - hh).max(0.0), (cx + hw).min(width as f64), (cy + hh).min(height as f64)]
-}
-
 /// Everything one frame gave, before tracking.
 pub struct FrameResult {
     /// All detections, sorted by confidence.
@@ -356,7 +349,10 @@ impl Perception {
                 let estimate = orientation.as_ref().and_then(|o| {
                     let (mut yaw, mut relabel) = (o.yaw_input(), Relabeling::default());
                     if self.geometry.relabel {
-                        let region = crop_region(&p.crop, img.width, img.height);
+                        // The whole picture, not the crop: the crop is cut from the visible box, and
+                        // a reading that puts joints outside it but in the picture claims parts of
+                        // the trolley the detector did not see (`hpps::relabel` module doc).
+                        let region = [0.0, 0.0, img.width as f64, img.height as f64];
                         (labelled, yaw, relabel) =
                             resolve_peaks(&self.setup, &self.model, &p.peaks, region, &yaw, &self.geometry);
                     }
