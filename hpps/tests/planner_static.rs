@@ -150,3 +150,81 @@ fn only_the_ends_of_a_wall_hide_people_from_the_side() {
     assert!(m.corner_distance_ahead(4.0, 3.0, [-1.0, 0.0], 2.0).is_infinite());
     assert!(m.corner_distance_ahead(4.0, 3.0, [1.0, 0.0], 0.5).is_infinite());
 }
+
+/// The margin waiver lets a robot already inside an obstacle's margin take a step that does
+/// not bring it closer; it asks [`RiskField::smooth_clearance`]. A step straight away from the
+/// pillar, of the lengths the tree takes from rest, is never read as closer there. The lower
+/// bound ([`OccupancyMap::clearance`]) falls off in every direction from a cell's centre, and
+/// reads many such steps as closer.
+#[test]
+fn a_step_straight_away_from_a_pillar_is_never_read_as_closer() {
+    let m = pillar_map();
+    let (mut n, mut closer, mut lb_closer) = (0, 0, 0);
+    for k in 0..720 {
+        let a = k as f64 * std::f64::consts::TAU / 720.0;
+        let dir = [a.cos(), a.sin()];
+        for d in 0..25 {
+            // From touching (0.306 m) to past the margin (0.356 m) and beyond.
+            let rho = 0.4 + 0.29 + 0.004 * d as f64;
+            let p = [5.0 + rho * dir[0], 3.0 + rho * dir[1]];
+            for step in [0.0135, 0.027, 0.054] {
+                let q = [p[0] + step * dir[0], p[1] + step * dir[1]];
+                n += 1;
+                closer += (m.smooth_clearance(q[0], q[1]) < m.smooth_clearance(p[0], p[1]) - 1e-9) as usize;
+                lb_closer += (m.clearance(q[0], q[1]) < m.clearance(p[0], p[1])) as usize;
+            }
+        }
+    }
+    assert_eq!(closer, 0, "{closer} of {n} steps straight away from the pillar read as closer");
+    assert!(lb_closer * 10 > n, "the lower bound read only {lb_closer} of {n} steps as closer");
+}
+
+/// A robot stopped just inside a pillar's margin (the closed loop brakes it there), facing
+/// the pillar, with the goal behind it, must turn round and drive out, as it does from the
+/// trolley's margin (planner_reach). The margin waiver lets a step through when it does not
+/// bring the robot closer to the obstacle; it used to ask the clearance's lower bound, which
+/// falls off in every direction from a cell's centre, so from most places in a map
+/// obstacle's margin every step out counted as closer and the robot turned on the spot
+/// until the time limit (loitering seed 80012, beside a pillar). Tried all round the pillar.
+#[test]
+fn a_robot_stopped_inside_a_pillars_margin_turns_round_and_drives_out() {
+    let m = pillar_map();
+    let lim = RobotLimits::default();
+    let th = PlannerParams::default().threshold;
+    let risk = scene(&m, vec![]);
+    let (mut tried, mut stuck) = (0, vec![]);
+    for k in 0..16 {
+        let a = k as f64 * std::f64::consts::TAU / 16.0;
+        let at = |rho: f64| (5.0 + rho * a.cos(), 3.0 + rho * a.sin());
+        // Outward from the pillar to where the risk drops to the threshold, then back in to
+        // the first place over it where the disc does not touch the pillar.
+        let edge = (0..800)
+            .map(|d| 0.4 + 0.001 * d as f64)
+            .find(|&rho| {
+                let (x, y) = at(rho);
+                risk.risk(x, y, 0.0) <= th
+            })
+            .unwrap();
+        let Some(start) = (1..40).map(|d| at(edge - 0.002 * d as f64)).find_map(|(x, y)| {
+            let start = Pose2::new(x, y, a + std::f64::consts::PI);
+            let r = risk.risk(x, y, 0.0);
+            (r > th + 0.03 && r < 1.0 && !body_touches(&m, &start, &lim)).then_some(start)
+        }) else {
+            continue;
+        };
+        let (x, y) = (start.x, start.y);
+        tried += 1;
+        let goal = Pose2::new(x + 1.5 * a.cos(), y + 1.5 * a.sin(), a);
+        for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+            let mut p = Planner::new(kind, PlannerParams::default(), lim, 5).unwrap();
+            p.set_goal(goal);
+            let states = drive_ideal(&mut p, &risk, start, 120);
+            let last = states.last().unwrap();
+            if !p.at_goal(&last.pose) {
+                stuck.push(format!("{kind:?} from {start:?} (angle {k}/16) stood at {:?}", last.pose));
+            }
+        }
+    }
+    assert!(tried >= 12, "only {tried} starting places inside the margin");
+    assert!(stuck.is_empty(), "{} of {} runs did not drive out:\n{}", stuck.len(), 2 * tried, stuck.join("\n"));
+}

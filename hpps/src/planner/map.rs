@@ -221,6 +221,32 @@ impl OccupancyMap {
         })
     }
 
+    /// A continuous estimate of the clearance (m) at (x, y): the field's cell-centre values
+    /// interpolated bilinearly; 0 outside the map. Not a bound: for comparing nearby places
+    /// (does a step move away from the nearest obstacle?), where [`OccupancyMap::clearance`]
+    /// is the wrong tool, as it falls off in every direction from a cell's centre: a robot
+    /// stopped just inside a pillar's margin found every step out "closer" and turned on
+    /// the spot until the time limit (loitering, seed 80012).
+    pub fn smooth_clearance(&self, x: f64, y: f64) -> f64 {
+        if self.cell_of(x, y).is_none() || self.clearance.is_empty() {
+            return 0.0;
+        }
+        // Position in cell-centre coordinates, clamped to the grid's centres.
+        let fx = ((x - self.origin[0]) / self.resolution - 0.5).clamp(0.0, (self.width - 1) as f64);
+        let fy = ((y - self.origin[1]) / self.resolution - 0.5).clamp(0.0, (self.height - 1) as f64);
+        let (i0, j0) = (fx.floor() as usize, fy.floor() as usize);
+        let (i1, j1) = ((i0 + 1).min(self.width - 1), (j0 + 1).min(self.height - 1));
+        let (sx, sy) = (fx - i0 as f64, fy - j0 as f64);
+        let c = |i: usize, j: usize| self.clearance[j * self.width + i] as f64;
+        let (c00, c10, c01, c11) = (c(i0, j0), c(i1, j0), c(i0, j1), c(i1, j1));
+        if !(c00.is_finite() && c10.is_finite() && c01.is_finite() && c11.is_finite()) {
+            return c00.min(c10).min(c01).min(c11);
+        }
+        let lo = c00 + sx * (c10 - c00);
+        let hi = c01 + sx * (c11 - c01);
+        lo + sy * (hi - lo)
+    }
+
     /// The field's value at the centre of the cell holding (x, y) (a lower bound of the
     /// clearance there, not at (x, y)); 0 outside the map.
     pub fn cell_clearance(&self, x: f64, y: f64) -> f64 {

@@ -18,10 +18,16 @@ pub trait RiskField {
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool;
     /// Sampling region `[x_min, y_min, x_max, y_max]`.
     fn bounds(&self) -> [f64; 4];
-    /// Distance (m) from the robot centre to the nearest static obstacle
-    /// (used to let a robot already too close to one back out of it).
+    /// Distance (m) from the robot centre to the nearest static obstacle, never more than the
+    /// true one (the static risk and the contact test read it).
     fn clearance(&self, _x: f64, _y: f64) -> f64 {
         f64::INFINITY
+    }
+    /// A continuous estimate of [`RiskField::clearance`], not a bound: for asking whether a
+    /// step moves toward or away from the nearest static obstacle. The default is
+    /// `clearance` itself.
+    fn smooth_clearance(&self, x: f64, y: f64) -> f64 {
+        self.clearance(x, y)
     }
     /// Distance (m) from the robot's disc at (x, y) to the nearest place ahead along the
     /// unit vector `dir`, within `reach`, where a person hidden by a static obstacle can
@@ -231,6 +237,14 @@ impl RiskField for SceneRisk<'_> {
 
     fn clearance(&self, x: f64, y: f64) -> f64 {
         self.static_clearance(x, y)
+    }
+
+    fn smooth_clearance(&self, x: f64, y: f64) -> f64 {
+        let mut c = self.map.smooth_clearance(x, y);
+        for b in &self.boxes {
+            c = c.min(b.distance(x, y));
+        }
+        c
     }
 
     fn occlusion_gap(&self, x: f64, y: f64, dir: [f64; 2], reach: f64) -> f64 {

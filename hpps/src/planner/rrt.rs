@@ -402,8 +402,10 @@ impl Planner {
         // `>=`: a waived parent holds exactly `th`, and its children must keep the waiver,
         // or a robot that overshot into the trolley's margin could never turn to leave it.
         if own > th && parent.own_risk >= th {
-            let c0 = risk.clearance(parent.pose.x, parent.pose.y);
-            let c1 = risk.clearance(pose.x, pose.y).min(risk.clearance(mid.x, mid.y));
+            // "Not closer" on the continuous estimate: the lower bound falls off in every
+            // direction from a cell's centre, so on it every step out of the margin was closer.
+            let c0 = risk.smooth_clearance(parent.pose.x, parent.pose.y);
+            let c1 = risk.smooth_clearance(pose.x, pose.y).min(risk.smooth_clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
             // Never into contact: where the disc may touch a static obstacle (static risk 1,
             // from a clearance that is a lower bound), even turning on the spot can put a
