@@ -58,6 +58,9 @@ pub struct Peak {
     pub v: f64,
     /// Response of each joint's map at the peak, indexed by model keypoint id.
     pub scores: Vec<f64>,
+    /// How close (pixels) two joints can come in the image and still show as this one peak
+    /// (the heatmap's maxima that near are merged); 0 for one labelled keypoint per joint.
+    pub reach: f64,
 }
 
 impl Peak {
@@ -82,6 +85,11 @@ pub struct Relabeling {
     pub dropped: Vec<usize>,
     /// Weighted RMS distance of the per-keypoint centres from their mean, chosen labelling (m).
     pub spread: f64,
+    /// Joints the chosen pose puts on a kept peak given to another joint, closer to it than
+    /// the peak's reach (seen end on, the two handles are one peak): reported where the pose
+    /// puts them beside that peak, and not used again for the position.
+    #[serde(default)]
+    pub shared: Vec<KeypointObs>,
 }
 
 impl Relabeling {
@@ -127,7 +135,7 @@ pub fn peaks_from_labels(model: &TrolleyModel, kps: &[KeypointObs]) -> Vec<Peak>
                 };
                 scores[twin] = k.conf * (1.0 - 1e-6);
             }
-            Peak { u: k.u, v: k.v, scores }
+            Peak { u: k.u, v: k.v, scores, reach: 0.0 }
         })
         .collect()
 }
@@ -243,6 +251,34 @@ impl Search<'_> {
     }
 }
 
+/// The joints left without a peak that the pose puts within a kept peak's reach of the joint
+/// given that peak, where the peak's own map for them responds as for a label it could have
+/// had: one peak for two joints that coincide in the image. Each is placed at the peak plus
+/// the offset the pose predicts between the two.
+fn shared_joints(search: &Search, peaks: &[&Peak], pose: Pose2, min_conf: f64) -> Vec<KeypointObs> {
+    let project = |l: usize| search.model.point_at(l, &pose).and_then(|x| search.setup.project_base(x));
+    let mut out: Vec<KeypointObs> = vec![];
+    for l in 0..search.model.len() {
+        if search.chosen.iter().enumerate().any(|(i, ch)| ch.is_some_and(|k| search.readings[i][k].label == l)) {
+            continue;
+        }
+        let Some(pl) = project(l) else { continue };
+        let hit = search.chosen.iter().enumerate().find_map(|(i, ch)| {
+            let k = search.readings[i][(*ch)?].label;
+            let q = peaks[i];
+            let own = project(k)?;
+            let score = *q.scores.get(l)?;
+            let near = (pl - own).length() <= q.reach;
+            (near && score >= min_conf && score >= LABEL_RATIO * q.best().1).then(|| {
+                let at = DVec2::new(q.u, q.v) + (pl - own);
+                KeypointObs::new(l, at.x, at.y, score)
+            })
+        });
+        out.extend(hit);
+    }
+    out
+}
+
 /// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
 /// `region` (u0, v0, u1, v1, pixels) is where a joint could have been seen: the picture. Returns the kept points as labelled keypoints (by label), the yaw input to use and what
 /// was done. A peak none of whose labels passes the geometry's guards is passed on with its
@@ -321,9 +357,10 @@ pub fn resolve_peaks(
         return (out, *yaw, Relabeling::default());
     };
     search.chosen = chosen.clone();
-    let spread = search.spread(search.thetas[f]).1;
+    let (_, spread, centre) = search.spread(search.thetas[f]);
     let mut out = vec![];
     let mut r = Relabeling { flipped: f == 1, spread, ..Default::default() };
+    r.shared = shared_joints(&search, &kept_peaks, Pose2::new(centre[0], centre[1], search.thetas[f]), p.min_conf);
     for (i, ch) in chosen.iter().enumerate() {
         let q = kept_peaks[i];
         let own = q.best().0;
@@ -455,7 +492,7 @@ mod tests {
                 let kind: Vec<usize> = if k.id < 4 { vec![0, 1, 2, 3] } else { vec![4, 5] };
                 let scores =
                     (0..m.len()).map(|l| if kind.contains(&l) { 0.8 + 0.01 * l as f64 } else { 0.02 }).collect();
-                Peak { u: k.u, v: k.v, scores }
+                Peak { u: k.u, v: k.v, scores, reach: 0.0 }
             })
             .collect()
     }
@@ -473,6 +510,7 @@ mod tests {
                 u: o.u,
                 v: o.v,
                 scores: (0..m.len()).map(|l| if l < 4 { 0.7 } else { 0.0 }).collect(),
+                reach: 0.0,
             });
             let image = [0.0, 0.0, 640.0, 480.0];
             let (kps, y, r) = resolve_peaks(&s, &m, &peaks, image, &robot_yaw(pose.theta + 0.02, 0.05), &p);
@@ -485,6 +523,41 @@ mod tests {
             assert_eq!(r.dropped.len(), 1, "the other trolley's wheel is left out: {r:?}");
             let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
             assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 0.02, "{pose:?}: {:?}", e.pose);
+        }
+    }
+
+    #[test]
+    fn two_joints_on_one_peak_are_both_reported_and_the_position_counts_it_once() {
+        // Seen nearly side on, the two handles are a few pixels apart and the heatmap shows
+        // one peak for both: the joint without a peak of its own is put beside it.
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        let pose = Pose2::new(7.0, 0.3, 1.62);
+        let truth = observe(&s, &m, &pose);
+        let at = |id: usize| truth.iter().find(|k| k.id == id).unwrap();
+        let gap = (at(4).pixel() - at(5).pixel()).length();
+        assert!(gap > 1.0 && gap < 10.0, "the handles {gap:.1} px apart");
+        let image = [0.0, 0.0, 640.0, 480.0];
+        let yaw = robot_yaw(pose.theta + 0.02, 0.05);
+        for (reach, shared) in [(gap + 1.0, true), (gap - 1.0, false)] {
+            let peaks: Vec<Peak> = collapsed_peaks(&s, &m, &pose)
+                .into_iter()
+                .filter(|q| (q.u - at(5).u).hypot(q.v - at(5).v) > 1e-9)
+                .map(|q| Peak { reach, ..q })
+                .collect();
+            let (kps, _, r) = resolve_peaks(&s, &m, &peaks, image, &yaw, &p);
+            assert_eq!(kps.len(), 5, "one peak, one label, for the position: {kps:?}");
+            assert_eq!(r.shared.len(), shared as usize, "reach {reach:.1} px: {r:?}");
+            if let Some(k) = r.shared.first() {
+                let t = at(k.id);
+                // Off by the pose's error (the yaw given is 0.02 rad off), not by the gap.
+                let off = (t.u - k.u).hypot(t.v - k.v);
+                assert!(
+                    k.id == 5 && off < 0.3 * gap,
+                    "handle {} {off:.1} px from its place, {gap:.1} px from the other",
+                    k.id
+                );
+            }
         }
     }
 

@@ -96,6 +96,9 @@ pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop)
         .map(|(j, x, y)| {
             let [u, v] = decode_peak(plane(j), w, h, x, y, crop);
             let r = PEAK_MERGE_CELLS;
+            // Maxima within `r` cells (either way) were merged into this one: joints that
+            // close look alike.
+            let reach = std::f64::consts::SQRT_2 * r as f64 * crop.scale[0] as f64 * 200.0 / w as f64;
             let scores = (0..joints)
                 .map(|k| {
                     let q = plane(k);
@@ -108,7 +111,7 @@ pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop)
                     m as f64
                 })
                 .collect();
-            Peak { u, v, scores }
+            Peak { u, v, scores, reach }
         })
         .collect()
 }

@@ -357,6 +357,9 @@ impl Perception {
                             resolve_peaks(&self.setup, &self.model, &p.peaks, region, &yaw, &self.geometry);
                     }
                     let mut e = locate_labelled(&self.setup, &self.model, &labelled, &yaw, &self.geometry).estimate?;
+                    // Joints sharing another's peak are reported, not counted twice for the position.
+                    labelled.extend(relabel.shared.iter().copied());
+                    labelled.sort_by_key(|k| k.id);
                     e.relabel = relabel;
                     Some(e)
                 });
