@@ -76,3 +76,57 @@ fn every_point_of_a_committed_trajectory_is_a_safe_place_to_brake() {
         }
     }
 }
+
+#[test]
+fn a_robot_in_a_persons_way_drives_out_of_it_rather_than_braking_there() {
+    // The robot crosses a lane at 0.5 m/s, its rear still in it, when a person who
+    // does not yield comes down the lane 0.9 m away. Braking now stops it 0.2 m on,
+    // in the person's way; driving on clears the lane before they arrive. So close,
+    // every move reads as risky as standing (the risk saturates), and before the
+    // escape on predicted room the planner found no safe trajectory and braked.
+    let map = open_map(20.0, 10.0);
+    let lim = RobotLimits::default();
+    let ped = PedestrianTrack { x: 4.85, y: 5.9, vx: 0.0, vy: -0.9, radius: 0.25 };
+    let risk = scene(&map, vec![ped]);
+    for seed in 0..4 {
+        let mut p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, seed).unwrap();
+        p.set_goal(Pose2::new(14.0, 5.0, 0.0));
+        let dt = p.params().dt;
+        let mut s = RobotState { pose: Pose2::new(5.0, 5.0, 0.0), v: 0.5, w: 0.0, t: 0.0 };
+        let mut closest = f64::INFINITY;
+        // Ideal tracking of the first step of every plan (braking when there is none), 3 s.
+        for _ in 0..10 {
+            let plan = p.plan(&s, &risk);
+            let next = if plan.status == PlanStatus::Following {
+                let n = plan.trajectory[1];
+                RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t }
+            } else {
+                let (v, w) = lim.clamp_command(s.v, s.w, 0.0, 0.0, dt);
+                RobotState {
+                    pose: propagate(&s.pose, 0.5 * (s.v + v), 0.5 * (s.w + w), dt),
+                    v,
+                    w,
+                    t: s.t + dt,
+                }
+            };
+            // The true body against the person, sampled within the step.
+            for k in 1..=10 {
+                let f = k as f64 / 10.0;
+                let tq = s.t + f * dt;
+                let q = propagate(&s.pose, s.v + f * 0.5 * (next.v - s.v), s.w, f * dt);
+                let body = BoxObstacle {
+                    pose: q,
+                    half_length: 0.5 * lim.length,
+                    half_width: 0.5 * lim.width,
+                };
+                closest = closest.min(body.distance(ped.x + ped.vx * tq, ped.y + ped.vy * tq) - ped.radius);
+            }
+            s = next;
+        }
+        assert!(
+            closest > 0.0,
+            "seed {seed}: the person walked into the robot ({closest:.3} m), which ended at x = {:.2}",
+            s.pose.x
+        );
+    }
+}

@@ -782,10 +782,24 @@ impl Planner {
     }
 
     fn brake_survival_with(&self, n: &Node, risk: &dyn RiskField, th: f64, hold: f64, stand_th: f64) -> Option<f64> {
+        // Standing, the robot is a sitting target for a prediction error:
+        // it only stops where the risk stays well below the threshold.
+        self.braking(n, hold)
+            .into_iter()
+            .find(|&(q, t, standing)| {
+                risk.risk(q.x, q.y, t) > th || (standing && risk.dynamic_risk(q.x, q.y, t) > stand_th)
+            })
+            .map(|s| s.1)
+    }
+
+    /// Braking from node `n` at full deceleration along its arc, then standing for `hold`:
+    /// (pose, time, standing) at the end of every step.
+    fn braking(&self, n: &Node, hold: f64) -> Vec<(Pose2, f64, bool)> {
         let dt = self.params.dt;
         let (mut pose, mut v, mut w, mut t) = (n.pose, n.v, n.w, n.t);
         let hold_steps = (hold / dt).ceil() as usize;
         let mut stopped = 0;
+        let mut out = Vec::with_capacity(hold_steps + 16);
         for _ in 0..64 {
             if v.abs() < 1e-9 && w.abs() < 1e-9 {
                 stopped += 1;
@@ -802,14 +816,37 @@ impl Planner {
             v = nv;
             w = nw;
             t += dt;
-            // Standing, the robot is a sitting target for a prediction error:
-            // it only stops where the risk stays well below the threshold.
-            let standing = v.abs() < 1e-9 && w.abs() < 1e-9;
-            if risk.risk(pose.x, pose.y, t) > th || (standing && risk.dynamic_risk(pose.x, pose.y, t) > stand_th) {
-                return Some(t);
-            }
+            out.push((pose, t, v.abs() < 1e-9 && w.abs() < 1e-9));
         }
-        None
+        out
+    }
+
+    /// The smallest predicted gap (m) between the robot's disc and any tracked person while
+    /// the robot drives the tree's path to node `i`, brakes and stands for `params.hold`;
+    /// people move on at their tracked velocity. −∞ where the disc may touch a static
+    /// obstacle on the way: from there no step is ever free again.
+    fn escape_gap(&self, i: usize, risk: &dyn RiskField) -> f64 {
+        let (people, t_obs) = risk.pedestrians();
+        let r = self.limits.radius();
+        let gap = |pose: &Pose2, t: f64| {
+            if risk.static_risk(pose.x, pose.y) >= 1.0 {
+                return f64::NEG_INFINITY;
+            }
+            let ahead = (t - t_obs).max(0.0);
+            people
+                .iter()
+                .map(|p| (pose.x - p.x - p.vx * ahead).hypot(pose.y - p.y - p.vy * ahead) - r - p.radius)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut g = f64::INFINITY;
+        for &k in &self.tree.path_to(i as u32) {
+            let n = &self.tree.nodes[k as usize];
+            g = g.min(gap(&n.pose, n.t));
+        }
+        for (q, t, _) in self.braking(&self.tree.nodes[i], self.params.hold) {
+            g = g.min(gap(&q, t));
+        }
+        g
     }
 
     /// Best free node for the final goal, backtracked to the root. Candidates
@@ -883,6 +920,26 @@ impl Planner {
                             best = i;
                         }
                         _ => {}
+                    }
+                }
+            }
+            if best == 0 && stay.is_some() {
+                // Nothing is free, and standing will not stay so. Close to people the risk
+                // saturates, so every move reads as bad as standing, and the robot braked
+                // where it was and was walked into. When standing is predicted to bring
+                // someone into contact, take the move that keeps the most room from the
+                // people as tracked (driving it, braking and standing at its end), if it
+                // keeps any: geometry where the risk no longer tells the moves apart.
+                if self.escape_gap(0, risk) < 0.0 {
+                    let mut most = 0.0;
+                    for i in 1..self.tree.len() {
+                        if self.tree.nodes[i].risk >= 1.0 {
+                            continue;
+                        }
+                        let gap = self.escape_gap(i, risk);
+                        if gap > most {
+                            (most, best) = (gap, i);
+                        }
                     }
                 }
             }
