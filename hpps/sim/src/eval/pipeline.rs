@@ -515,8 +515,13 @@ pub fn sequence_from_net(condition: Condition, truths: &[Pose2], visible: &[usiz
         .zip(visible)
         .zip(nets)
         .map(|((t, v), n)| {
+            // The keypoints the position used: a joint reported on another's peak is placed by
+            // the pipeline's pose, so neither method gets it as an observation.
             let (kps, orientation) = match &n.target {
-                Some(tr) => (tr.keypoints.clone(), tr.orientation.clone()),
+                Some(tr) => {
+                    let shared = |id: usize| tr.relabel.as_ref().is_some_and(|r| r.shared.iter().any(|s| s.id == id));
+                    (tr.keypoints.iter().filter(|k| !shared(k.id)).copied().collect(), tr.orientation.clone())
+                }
                 None => (vec![], vec![]),
             };
             Frame {
