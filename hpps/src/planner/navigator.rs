@@ -97,8 +97,7 @@ impl Navigator {
             for (tau, q) in stopping_path(pose, first, dt, &lim) {
                 let ahead = (t + tau - t_obs).max(0.0);
                 for ped in peds {
-                    let (px, py) = (ped.x + ped.vx * ahead, ped.y + ped.vy * ahead);
-                    g = g.min((q[0] - px).hypot(q[1] - py) - lim.radius() - ped.radius);
+                    g = g.min(ped.gap_ahead(q[0], q[1], lim.radius(), ahead));
                 }
             }
             g

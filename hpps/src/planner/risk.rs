@@ -111,6 +111,14 @@ pub struct PedestrianTrack {
     pub radius: f64,
 }
 
+impl PedestrianTrack {
+    /// Gap (m) between a disc of `radius` at (x, y) and this person `ahead` seconds after
+    /// the observation, walking on at the tracked velocity (negative: overlap).
+    pub fn gap_ahead(&self, x: f64, y: f64, radius: f64, ahead: f64) -> f64 {
+        (x - self.x - self.vx * ahead).hypot(y - self.y - self.vy * ahead) - radius - self.radius
+    }
+}
+
 /// A rectangular static obstacle (e.g. the target trolley at its estimated pose).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoxObstacle {

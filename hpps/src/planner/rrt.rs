@@ -785,7 +785,6 @@ impl Planner {
         // Standing, the robot is a sitting target for a prediction error:
         // it only stops where the risk stays well below the threshold.
         self.braking(n, hold)
-            .into_iter()
             .find(|&(q, t, standing)| {
                 risk.risk(q.x, q.y, t) > th || (standing && risk.dynamic_risk(q.x, q.y, t) > stand_th)
             })
@@ -793,39 +792,36 @@ impl Planner {
     }
 
     /// Braking from node `n` at full deceleration along its arc, then standing for `hold`:
-    /// (pose, time, standing) at the end of every step.
-    fn braking(&self, n: &Node, hold: f64) -> Vec<(Pose2, f64, bool)> {
+    /// (pose, time, standing) at the end of every step, lazily (callers stop at the first
+    /// step that fails).
+    fn braking(&self, n: &Node, hold: f64) -> impl Iterator<Item = (Pose2, f64, bool)> + '_ {
         let dt = self.params.dt;
         let (mut pose, mut v, mut w, mut t) = (n.pose, n.v, n.w, n.t);
         let hold_steps = (hold / dt).ceil() as usize;
         let mut stopped = 0;
-        let mut out = Vec::with_capacity(hold_steps + 16);
-        for _ in 0..64 {
+        let (dv, dw) = (self.limits.a_max * dt, self.limits.alpha_max * dt);
+        (0..64).map_while(move |_| {
             if v.abs() < 1e-9 && w.abs() < 1e-9 {
                 stopped += 1;
                 if stopped > hold_steps {
-                    break;
+                    return None;
                 }
             }
-            let dv = self.limits.a_max * dt;
             let nv = if v > 0.0 { (v - dv).max(0.0) } else { (v + dv).min(0.0) };
-            let dw = self.limits.alpha_max * dt;
             let nw = if w > 0.0 { (w - dw).max(0.0) } else { (w + dw).min(0.0) };
             // Average twist over the step for the arc.
             pose = propagate(&pose, 0.5 * (v + nv), 0.5 * (w + nw), dt);
-            v = nv;
-            w = nw;
-            t += dt;
-            out.push((pose, t, v.abs() < 1e-9 && w.abs() < 1e-9));
-        }
-        out
+            (v, w, t) = (nv, nw, t + dt);
+            Some((pose, t, v.abs() < 1e-9 && w.abs() < 1e-9))
+        })
     }
 
-    /// The smallest predicted gap (m) between the robot's disc and any tracked person while
-    /// the robot drives the tree's path to node `i`, brakes and stands for `params.hold`;
-    /// people move on at their tracked velocity. −∞ where the disc may touch a static
-    /// obstacle on the way: from there no step is ever free again.
-    fn escape_gap(&self, i: usize, risk: &dyn RiskField) -> f64 {
+    /// The escape of [`Planner::find_path`] when nothing is free: if braking and standing for
+    /// `params.hold` is predicted to bring a tracked person into contact of the robot's disc
+    /// (people walk on at their tracked velocity), the node whose path, braking and standing
+    /// keep the most room from everyone, if any keeps room. A place where the disc may touch
+    /// a static obstacle counts as no room: from there no step is free again.
+    fn escape(&self, risk: &dyn RiskField) -> Option<usize> {
         let (people, t_obs) = risk.pedestrians();
         let r = self.limits.radius();
         let gap = |pose: &Pose2, t: f64| {
@@ -833,20 +829,28 @@ impl Planner {
                 return f64::NEG_INFINITY;
             }
             let ahead = (t - t_obs).max(0.0);
-            people
-                .iter()
-                .map(|p| (pose.x - p.x - p.vx * ahead).hypot(pose.y - p.y - p.vy * ahead) - r - p.radius)
-                .fold(f64::INFINITY, f64::min)
+            people.iter().map(|p| p.gap_ahead(pose.x, pose.y, r, ahead)).fold(f64::INFINITY, f64::min)
         };
-        let mut g = f64::INFINITY;
-        for &k in &self.tree.path_to(i as u32) {
-            let n = &self.tree.nodes[k as usize];
-            g = g.min(gap(&n.pose, n.t));
+        let nodes = &self.tree.nodes;
+        let stop =
+            |i: usize, g: f64| self.braking(&nodes[i], self.params.hold).fold(g, |g, (q, t, _)| g.min(gap(&q, t)));
+        if stop(0, gap(&nodes[0].pose, nodes[0].t)) >= 0.0 {
+            return None;
         }
-        for (q, t, _) in self.braking(&self.tree.nodes[i], self.params.hold) {
-            g = g.min(gap(&q, t));
+        // Parents come first: the gap along each node's path in one pass.
+        let mut path = Vec::with_capacity(nodes.len());
+        let (mut most, mut best) = (0.0, None);
+        for (i, n) in nodes.iter().enumerate() {
+            let g = gap(&n.pose, n.t).min(if i == 0 { f64::INFINITY } else { path[n.parent as usize] });
+            path.push(g);
+            if i > 0 && n.risk < 1.0 && g > most {
+                let g = stop(i, g);
+                if g > most {
+                    (most, best) = (g, Some(i));
+                }
+            }
         }
-        g
+        best
     }
 
     /// Best free node for the final goal, backtracked to the root. Candidates
@@ -930,18 +934,7 @@ impl Planner {
                 // someone into contact, take the move that keeps the most room from the
                 // people as tracked (driving it, braking and standing at its end), if it
                 // keeps any: geometry where the risk no longer tells the moves apart.
-                if self.escape_gap(0, risk) < 0.0 {
-                    let mut most = 0.0;
-                    for i in 1..self.tree.len() {
-                        if self.tree.nodes[i].risk >= 1.0 {
-                            continue;
-                        }
-                        let gap = self.escape_gap(i, risk);
-                        if gap > most {
-                            (most, best) = (gap, i);
-                        }
-                    }
-                }
+                best = self.escape(risk).unwrap_or(0);
             }
         }
         self.path = self.tree.path_to(best as u32);
