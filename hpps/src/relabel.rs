@@ -257,26 +257,27 @@ impl Search<'_> {
 /// the offset the pose predicts between the two.
 fn shared_joints(search: &Search, peaks: &[&Peak], pose: Pose2, min_conf: f64) -> Vec<KeypointObs> {
     let project = |l: usize| search.model.point_at(l, &pose).and_then(|x| search.setup.project_base(x));
-    let mut out: Vec<KeypointObs> = vec![];
-    for l in 0..search.model.len() {
-        if search.chosen.iter().enumerate().any(|(i, ch)| ch.is_some_and(|k| search.readings[i][k].label == l)) {
-            continue;
-        }
-        let Some(pl) = project(l) else { continue };
-        let hit = search.chosen.iter().enumerate().find_map(|(i, ch)| {
-            let k = search.readings[i][(*ch)?].label;
-            let q = peaks[i];
-            let own = project(k)?;
-            let score = *q.scores.get(l)?;
-            let near = (pl - own).length() <= q.reach;
-            (near && score >= min_conf && score >= LABEL_RATIO * q.best().1).then(|| {
-                let at = DVec2::new(q.u, q.v) + (pl - own);
-                KeypointObs::new(l, at.x, at.y, score)
+    // (peak, label given to it) of the chosen labelling.
+    let given: Vec<(&Peak, usize)> = search
+        .chosen
+        .iter()
+        .enumerate()
+        .filter_map(|(i, ch)| Some((peaks[i], search.readings[i][(*ch)?].label)))
+        .collect();
+    (0..search.model.len())
+        .filter(|l| given.iter().all(|g| g.1 != *l))
+        .filter_map(|l| {
+            let pl = project(l)?;
+            given.iter().find_map(|&(q, k)| {
+                let (own, score) = (project(k)?, *q.scores.get(l)?);
+                let near = (pl - own).length() <= q.reach;
+                (near && score >= min_conf && score >= LABEL_RATIO * q.best().1).then(|| {
+                    let at = DVec2::new(q.u, q.v) + (pl - own);
+                    KeypointObs::new(l, at.x, at.y, score)
+                })
             })
-        });
-        out.extend(hit);
-    }
-    out
+        })
+        .collect()
 }
 
 /// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
