@@ -157,6 +157,28 @@ def detection_metrics(dets, gts, conf_pr=0.25):
     return rows
 
 
+def recall_by_visibility(ds, dets, gts, conf=0.25, iou=0.5):
+    """Per visibility level: [trolleys, found with the right class, found with either class] at
+    `conf` and `iou` (greedy by confidence): where the mAP is lost."""
+    out = {lv: [0, 0, 0] for lv in LEVELS}
+    for im, d, g in zip(ds.images, dets, gts):
+        levels = [a["visibility_level"] for a in ds.anns[im["id"]] if a["bbox"] is not None]
+        d = d[d[:, 4] >= conf]
+        ious = box_iou(d[:, :4], g[:, 1:5]) if len(d) and len(g) else np.zeros((len(d), len(g)))
+        for same_class, col in ((True, 1), (False, 2)):
+            used = set()
+            for i in np.argsort(-d[:, 4], kind="stable"):
+                cand = [j for j in range(len(g)) if j not in used and ious[i, j] >= iou
+                        and (not same_class or g[j, 0] == d[i, 5])]
+                if cand:
+                    used.add(max(cand, key=lambda j: ious[i, j]))
+            for j in used:
+                out[levels[j]][col] += 1
+        for lv in levels:
+            out[lv][0] += 1
+    return out
+
+
 def pose_metrics(pose_path, ds):
     sd = load_file(pose_path)
     model, cfg = load_checked({k: v.float() for k, v in sd.items()})
@@ -239,8 +261,10 @@ def main():
     model, meta = load_detector(det_path)
     size = int(meta.get("imgsz", "320"))
     imgs, gts = load_detection_set(ds, size)
-    det = detection_metrics(detect(model, imgs), gts)
-    print("detection", det, flush=True)
+    dets = detect(model, imgs)
+    det = detection_metrics(dets, gts)
+    by_vis = recall_by_visibility(ds, dets, gts)
+    print("detection", det, by_vis, flush=True)
     kp_hits, _, kp_cfg = pose_metrics(kp_path, ds)
     print("keypoints", kp_hits, flush=True)
     _, errs, _ = pose_metrics(or_path, ds)
@@ -260,6 +284,12 @@ def main():
     L.append(f"| all | {sum(r['n'] for r in allr)} | {np.mean([r['P'] for r in allr]):.3f} | "
              f"{np.mean([r['R'] for r in allr]):.3f} | {np.nanmean([r['mAP50'] for r in allr]):.3f} | "
              f"{np.nanmean([r['mAP5095'] for r in allr]):.3f} |")
+    L += ["", "Recall by the trolley's visibility (confidence 0.25, IoU 0.5; 'either class': a box on the "
+          "trolley with the other class also counts), which says where the mAP is lost:", "",
+          "| visibility | trolleys | recall | recall, either class |", "|---|---|---|---|"]
+    for lv in LEVELS:
+        n, ok, anyc = by_vis[lv]
+        L.append(f"| {LEVEL_TEXT[lv]} | {n} | {ok / max(n, 1):.3f} | {anyc / max(n, 1):.3f} |")
     L += ["", "## Keypoints (6, HRNet small) by trolley visibility", "",
           "KDA = share of keypoints whose decoded peak is within 0.1 x the longer side of the trolley's full box "
           "of the truth (crops from the true visible box, 256x192, padding 1.25).", "",
