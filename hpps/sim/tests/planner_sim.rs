@@ -198,24 +198,31 @@ fn no_stall_on_the_seeds_that_used_to_stall() {
     }
 }
 
-/// A doorway-counterflow seed (outside the other tests' range) on which the navigator's
-/// control-rate guard brakes (9 times) and the robot does not collide. Seed 20020, on which the
-/// same episode without the guard collided, no longer does since the planner reads the map's
-/// clearance as a lower bound, and no seed in 20020..20100 collides without the guard now, so the
-/// control run is gone: this checks that the guard acts and does no harm. (Before that, the
-/// crossing-crowd seeds 20006 and 20008 stopped needing the guard once the planner stopped
-/// committing to trajectories it could not brake on, planner_passive.)
+/// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which
+/// the navigator's control-rate guard brakes and the robot reaches the trolley, while without
+/// the guard someone walks into it. (Seed 20027, the guard's seed before the tracker saw people
+/// walking in from beyond the map's edge, no longer needs it. In the default configuration no
+/// seed in 20020..20100 of doorway-counterflow or crossing-crowd collides without the guard: it
+/// is the safety net between planning cycles, not what keeps the robot off people.)
 #[test]
 fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
-    let seed = 20027;
+    let seed = 20036;
     // Without the occlusion speed, which keeps the robot slow enough near the door that the
     // guard has less to do.
     let mut base = SimConfig::default();
     base.planner.occlusion = false;
     let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &base).unwrap();
-    assert_ne!(guarded.outcome, Outcome::Collision, "seed {seed}: collided with the guard on");
+    assert_eq!(guarded.outcome, Outcome::Success, "seed {seed}: {:?} with the guard on", guarded.outcome);
     assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
+    let mut bare = base.clone();
+    bare.planner.guard = false;
+    let unguarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &bare).unwrap();
+    assert!(
+        matches!(unguarded.outcome, Outcome::Collision | Outcome::HitStanding),
+        "seed {seed}: {:?} without the guard too",
+        unguarded.outcome
+    );
 }
 
 /// Loitering seeds (outside the README's seed sets) on which Multi-Risk-RRT waited until the
@@ -244,13 +251,14 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
 /// door's wall ends stepped into view within the robot's braking distance and it drove into
 /// them while braking (as seed 20017, and the two collisions at seeds 40000). Driving toward a
 /// convex corner of the map the robot now keeps a speed from which it can stop before the
-/// corner (`planner.occlusion`); the control runs without it collide.
+/// corner (`planner.occlusion`); the control runs without it collide. (Seed 30040 stopped
+/// colliding without it once the tracker saw people walking in from beyond the map's edge.)
 #[test]
 fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
     let mut off = SimConfig::default();
     off.planner.occlusion = false;
-    for seed in [30040, 30059] {
+    for seed in [30010, 30059] {
         let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
         assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();

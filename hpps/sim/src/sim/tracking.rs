@@ -117,16 +117,22 @@ impl PedTracker {
     }
 }
 
-/// Whether a blocked map cell lies on the sight line from `a` to `b` (outside
-/// the map nothing blocks: people walk in from beyond its edge).
+/// Whether a blocked map cell lies on the sight line from `a` (the robot) to `b` (a person).
+/// Outside the map nothing blocks: people walk in from beyond its edge, through the frame of
+/// blocked cells that bounds the map for the robot, so the cells next to the person that are
+/// outside the map or blocked (the frame they are in or beyond) hide nothing; past the first
+/// free cell toward the robot, any blocked cell does.
 pub fn occluded(map: &OccupancyMap, a: [f64; 2], b: [f64; 2]) -> bool {
     let len = (b[0] - a[0]).hypot(b[1] - a[1]);
     let n = (len / (0.5 * map.resolution)).ceil().max(1.0) as usize;
-    (1..n).any(|k| {
+    let blocked = |k: usize| {
+        // Sample k of n from the person (k = 0) to the robot (k = n).
         let s = k as f64 / n as f64;
-        let (x, y) = (a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]));
-        map.cell_of(x, y).is_some_and(|(i, j)| map.blocked_ij(i, j))
-    })
+        let (x, y) = (b[0] + s * (a[0] - b[0]), b[1] + s * (a[1] - b[1]));
+        map.cell_of(x, y).map(|(i, j)| map.blocked_ij(i, j))
+    };
+    let inside = (0..n).find(|&k| blocked(k) == Some(false)).unwrap_or(n);
+    (inside..n).any(|k| blocked(k) == Some(true))
 }
 
 #[cfg(test)]
@@ -160,5 +166,23 @@ mod tests {
             tr.observe(t, [1.0, 2.0], vec![([50.0, 8.0], [1.0, 0.0], 0.25), ([7.0, 2.0], [0.0, 0.0], 0.25)]);
         }
         assert!(tr.report(4.0, &map).is_empty());
+    }
+
+    #[test]
+    fn people_beyond_the_maps_edge_are_seen_over_its_frame_but_not_through_walls() {
+        // A 10 m square with a 0.15 m frame, a wall at x ∈ [4, 4.5] for y ∈ [2, 6] and
+        // a pillar at (7, 1).
+        let map = OccupancyMap::from_fn(200, 200, 0.05, [0.0, 0.0], |x, y| {
+            let frame = !(0.15..9.85).contains(&x) || !(0.15..9.85).contains(&y);
+            frame || ((4.0..4.5).contains(&x) && (2.0..6.0).contains(&y)) || (x - 7.0).hypot(y - 1.0) < 0.3
+        });
+        let robot = [2.0, 8.0];
+        assert!(!occluded(&map, robot, [2.0, -3.0]), "someone walking in from beyond the edge");
+        assert!(!occluded(&map, robot, [2.0, 0.05]), "someone crossing the frame");
+        assert!(occluded(&map, robot, [6.0, 4.0]), "someone behind the wall");
+        // From (8, 8) the line to (6.57, -2) runs through the pillar's centre.
+        assert!(occluded(&map, [8.0, 8.0], [8.0 - 10.0 / 7.0, -2.0]), "someone beyond the edge behind the pillar");
+        assert!(!occluded(&map, [8.0, 8.0], [8.0, -2.0]));
+        assert!(!occluded(&map, robot, [8.0, 8.0]));
     }
 }
