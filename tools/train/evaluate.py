@@ -95,23 +95,31 @@ def batched_nms(boxes, scores, classes, iou):
     return np.array(keep, dtype=np.int64)
 
 
+def greedy_pairs(iou, order, thr):
+    """(detection, truth) pairs, greedy by `order` (confidence): each detection takes the unused
+    truth it overlaps most, at IoU >= thr."""
+    used = np.zeros(iou.shape[1], bool)
+    pairs = []
+    for i in order:
+        cand = np.where(~used & (iou[i] >= thr))[0]
+        if len(cand):
+            j = cand[np.argmax(iou[i, cand])]
+            used[j] = True
+            pairs.append((i, j))
+    return pairs
+
+
 def match(dets, gts):
     """Per detection: TP flags at each IoU threshold (greedy by confidence, same class)."""
     tp = np.zeros((len(dets), len(IOUS)), bool)
     if len(dets) == 0 or len(gts) == 0:
         return tp
     iou = box_iou(dets[:, :4], gts[:, 1:5])
-    same = dets[:, 5:6] == gts[None, :, 0]
-    iou = np.where(same, iou, 0.0)
+    iou = np.where(dets[:, 5:6] == gts[None, :, 0], iou, 0.0)
     order = np.argsort(-dets[:, 4], kind="stable")
     for t, thr in enumerate(IOUS):
-        used = np.zeros(len(gts), bool)
-        for i in order:
-            cand = np.where(~used & (iou[i] >= thr))[0]
-            if len(cand):
-                j = cand[np.argmax(iou[i, cand])]
-                used[j] = True
-                tp[i, t] = True
+        for i, _ in greedy_pairs(iou, order, thr):
+            tp[i, t] = True
     return tp
 
 
@@ -157,23 +165,19 @@ def detection_metrics(dets, gts, conf_pr=0.25):
     return rows
 
 
-def recall_by_visibility(ds, dets, gts, conf=0.25, iou=0.5):
+def recall_by_visibility(ds, dets, gts, conf=0.25, iou_thr=0.5):
     """Per visibility level: [trolleys, found with the right class, found with either class] at
-    `conf` and `iou` (greedy by confidence): where the mAP is lost."""
+    `conf` and `iou_thr` (greedy by confidence): where the mAP is lost."""
     out = {lv: [0, 0, 0] for lv in LEVELS}
     for im, d, g in zip(ds.images, dets, gts):
         levels = [a["visibility_level"] for a in ds.anns[im["id"]] if a["bbox"] is not None]
         d = d[d[:, 4] >= conf]
-        ious = box_iou(d[:, :4], g[:, 1:5]) if len(d) and len(g) else np.zeros((len(d), len(g)))
-        for same_class, col in ((True, 1), (False, 2)):
-            used = set()
-            for i in np.argsort(-d[:, 4], kind="stable"):
-                cand = [j for j in range(len(g)) if j not in used and ious[i, j] >= iou
-                        and (not same_class or g[j, 0] == d[i, 5])]
-                if cand:
-                    used.add(max(cand, key=lambda j: ious[i, j]))
-            for j in used:
-                out[levels[j]][col] += 1
+        if len(d) and len(g):
+            iou = box_iou(d[:, :4], g[:, 1:5])
+            order = np.argsort(-d[:, 4], kind="stable")
+            for col, mask in ((1, d[:, 5:6] == g[None, :, 0]), (2, True)):
+                for _, j in greedy_pairs(np.where(mask, iou, 0.0), order, iou_thr):
+                    out[levels[j]][col] += 1
         for lv in levels:
             out[lv][0] += 1
     return out
