@@ -90,12 +90,24 @@ pub struct Relabeling {
     /// puts them beside that peak, and not used again for the position.
     #[serde(default)]
     pub shared: Vec<KeypointObs>,
+    /// Joints with no peak of their own where the located pose puts them in view and their
+    /// own map responds near there (at least `min_conf`; a heatmap whose joint's maximum was
+    /// taken by a brighter twin shows it only as a shoulder): reported at that response, and
+    /// not used for the position. Filled by the caller that holds the heatmaps.
+    #[serde(default)]
+    pub guided: Vec<KeypointObs>,
 }
 
 impl Relabeling {
     /// Whether the answer differs from the network's own labels and yaw.
     pub fn changed(&self) -> bool {
         !self.moved.is_empty() || self.flipped || !self.dropped.is_empty()
+    }
+
+    /// Whether joint `id` was reported where the pose puts it ([`Relabeling::shared`],
+    /// [`Relabeling::guided`]) rather than observed on a peak of its own.
+    pub fn placed_by_pose(&self, id: usize) -> bool {
+        self.shared.iter().chain(&self.guided).any(|k| k.id == id)
     }
 }
 

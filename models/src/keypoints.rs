@@ -42,6 +42,48 @@ pub struct Pose {
     /// Every distinct peak of the heatmaps, with each joint's response there
     /// ([`heatmap_peaks`]): what [`hpps::relabel::resolve_peaks`] labels.
     pub peaks: Vec<Peak>,
+    /// The crop's heatmaps, kept for [`CropHeatmaps::strongest_near`].
+    pub heatmaps: CropHeatmaps,
+}
+
+/// One crop's heatmaps ([joints, h, w], row-major) and the crop they map back through.
+#[derive(Clone, Debug)]
+pub struct CropHeatmaps {
+    /// Heatmap rows.
+    pub h: usize,
+    /// Heatmap columns.
+    pub w: usize,
+    /// The maps, joint by joint.
+    pub data: Vec<f32>,
+    /// The crop that maps heatmap cells to image pixels.
+    pub crop: Crop,
+}
+
+impl CropHeatmaps {
+    /// The strongest response of joint `j`'s map within `r` cells (either axis) of the image
+    /// point (`u`, `v`), with where it is in image pixels (HRNet's decode); `None` when the
+    /// point is off the heatmap or `j` has no map.
+    pub fn strongest_near(&self, j: usize, u: f64, v: f64, r: usize) -> Option<([f64; 2], f32)> {
+        let (h, w) = (self.h, self.w);
+        let plane = self.data.get(j * h * w..(j + 1) * h * w)?;
+        let sc = self.crop.scale[0] as f64 * 200.0 / w as f64;
+        let cx = (u - self.crop.center[0] as f64) / sc + 0.5 * w as f64;
+        let cy = (v - self.crop.center[1] as f64) / sc + 0.5 * h as f64;
+        if !(cx >= 0.0 && cy >= 0.0 && cx < w as f64 && cy < h as f64) {
+            return None;
+        }
+        let (x, y) = (cx.round().min(w as f64 - 1.0) as usize, cy.round().min(h as f64 - 1.0) as usize);
+        let mut best: Option<(f32, usize, usize)> = None;
+        for yy in y.saturating_sub(r)..(y + r + 1).min(h) {
+            for xx in x.saturating_sub(r)..(x + r + 1).min(w) {
+                let s = plane[yy * w + xx];
+                if !s.is_nan() && best.is_none_or(|b| s > b.0) {
+                    best = Some((s, xx, yy));
+                }
+            }
+        }
+        best.map(|(s, xx, yy)| (decode_peak(plane, w, h, xx, yy, &self.crop), s))
+    }
 }
 
 /// Heatmap local maxima below this value are not peaks (the geometry's `min_conf` is 0.2).
@@ -323,6 +365,12 @@ impl PoseEstimator {
                     .collect(),
                 orientation: orientation.as_ref().zip(bins).map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
                 peaks: heatmap_peaks(&heat.data[i * k * hh * hw..(i + 1) * k * hh * hw], k, hh, hw, crop),
+                heatmaps: CropHeatmaps {
+                    h: hh,
+                    w: hw,
+                    data: heat.data[i * k * hh * hw..(i + 1) * k * hh * hw].to_vec(),
+                    crop: *crop,
+                },
             })
             .collect())
     }
@@ -379,6 +427,34 @@ mod tests {
             (peaks[0].u - (300.0 + (24.0 - 24.0) * 4.0)).abs() < 1.01
                 && (peaks[0].v - (200.0 + (8.0 - 32.0) * 4.0)).abs() < 1.01
         );
+    }
+
+    #[test]
+    fn a_shoulder_with_no_peak_of_its_own_is_found_beside_where_it_is_asked_for() {
+        // One map with a ridge along row 50, brightest at column 10 and falling towards
+        // column 22 (the bundled net's handle map: one peak, the other handle a shoulder).
+        let (h, w) = (64usize, 48usize);
+        let mut hm = vec![0.0f32; h * w];
+        for y in 0..h {
+            for x in 10..=22 {
+                hm[y * w + x] = (0.9 - 0.05 * (x - 10) as f32) * (-((y as f32 - 50.0).powi(2)) / 8.0).exp();
+            }
+        }
+        let crop = Crop { center: [300.0, 200.0], scale: [0.96, 1.28] };
+        assert_eq!(heatmap_peaks(&hm, 1, h, w, &crop).len(), 1, "the shoulder is no peak");
+        let maps = CropHeatmaps { h, w, data: hm, crop };
+        let sc = 0.96 * 200.0 / w as f64;
+        let image = |x: f64, y: f64| (300.0 + (x - 24.0) * sc, 200.0 + (y - 32.0) * sc);
+        let (u, v) = image(22.0, 50.0);
+        let ([pu, pv], s) = maps.strongest_near(0, u, v, 2).unwrap();
+        // The window's brightest cell is column 20, two cells towards the peak.
+        assert!((s - 0.4).abs() < 1e-6, "{s}");
+        let (eu, ev) = image(20.0, 50.0);
+        assert!((pu - eu).abs() <= 0.25 * sc + 1e-4 && (pv - ev).abs() < 1e-4, "({pu}, {pv}) vs ({eu}, {ev})");
+        let (fu, fv) = image(40.0, 10.0);
+        assert!(maps.strongest_near(0, fu, fv, 2).is_some_and(|(_, s)| s == 0.0), "nothing responds there");
+        assert!(maps.strongest_near(0, 300.0 + 30.0 * sc, v, 2).is_none(), "off the heatmap");
+        assert!(maps.strongest_near(1, u, v, 2).is_none(), "no map for joint 1");
     }
 
     #[test]

@@ -25,7 +25,7 @@
 //! batch, the ground-plane geometry on the CPU (poses in the robot frame, REP-105
 //! `base_footprint`), then the multi-trolley tracker and its per-track MMAF in the odometry
 //! frame (`odom`). [`Perception::frame`] gives the single-frame results without tracking.
-use crate::keypoints::{Keypoint, PoseEstimator};
+use crate::keypoints::{CropHeatmaps, Keypoint, PoseEstimator};
 use crate::nms::{Detection, NmsConfig};
 use crate::yolov5::Yolov5;
 use hpps::filter::{rotate_covariance, Cov3};
@@ -38,6 +38,10 @@ use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_runtime::{Gpu, Image, Weights};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+
+/// How far (heatmap cells, either axis) from where the located pose puts a joint its map's
+/// response is looked for ([`Relabeling::guided`]).
+pub const GUIDE_CELLS: usize = 2;
 use std::time::Instant;
 
 /// Idle trolleys per frame that get keypoints and orientation (one GPU batch).
@@ -324,6 +328,28 @@ impl Perception {
         self.tracker.release_target()
     }
 
+    /// The joints neither observed nor shared that the located `pose` (robot base frame) puts
+    /// on the crop where their own map responds with at least `min_conf` within
+    /// [`GUIDE_CELLS`] of it ([`Relabeling::guided`]). A net that feeds both handle maps from
+    /// one channel gives the brighter handle the only peak; the other shows as a shoulder of
+    /// the same map, which no local-maximum search finds.
+    fn guided_joints(
+        &self,
+        pose: &Pose2,
+        observed: &[KeypointObs],
+        shared: &[KeypointObs],
+        maps: &CropHeatmaps,
+    ) -> Vec<KeypointObs> {
+        (0..self.model.len())
+            .filter(|&j| observed.iter().chain(shared).all(|k| k.id != j))
+            .filter_map(|j| {
+                let at = self.setup.project_base(self.model.point_at(j, pose)?)?;
+                let ([u, v], s) = maps.strongest_near(j, at.x, at.y, GUIDE_CELLS)?;
+                (s as f64 >= self.geometry.min_conf).then(|| KeypointObs::new(j, u, v, s as f64))
+            })
+            .collect()
+    }
+
     /// Detection, keypoints, orientation and geometry of one frame, without tracking.
     pub fn frame(&mut self, img: &Image) -> Result<FrameResult, PerceptionError> {
         let t0 = Instant::now();
@@ -357,8 +383,11 @@ impl Perception {
                             resolve_peaks(&self.setup, &self.model, &p.peaks, region, &yaw, &self.geometry);
                     }
                     let mut e = locate_labelled(&self.setup, &self.model, &labelled, &yaw, &self.geometry).estimate?;
-                    // Joints sharing another's peak are reported, not counted twice for the position.
-                    labelled.extend(relabel.shared.iter().copied());
+                    if self.geometry.relabel {
+                        relabel.guided = self.guided_joints(&e.pose, &labelled, &relabel.shared, &p.heatmaps);
+                    }
+                    // Joints placed by the pose are reported, not counted again for the position.
+                    labelled.extend(relabel.shared.iter().chain(&relabel.guided).copied());
                     labelled.sort_by_key(|k| k.id);
                     e.relabel = relabel;
                     Some(e)

@@ -6,7 +6,7 @@
 //! detector's AP per class. No GPU here: the networks run in the caller.
 use super::scene::{loop_pose, Condition, Frame, Sequence};
 use crate::synth::approach::ApproachSequence;
-use crate::synth::labels::{ImageLabels, TrolleyLabel};
+use crate::synth::labels::{ImageLabels, KeypointLabel, TrolleyLabel};
 use crate::synth::render::{render, Rendered};
 use crate::synth::rng::Rng;
 use crate::synth::scene::{random_light, PersonPlacement, PropKind, PropPlacement, Scene, SynthConfig};
@@ -330,6 +330,10 @@ pub struct PerceptionTally {
     pub relabel_err: Vec<f64>,
     /// Position error without relabeling on the same frames, metres.
     pub plain_err: Vec<f64>,
+    /// Joints reported where the pose put them ([`hpps::relabel::Relabeling::placed_by_pose`]):
+    /// on a visible joint within 0.1 × the box, on a visible joint farther off, on a hidden
+    /// joint (in the picture, behind something) within 0.1 × the box, anywhere else.
+    pub placed: [usize; 4],
 }
 
 impl PerceptionTally {
@@ -359,6 +363,16 @@ impl PerceptionTally {
                 }
                 if let Some(p) = n.net_keypoints.iter().find(|p| p.id == j) {
                     c.within_box_net += ((p.u - k.u).hypot(p.v - k.v) <= 0.1 * side) as usize;
+                }
+            }
+            let placed = |id: usize| n.relabel.as_ref().is_some_and(|r| r.placed_by_pose(id));
+            for p in n.keypoints.iter().filter(|p| placed(p.id)) {
+                let near = |k: &KeypointLabel| (p.u - k.u).hypot(p.v - k.v) <= 0.1 * side;
+                match t.keypoints.get(p.id) {
+                    Some(k) if k.visibility == 2 && near(k) => self.placed[0] += 1,
+                    Some(k) if k.visibility == 2 => self.placed[1] += 1,
+                    Some(k) if k.visibility == 1 && near(k) => self.placed[2] += 1,
+                    _ => self.placed[3] += 1,
                 }
             }
         }
@@ -465,6 +479,13 @@ impl PerceptionTally {
             mean(&self.relabel_err),
             mean(&self.plain_err)
         );
+        let _ = writeln!(
+            s,
+            "Joints reported where the pose put them (one peak for two joints, or a joint's map responding beside \
+             another's peak; not used for the position): {} on a visible joint within 0.1 x box, {} farther off; {} \
+             on a hidden joint within 0.1 x box, {} elsewhere",
+            self.placed[0], self.placed[1], self.placed[2], self.placed[3]
+        );
         s
     }
 
@@ -495,7 +516,9 @@ impl PerceptionTally {
         serde_json::json!({"detector": det, "keypoints": kp, "orientation": or,
             "relabeling": {"changed_frames": self.relabelled, "moved_frames": self.moved,
                 "flipped_frames": self.flipped, "dropped_frames": self.dropped, "err_with_m": nan_null(mean(&self.relabel_err)),
-                "err_without_m": nan_null(mean(&self.plain_err))}})
+                "err_without_m": nan_null(mean(&self.plain_err))},
+            "placed_by_pose": {"visible_within_0.1_box": self.placed[0], "visible_farther": self.placed[1],
+                "hidden_within_0.1_box": self.placed[2], "elsewhere": self.placed[3]}})
     }
 }
 
@@ -515,12 +538,12 @@ pub fn sequence_from_net(condition: Condition, truths: &[Pose2], visible: &[usiz
         .zip(visible)
         .zip(nets)
         .map(|((t, v), n)| {
-            // The keypoints the position used: a joint reported on another's peak is placed by
-            // the pipeline's pose, so neither method gets it as an observation.
+            // The keypoints the position used: a joint the pipeline placed by its pose (on
+            // another's peak, or guided by the pose) is no observation for either method.
             let (kps, orientation) = match &n.target {
                 Some(tr) => {
-                    let shared = |id: usize| tr.relabel.as_ref().is_some_and(|r| r.shared.iter().any(|s| s.id == id));
-                    (tr.keypoints.iter().filter(|k| !shared(k.id)).copied().collect(), tr.orientation.clone())
+                    let placed = |id: usize| tr.relabel.as_ref().is_some_and(|r| r.placed_by_pose(id));
+                    (tr.keypoints.iter().filter(|k| !placed(k.id)).copied().collect(), tr.orientation.clone())
                 }
                 None => (vec![], vec![]),
             };
