@@ -38,11 +38,11 @@ use hpps::{CameraSetup, Pose2, TrolleyModel};
 use hpps_runtime::{Gpu, Image, Weights};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Instant;
 
 /// How far (heatmap cells, either axis) from where the located pose puts a joint its map's
 /// response is looked for ([`Relabeling::guided`]).
 pub const GUIDE_CELLS: usize = 2;
-use std::time::Instant;
 
 /// Idle trolleys per frame that get keypoints and orientation (one GPU batch).
 pub const MAX_IDLE: usize = 4;
@@ -55,7 +55,8 @@ pub struct IdleTrolley {
     pub keypoints: Vec<Keypoint>,
     /// The keypoints as the geometry labelled them from the heatmap peaks
     /// ([`hpps::relabel::resolve_peaks`]; the decoded ones when relabeling is off): what the
-    /// estimate used.
+    /// estimate used, and the joints it placed by the pose without using them
+    /// ([`Relabeling::placed_by_pose`]).
     pub labelled: Vec<KeypointObs>,
     /// The decoded orientation distribution, when the network has an orientation head.
     pub orientation: Option<OrientationEstimate>,

@@ -7,7 +7,7 @@
 use super::CliResult;
 use hpps::output::OutputPlan;
 use hpps::planner::PlannerKind;
-use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Scenario, SimConfig, Summary};
+use hpps_sim::sim::{render_runs, run_episode, summarize, Episode, Outcome, Scenario, SimConfig, Summary};
 use hpps_sim::synth::progress::Progress;
 use std::path::PathBuf;
 
@@ -107,8 +107,17 @@ pub fn run(args: Args) -> CliResult {
                 c.record = seed == args.seed;
                 let ep = run_episode(scn, kind, seed, &c)?;
                 if args.verbose {
+                    // Where it stopped, for the outcomes that end standing at or short of the goal.
+                    let off = match ep.outcome {
+                        Outcome::Success | Outcome::Missed | Outcome::TimedOut => format!(
+                            ", {:.2} m / {:.1}° off the true grasp pose",
+                            ep.final_error.0,
+                            ep.final_error.1.to_degrees()
+                        ),
+                        _ => String::new(),
+                    };
                     eprintln!(
-                        "{} {} seed {seed}: {} in {:.1} s, {:.1} m, {} cycles, median {:.1} ms, {} guard stops",
+                        "{} {} seed {seed}: {} in {:.1} s{off}, {:.1} m, {} cycles, median {:.1} ms, {} guard stops",
                         scn.name,
                         kind.name(),
                         ep.outcome.name(),

@@ -198,6 +198,19 @@ fn no_stall_on_the_seeds_that_used_to_stall() {
     }
 }
 
+/// Episodes that reached the grasp pose's position facing across it and turned there until the
+/// time limit with the old goal tolerance (0.15 m; loitering 160014 ended 0.02 m / 111° off,
+/// doorway 180014 0.17 m / 86° off). Noisy tracking, the default configuration.
+#[test]
+fn no_turning_on_the_spot_at_the_goal_until_the_time_limit() {
+    let cfg = SimConfig::default();
+    for (file, seed) in [("loitering", 160014), ("doorway-counterflow", 180014)] {
+        let s = Scenario::load(&scenario_dir().join(format!("{file}.toml"))).unwrap();
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &cfg).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "{file} seed {seed}: {:?}", ep.final_error);
+    }
+}
+
 /// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which
 /// the navigator's control-rate guard brakes and the robot reaches the trolley, while without
 /// the guard someone walks into it. (Seed 20027, the guard's seed before the tracker saw people

@@ -20,9 +20,14 @@ fn approach_rate(e: f64, acc: f64, dt: f64, cap: f64) -> f64 {
     m.copysign(e)
 }
 
-/// Controls, one per step `dt`, that take the robot from state `from` to
-/// within `tol` (m, rad) of `goal` and nearly at rest (at most one step of
-/// deceleration left); `None` if that takes more than `max_steps`.
+/// Controls, one per step `dt`, that take the robot from state `from` to the
+/// `goal` within its tolerances `tol` (m, rad) and nearly at rest (at most one
+/// step of deceleration left); `None` if that takes more than `max_steps`. The
+/// manoeuvre aims at half the tolerances, so tracking errors still end inside
+/// them. A robot that starts within `tol.0` of the goal position only turns: an
+/// unfiltered goal estimate moves by centimetres from cycle to cycle, and facing
+/// a point that close (often behind the robot) to drive to it can mean turning
+/// round for a few centimetres.
 pub fn dock_controls(
     from: &RobotState,
     goal: &Pose2,
@@ -32,18 +37,20 @@ pub fn dock_controls(
     tol: (f64, f64),
 ) -> Option<Vec<(f64, f64)>> {
     let (mut p, mut v, mut w) = (from.pose, from.v, from.w);
+    let (aim, turn_only) = ((0.5 * tol.0, 0.5 * tol.1), from.pose.distance(goal) <= tol.0);
+    let end = if turn_only { tol.0 } else { aim.0 };
     let mut out = vec![];
     for _ in 0..=max_steps {
         let d = p.distance(goal);
         let eg = angle_diff(goal.theta, p.theta);
         let at_rest = v.abs() <= lim.a_max * dt + 1e-9 && w.abs() <= lim.alpha_max * dt + 1e-9;
-        if d <= tol.0 && eg.abs() <= tol.1 && at_rest && !out.is_empty() {
+        if d <= end && eg.abs() <= aim.1 && at_rest && !out.is_empty() {
             return Some(out);
         }
         if out.len() == max_steps {
             break;
         }
-        let (vd, wd) = if d > 0.5 * tol.0 {
+        let (vd, wd) = if !turn_only && d > 0.5 * aim.0 {
             let eb = angle_diff((goal.y - p.y).atan2(goal.x - p.x), p.theta);
             let wd = approach_rate(eb, lim.alpha_max, dt, lim.w_max);
             // The reachable stop: v²/2a must fit in the distance left.
@@ -88,6 +95,14 @@ mod tests {
             }
             assert!(p.distance(&goal) <= 0.05 && angle_diff(goal.theta, p.theta).abs() <= 0.05, "{start:?} → {p:?}");
         }
+        // Within the position tolerance but facing across: it turns on the spot, no driving
+        // back and forth to reach a point 4 cm beside it.
+        let start = Pose2::new(5.0, 3.04, -1.6);
+        let c = dock_controls(&RobotState { pose: start, v: 0.0, w: 0.0, t: 0.0 }, &goal, &lim, dt, 40, (0.05, 0.05))
+            .expect("turns");
+        assert!(c.iter().all(|&(v, _)| v == 0.0), "{c:?}");
+        let end = c.iter().fold(start, |p, &(v, w)| propagate(&p, v, w, dt));
+        assert!(angle_diff(goal.theta, end.theta).abs() <= 0.025 && end.distance(&start) < 1e-9, "{end:?}");
         // Too few steps: no manoeuvre.
         assert!(dock_controls(
             &RobotState { pose: Pose2::new(1.0, 3.0, 3.0), v: 0.0, w: 0.0, t: 0.0 },

@@ -45,7 +45,9 @@ pub struct PlannerParams {
     pub goal_bias: f64,
     /// Risk-RRT samples uniformly inside ±window (m) around the best node.
     pub window: f64,
-    /// Goal reached when within this distance (m) ...
+    /// Goal reached when within this distance (m) ... The default (0.10 m) leaves room for
+    /// an unfiltered goal estimate that moves by centimetres each cycle; a loop that follows
+    /// a filtered estimate (`sim-approach`) docks with tighter tolerances.
     pub goal_tol: f64,
     /// ... and this heading error (rad).
     pub goal_tol_theta: f64,
@@ -119,7 +121,7 @@ impl Default for PlannerParams {
             rot_weight: 0.5,
             goal_bias: 0.05,
             window: 5.0,
-            goal_tol: 0.15,
+            goal_tol: 0.10,
             goal_tol_theta: 0.3,
             align_radius: 1.5,
             iterations: 150,

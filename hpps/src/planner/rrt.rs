@@ -329,8 +329,7 @@ impl Planner {
         {
             return;
         }
-        // Aim inside the tolerances, so tracking errors still end at the goal.
-        let tol = (0.5 * p.goal_tol, 0.5 * p.goal_tol_theta);
+        let tol = (p.goal_tol, p.goal_tol_theta);
         let Some(ctrls) = dock_controls(
             &RobotState { pose: root.pose, v: root.v, w: root.w, t: root.t },
             goal,

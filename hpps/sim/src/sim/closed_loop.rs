@@ -30,9 +30,10 @@ pub struct SimConfig {
     pub control_dt: f64,
     /// The trolley model (body for collisions, handle for the grasp pose).
     pub trolley: TrolleyModel,
-    /// Extra tolerance on the *true* grasp pose beyond the planner's goal tolerances
-    /// (the planner only knows the estimate): metres and radians.
-    pub success_margin: (f64, f64),
+    /// Success: stopped within this distance (m) and heading (rad) of the *true* grasp
+    /// pose. The planner only knows the estimate and aims inside its own, tighter goal
+    /// tolerances, so the difference is what the trolley estimate's error may use.
+    pub success_tol: (f64, f64),
     /// Keep the trajectories for drawing.
     pub record: bool,
     /// Ablation: do not report pedestrians to the planner (they still move and collide).
@@ -53,7 +54,7 @@ impl Default for SimConfig {
             gains: TrackerGains::default(),
             control_dt: 0.1,
             trolley: TrolleyModel::default(),
-            success_margin: (0.1, 0.1),
+            success_tol: (0.25, 0.4),
             record: false,
             blind_to_pedestrians: false,
             tracking: Some(TrackingSpec::default()),
@@ -260,8 +261,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
                     ep.exec_time = t;
                     let e = (pose.distance(&grasp), angle_diff(grasp.theta, pose.theta).abs());
                     ep.final_error = e;
-                    let ok = e.0 <= cfg.planner.goal_tol + cfg.success_margin.0
-                        && e.1 <= cfg.planner.goal_tol_theta + cfg.success_margin.1;
+                    let ok = e.0 <= cfg.success_tol.0 && e.1 <= cfg.success_tol.1;
                     ep.outcome = if ok { Outcome::Success } else { Outcome::Missed };
                     break;
                 }
