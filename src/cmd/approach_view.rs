@@ -18,7 +18,7 @@ pub fn annotate_camera(pic: &mut RgbaImage, fr: &FrameResult, names: &[String], 
         let name = names.get(d.class).map(String::as_str).unwrap_or("?");
         annotate::text(pic, d.x0, (d.y0 - 10.0).max(0.0), &format!("{name} {:.2}", d.conf), 1, c);
     }
-    // The keypoints as the geometry labelled and used them, one colour per joint.
+    // The keypoints as the geometry labelled them (those placed by the pose included), one colour per joint.
     for t in &fr.idle {
         for kp in &t.labelled {
             if kp.conf > 0.2 {
