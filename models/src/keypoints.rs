@@ -355,22 +355,20 @@ impl PoseEstimator {
         Ok(crops
             .iter()
             .enumerate()
-            .map(|(i, crop)| Pose {
-                crop: *crop,
-                keypoints: (0..k)
-                    .map(|j| {
-                        let r = &kps.data[(i * k + j) * 3..(i * k + j) * 3 + 3];
-                        Keypoint { x: r[0], y: r[1], conf: r[2] }
-                    })
-                    .collect(),
-                orientation: orientation.as_ref().zip(bins).map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
-                peaks: heatmap_peaks(&heat.data[i * k * hh * hw..(i + 1) * k * hh * hw], k, hh, hw, crop),
-                heatmaps: CropHeatmaps {
-                    h: hh,
-                    w: hw,
-                    data: heat.data[i * k * hh * hw..(i + 1) * k * hh * hw].to_vec(),
+            .map(|(i, crop)| {
+                let maps = &heat.data[i * k * hh * hw..(i + 1) * k * hh * hw];
+                Pose {
                     crop: *crop,
-                },
+                    keypoints: (0..k)
+                        .map(|j| {
+                            let r = &kps.data[(i * k + j) * 3..(i * k + j) * 3 + 3];
+                            Keypoint { x: r[0], y: r[1], conf: r[2] }
+                        })
+                        .collect(),
+                    orientation: orientation.as_ref().zip(bins).map(|(o, b)| o.data[i * b..(i + 1) * b].to_vec()),
+                    peaks: heatmap_peaks(maps, k, hh, hw, crop),
+                    heatmaps: CropHeatmaps { h: hh, w: hw, data: maps.to_vec(), crop: *crop },
+                }
             })
             .collect())
     }

@@ -131,7 +131,7 @@ pub fn occluded(map: &OccupancyMap, a: [f64; 2], b: [f64; 2]) -> bool {
         let (x, y) = (b[0] + s * (a[0] - b[0]), b[1] + s * (a[1] - b[1]));
         map.cell_of(x, y).map(|(i, j)| map.blocked_ij(i, j))
     };
-    (0..n).map(blocked).skip_while(|b| *b != Some(false)).any(|b| b == Some(true))
+    (0..n).map(blocked).skip_while(|c| *c != Some(false)).any(|c| c == Some(true))
 }
 
 #[cfg(test)]
