@@ -12,7 +12,9 @@
 //! confirmed track to the robot becomes the target. In the tracker's first frames a
 //! track matched in every one of them is eligible too (SORT's start-up rule): there is
 //! no history yet to confirm against, and waiting for `min_hits` left the first frames
-//! of every approach without a pose. Two tracks within one gate of each other are one trolley
+//! of every approach without a pose. Such a start-up target that is missed while another
+//! track has been matched in every frame since it appeared passes to that one: its first
+//! view was wrong. Two tracks within one gate of each other are one trolley
 //! seen twice: when one of them is missed while the other is matched, the missed one is dropped
 //! and the target, if it was that one, passes to the other.
 use crate::filter::{rotate_covariance, Cov3, Mmaf, MmafParams, RangeGate};
@@ -59,12 +61,20 @@ pub struct Track {
     pub covariance: Option<Cov3>,
     filter: Mmaf,
     gate: RangeGate,
+    /// The tracker's frame count when the track was created.
+    born: usize,
 }
 
 impl Track {
     /// Whether the track has enough hits to be a target.
     pub fn confirmed(&self, p: &TrackerParams) -> bool {
         self.hits >= p.min_hits
+    }
+
+    /// Whether the track was matched in every frame since it was created (`frames`: the
+    /// tracker's frame count now).
+    fn never_missed(&self, frames: usize) -> bool {
+        self.hits == frames + 1 - self.born
     }
 }
 
@@ -205,12 +215,29 @@ impl Tracker {
                     covariance,
                     filter,
                     gate,
+                    born: self.frames,
                 });
                 self.next_id += 1;
             }
         }
         if self.target.is_some_and(|id| !self.tracks.iter().any(|t| t.id == id)) {
             self.target = None;
+        }
+        // A start-up target (unconfirmed) that is missed while another track is matched in
+        // every frame since it appeared was a wrong first view: the target passes on. In
+        // eval-pipeline seed 108 the first view, flipped and 0.65 m off, held the target for
+        // three frames while the right views fed a second track beside it.
+        let (frames, p) = (self.frames, self.params);
+        if let Some(t) = self.target().filter(|t| !t.confirmed(&p) && t.misses > 0) {
+            let (id, pose) = (t.id, t.pose);
+            let next = self
+                .tracks
+                .iter()
+                .filter(|t| t.id != id && t.never_missed(frames))
+                .min_by(|a, b| a.pose.distance(&pose).total_cmp(&b.pose.distance(&pose)));
+            if let Some(n) = next {
+                self.target = Some(n.id);
+            }
         }
         if self.target.is_none() {
             let frames = self.frames;

@@ -188,6 +188,29 @@ fn a_target_started_on_wrong_views_passes_to_the_track_that_sees_the_trolley() {
 }
 
 #[test]
+fn a_start_up_target_on_a_flipped_first_view_passes_to_the_track_of_the_right_views() {
+    // eval-pipeline seed 108: the first view from 7.5 m is flipped and its centre 0.65 m off,
+    // the second is half-way (so it joins that track, whose tie keeps the first heading),
+    // and the right views from the third on are beyond the gate of that estimate.
+    let mut tr = Tracker::new(TrackerParams::default());
+    let trolley = Pose2::new(7.0, 1.0, 0.4);
+    tr.update(Pose2::IDENTITY, &[Pose2::new(6.4, 0.75, 0.4 + std::f64::consts::PI)]);
+    tr.update(Pose2::IDENTITY, &[Pose2::new(6.75, 0.9, 0.9)]);
+    tr.update(Pose2::IDENTITY, &[trolley]);
+    let t = tr.target().expect("a target");
+    assert!(t.pose.distance(&trolley) < 1e-9, "the flipped start-up track kept the target: {:?}", t.pose);
+    tr.update(Pose2::IDENTITY, &[trolley]);
+    assert!(tr.target().is_some_and(|t| t.pose.distance(&trolley) < 1e-9));
+    // A confirmed target is kept through a miss, as before.
+    for _ in 0..3 {
+        tr.update(Pose2::IDENTITY, &[trolley]);
+    }
+    let id = tr.target().map(|t| t.id);
+    tr.update(Pose2::IDENTITY, &[Pose2::new(7.0, 2.5, 0.4)]);
+    assert_eq!(tr.target().map(|t| t.id), id);
+}
+
+#[test]
 fn max_age_drops_stale_observations() {
     let mut f = Mmaf::new(MmafParams { window: 5, z_threshold: 2.0, ..MmafParams::default() }).with_max_age(0.5);
     for i in 0..5 {
