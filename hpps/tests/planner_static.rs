@@ -144,6 +144,15 @@ fn only_the_ends_of_a_wall_hide_people_from_the_side() {
     assert!(p.occlusion_allows(&Pose2::new(4.6, 3.2, std::f64::consts::PI), lim.v_max, &risk));
     // Just past the end, moving on (the end beside and behind): full speed.
     assert!(p.occlusion_allows(&Pose2::new(5.6, 3.4, 0.0), lim.v_max, &risk));
+    // 1.4 m from the end (gap to the disc), driving at it at 0.8 m/s: it can stop before the
+    // corner (0.77 m), but someone stepping out there at 1.2 m/s would meet it first.
+    let before = Pose2::new(5.0 - 1.4 - lim.radius(), 3.0, 0.0);
+    assert!(p.occlusion_allows(&before, lim.v_max, &risk));
+    let walking = PlannerParams { occlusion_walk_speed: 1.2, ..PlannerParams::default() };
+    let q = Planner::new(PlannerKind::MultiRiskRrt, walking, lim, 1).unwrap();
+    assert!(!q.occlusion_allows(&before, lim.v_max, &risk));
+    assert!(!q.occlusion_allows(&before, 0.5, &risk));
+    assert!(q.occlusion_allows(&before, crawl, &risk));
     // The gap ahead: the nearest corner cell in front, none past `reach`.
     let d = m.corner_distance_ahead(4.0, 3.0, [1.0, 0.0], 2.0);
     assert!(d <= 1.0 && d > 0.9, "{d}");
@@ -227,4 +236,33 @@ fn a_robot_stopped_inside_a_pillars_margin_turns_round_and_drives_out() {
     }
     assert!(tried >= 12, "only {tried} starting places inside the margin");
     assert!(stuck.is_empty(), "{} of {} runs did not drive out:\n{}", stuck.len(), 2 * tried, stuck.join("\n"));
+}
+
+/// A robot at rest just outside a wall's margin, whose way on through a door passes inside the
+/// margin of the door's jamb: every first step forward takes on static risk, which standing
+/// still never does. Weighed against standing with that risk, no move beat the root, and the
+/// robot stood there until the time limit (doorway-counterflow seed 180014 once the occlusion
+/// speed counted people walking out of the door: 60 s at (9.19, 3.35) after the crowd had
+/// passed). After `planner.recovery_after` standing, a move counts the people's share of its
+/// risk only: waiting lets people walk on, it does not move the walls. Tried on several seeds.
+#[test]
+fn a_robot_at_rest_beside_a_door_jamb_drives_on_through_the_door() {
+    // The doorway scenario's map: a wall x ∈ [10, 10.3] with a door y ∈ [3.2, 4.8].
+    let m =
+        OccupancyMap::from_fn(400, 160, 0.05, [0.0, 0.0], |x, y| (10.0..10.3).contains(&x) && !(3.2..4.8).contains(&y));
+    let risk = scene(&m, vec![]);
+    let start = Pose2::new(9.19, 3.35, 19f64.to_radians());
+    let ahead = Pose2::new(9.24, 3.36, start.theta);
+    assert!(
+        risk.static_risk(ahead.x, ahead.y) > risk.static_risk(start.x, start.y) + 0.05,
+        "the first step forward must take on static risk for this test to mean anything"
+    );
+    for seed in 1..=4 {
+        let mut p =
+            Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), RobotLimits::default(), seed).unwrap();
+        p.set_goal(Pose2::new(16.45, 6.0, 0.0));
+        let states = drive_ideal(&mut p, &risk, start, 150);
+        let end = states.last().unwrap().pose;
+        assert!(end.x > 11.0, "seed {seed}: still at ({:.2}, {:.2}) after {} cycles", end.x, end.y, states.len() - 1);
+    }
 }

@@ -244,6 +244,9 @@ fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
 /// paths swept every place the robot could brake and stand near the opening and the handle
 /// (`planner.path_hold`, `planner.hold`). A person slower than `risk.loiter_speed` is now
 /// predicted for `risk.loiter_horizon` only. The control run extrapolates them as before.
+/// (Seed 20024 takes 72 s with the planner's recovery, 55 s without: once stuck, it takes the way
+/// with the least risk from people, here a longer one; over the README's 1,320 episodes the
+/// recovery changed 84, 62.3 s → 60.7 s on average, 39 slower and 44 faster.)
 #[test]
 fn no_wait_until_the_time_limit_behind_loitering_people() {
     let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
@@ -256,7 +259,7 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
     for seed in [20024, 20026] {
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
-        assert!(ep.exec_time < 60.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
+        assert!(ep.exec_time < 90.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
     }
 }
 
@@ -277,4 +280,40 @@ fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
     }
+}
+
+/// Doorway-counterflow seeds of the README's sets 180000 and 200000 (so those sets are no longer
+/// held out) on which the robot, waiting in or driving along the lane of the people coming
+/// through the door's lower half, is walked into by someone the wall hid until 1.3–1.95 m away:
+/// braking (180010), turning on the spot (180013) or driving along the wall at 0.72 m/s
+/// (200019). By default the occlusion speed only asks that it can stop before the door's
+/// corner; counting the person walking at it (`planner.occlusion_walk_speed` 1.2 m/s) the robot
+/// reaches the trolley on all three. (It is not the default: it costs stalls elsewhere, README.)
+#[test]
+fn the_walking_person_at_a_corner_keeps_the_robot_off_people_stepping_out_of_the_door() {
+    let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
+    let mut walking = SimConfig::default();
+    walking.planner.occlusion_walk_speed = 1.2;
+    for seed in [180010, 180013, 200019] {
+        let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision with the default occlusion speed");
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &walking).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
+    }
+}
+
+/// Loitering seed 120012 (a README set's seed, so no longer held out), the one stall left on the
+/// eleven sets: the robot stood beside the partition's corner and a pillar, every first step
+/// taking on more margin risk than the progress it made, until the time limit. After
+/// `planner.recovery_after` standing, moves count the people's share of their risk only.
+#[test]
+fn no_stall_where_every_first_step_takes_on_margin_risk() {
+    let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
+    let seed = 120012;
+    let mut never = SimConfig::default();
+    never.planner.recovery_after = 1e9;
+    let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &never).unwrap();
+    assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the recovery");
+    let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+    assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
 }

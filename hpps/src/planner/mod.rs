@@ -25,6 +25,12 @@
 //! - Between planning cycles the [`Navigator`]'s guard brakes when the command would
 //!   bring the robot within `guard_margin` of a predicted pedestrian and braking keeps
 //!   more room: it checks the motion the controller really makes, not the plan.
+//! - Toward a convex corner of the map (a wall's end, a pillar) the robot keeps a speed
+//!   from which it is at rest before a person stepping out there, unseen until then and
+//!   walking at it at `occlusion_walk_speed`, reaches it.
+//! - A robot that has stood for `recovery_after` seconds with no move better than standing
+//!   weighs moves by the people's share of their risk only: waiting never lowers the static
+//!   risk of the way on.
 //! - Within `dock_radius` of the goal the tree is offered one extra branch, a
 //!   turn–drive–turn manoeuvre to the goal ([`dock`]), so the robot cannot
 //!   stall just short of the grasp pose.

@@ -93,10 +93,10 @@ pub struct PlannerParams {
     /// Gap (m) between the robot's disc and a pedestrian's that the guard keeps.
     pub guard_margin: f64,
     /// Occlusion-aware speed: a step that does not brake may not be faster than the speed from which the robot,
-    /// reacting after `occlusion_reaction`, brakes to a stop before the nearest convex
-    /// corner of the map ahead of it (a wall's end, a pillar), behind which a person can be
-    /// hidden from the sensor and step out unseen. Project addition: at the doorway, people
-    /// behind the wall ends were seen only within braking distance.
+    /// reacting after `occlusion_reaction`, is at rest before a person stepping out at the
+    /// nearest convex corner of the map ahead of it (a wall's end, a pillar), hidden from the
+    /// sensor until then, reaches it walking at `occlusion_walk_speed`. Project addition: at the
+    /// doorway, people behind the wall ends were seen only within braking distance.
     pub occlusion: bool,
     /// Time (s) from a person stepping into view to the robot braking: the tracker's latency
     /// plus one planning cycle.
@@ -105,6 +105,17 @@ pub struct PlannerParams {
     /// door or a pillar (without it the robot crept through openings among loitering people
     /// until the time limit).
     pub occlusion_min_speed: f64,
+    /// Walking speed (m/s) of the person who may step out at a corner toward the robot: the
+    /// robot must be at rest before they reach it. 0 (the default) asks only that it can stop
+    /// before the corner. 1.2, the fastest non-yielding walker #13 names, removed the doorway's
+    /// three collisions on sets 180000 and 200000, but the robot then crawls near every pillar
+    /// and wall end, and on six of the README's seed sets the timeouts went from 0 to 24 (README,
+    /// "People walking out of the door"): a setting for whoever prefers waiting to risk.
+    pub occlusion_walk_speed: f64,
+    /// Seconds standing still after which the planner weighs moves by the people's share of
+    /// their risk only ([`super::Planner`]'s recovery): a robot held by static risk alone,
+    /// with nobody near, must not stand until the time limit.
+    pub recovery_after: f64,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
 }
@@ -138,6 +149,8 @@ impl Default for PlannerParams {
             occlusion: true,
             occlusion_reaction: 0.3,
             occlusion_min_speed: 0.4,
+            occlusion_walk_speed: 0.0,
+            recovery_after: 5.0,
             multi: MultiParams::default(),
         }
     }
@@ -230,6 +243,8 @@ impl PlannerParams {
             ("planner.guard_margin", self.guard_margin),
             ("planner.occlusion_reaction", self.occlusion_reaction),
             ("planner.occlusion_min_speed", self.occlusion_min_speed),
+            ("planner.occlusion_walk_speed", self.occlusion_walk_speed),
+            ("planner.recovery_after", self.recovery_after),
             ("planner.path_hold", self.path_hold),
         ] {
             if !(v.is_finite() && v >= 0.0) {

@@ -98,6 +98,8 @@ pub struct Planner {
     /// it was brake-safe, so it stays a fallback when nothing better is.
     prev_end: Option<u32>,
     norm: f64,
+    /// Since when (planner time) the robot has stood still, if it does.
+    rest_since: Option<f64>,
 }
 
 fn xy(p: &Pose2) -> [f64; 2] {
@@ -135,6 +137,7 @@ impl Planner {
             h_seg: 0,
             prev_end: None,
             norm: 1.0,
+            rest_since: None,
         })
     }
 
@@ -236,6 +239,7 @@ impl Planner {
             return done(PlanStatus::Unreachable, 0);
         }
         let rerooted = self.update(state, risk);
+        self.rest_since = if state.v.abs() > 1e-9 { None } else { self.rest_since.or(Some(state.t)) };
         self.update_progress(risk);
         self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
         self.add_dock_branch(&goal, risk);
@@ -419,15 +423,17 @@ impl Planner {
 
     /// Whether the robot may drive at speed `v` (forward, or backward when negative) at
     /// `pose`: at most `occlusion_min_speed`, or braking at `a_max` after
-    /// `occlusion_reaction` it stops before the nearest place ahead where a hidden person
-    /// can step into view (v·L + v²/2a ≤ gap). Corners beside or behind do not count: the
-    /// robot is moving away from whoever steps out there.
+    /// `occlusion_reaction` it is at rest before a person stepping into view at the nearest
+    /// place ahead where one can be hidden, and walking at it at `occlusion_walk_speed`,
+    /// reaches it: v·L + v²/2a + u·(L + v/a) ≤ gap. Corners beside or behind do not count:
+    /// the robot is moving away from whoever steps out there.
     pub fn occlusion_allows(&self, pose: &Pose2, v: f64, risk: &dyn RiskField) -> bool {
         let s = v.abs();
         if s <= self.params.occlusion_min_speed {
             return true;
         }
-        let stop = s * self.params.occlusion_reaction + s * s / (2.0 * self.limits.a_max);
+        let (l, a, u) = (self.params.occlusion_reaction, self.limits.a_max, self.params.occlusion_walk_speed);
+        let stop = s * l + s * s / (2.0 * a) + u * (l + s / a);
         let (sn, cs) = pose.theta.sin_cos();
         let dir = if v < 0.0 { [-cs, -sn] } else { [cs, sn] };
         risk.occlusion_gap(pose.x, pose.y, dir, stop) >= stop
@@ -859,18 +865,37 @@ impl Planner {
         let th = self.free_th();
         let root = &self.tree.nodes[0];
         let root_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
+        // Recovery, once the robot has stood for `recovery_after` with nothing better: moves
+        // are weighed, against standing and among themselves, by the people's share of their
+        // risk only. Waiting lets people walk on, but the walls stay where they are, so the
+        // static risk a move takes on is the price of the way on and no reason to stand.
+        // Weighing it, the robot stood until the time limit where every first step took on
+        // more margin risk than the progress it made: beside a door jamb once the crowd had
+        // passed (doorway 180014 with `occlusion_walk_speed` 1.2), by the partition and a
+        // pillar (loitering 120012). Only when stuck: weighed so all the time, the robot cut
+        // close past pillars and stalled in their margins (crowd-trolley 40016).
+        let stuck = self.rest_since.is_some_and(|t0| root.t - t0 >= p.recovery_after);
+        let mut people = vec![0.0f64; self.tree.len()];
+        if stuck {
+            // The people's share of each node's path risk (parents come first).
+            for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
+                people[i] = people[n.parent as usize].max(risk.dynamic_risk(n.pose.x, n.pose.y, n.t));
+            }
+        }
+        let root_people =
+            p.risk_weight * risk.dynamic_risk(root.pose.x, root.pose.y, root.t) + self.goal_cost(&root.pose, root.dir);
         let mut cands: Vec<(f64, usize)> = vec![];
         for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
             if n.risk > th {
                 continue;
             }
-            let c = if self.at_goal(&n.pose) && self.at_rest(n) {
-                -1.0 + 1e-3 * (n.t - root.t)
-            } else {
-                p.risk_weight * n.risk + self.goal_cost(&n.pose, n.dir)
-            };
-            if c < root_c {
-                cands.push((c, i));
+            let g = self.goal_cost(&n.pose, n.dir);
+            if self.at_goal(&n.pose) && self.at_rest(n) {
+                cands.push((-1.0 + 1e-3 * (n.t - root.t), i));
+            } else if !stuck && p.risk_weight * n.risk + g < root_c {
+                cands.push((p.risk_weight * n.risk + g, i));
+            } else if stuck && p.risk_weight * people[i] + g < root_people {
+                cands.push((p.risk_weight * people[i] + g, i));
             }
         }
         cands.sort_by(|a, b| a.0.total_cmp(&b.0));
