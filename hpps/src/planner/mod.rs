@@ -26,8 +26,8 @@
 //!   bring the robot within `guard_margin` of a predicted pedestrian and braking keeps
 //!   more room: it checks the motion the controller really makes, not the plan.
 //! - Toward a convex corner of the map (a wall's end, a pillar) the robot keeps a speed
-//!   from which it is at rest before a person stepping out there, unseen until then and
-//!   walking at it at `occlusion_walk_speed`, reaches it.
+//!   from which it stops before the corner, or, with `occlusion_walk_speed` above 0, is at
+//!   rest before a person stepping out there and walking at it at that speed reaches it.
 //! - A robot that has stood for `recovery_after` seconds with no move better than standing
 //!   weighs moves by the people's share of their risk only: waiting never lowers the static
 //!   risk of the way on.
