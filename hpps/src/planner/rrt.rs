@@ -98,7 +98,8 @@ pub struct Planner {
     /// it was brake-safe, so it stays a fallback when nothing better is.
     prev_end: Option<u32>,
     norm: f64,
-    /// Since when (planner time) the robot has stood still, if it does.
+    /// Since when (planner time) the robot has not driven (it may have turned on the spot),
+    /// if it has not: [`PlannerParams::recovery_after`] counts from here.
     rest_since: Option<f64>,
 }
 
@@ -875,15 +876,18 @@ impl Planner {
         // pillar (loitering 120012). Only when stuck: weighed so all the time, the robot cut
         // close past pillars and stalled in their margins (crowd-trolley 40016).
         let stuck = self.rest_since.is_some_and(|t0| root.t - t0 >= p.recovery_after);
-        let mut people = vec![0.0f64; self.tree.len()];
+        // When stuck: the people's share of each node's path risk (parents come first), and
+        // the root's cost weighed so.
+        let mut people = vec![];
+        let mut root_people = f64::INFINITY;
         if stuck {
-            // The people's share of each node's path risk (parents come first).
+            people = vec![0.0f64; self.tree.len()];
             for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
                 people[i] = people[n.parent as usize].max(risk.dynamic_risk(n.pose.x, n.pose.y, n.t));
             }
+            root_people = p.risk_weight * risk.dynamic_risk(root.pose.x, root.pose.y, root.t)
+                + self.goal_cost(&root.pose, root.dir);
         }
-        let root_people =
-            p.risk_weight * risk.dynamic_risk(root.pose.x, root.pose.y, root.t) + self.goal_cost(&root.pose, root.dir);
         let mut cands: Vec<(f64, usize)> = vec![];
         for (i, n) in self.tree.nodes.iter().enumerate().skip(1) {
             if n.risk > th {
