@@ -2,6 +2,7 @@
 //! than the true distance, and a robot whose disc may already touch an obstacle does not
 //! turn on the spot (loitering seed 60002: a corner of the body touched a pillar).
 mod planner_support;
+use hpps::planner::subtrees::Heuristic;
 use hpps::planner::*;
 use hpps::pose::Pose2;
 use planner_support::*;
@@ -265,4 +266,39 @@ fn a_robot_at_rest_beside_a_door_jamb_drives_on_through_the_door() {
         let end = states.last().unwrap().pose;
         assert!(end.x > 11.0, "seed {seed}: still at ({:.2}, {:.2}) after {} cycles", end.x, end.y, states.len() - 1);
     }
+}
+
+/// Largest static risk along the polyline, sampled every 2 cm.
+fn worst_static_risk(risk: &dyn RiskField, pts: &[[f64; 2]]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for w in pts.windows(2) {
+        let n = (dist(w[0], w[1]) / 0.02).ceil() as usize;
+        for k in 0..=n {
+            let s = k as f64 / n as f64;
+            worst = worst.max(risk.static_risk(w[0][0] + s * (w[1][0] - w[0][0]), w[0][1] + s * (w[1][1] - w[0][1])));
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_heuristic_path_keeps_off_a_pillars_margin_where_there_is_room() {
+    // Multi-Risk-RRT's heuristic path is the sub-trees' polyline shortened by straight
+    // shortcuts. A shortcut that only cleared contact ran along the edge of the pillar's
+    // margin, and a robot following it stood there with no step better than standing
+    // (crowd-trolley 140001 with `occlusion_walk_speed` 1.2: 26 s beside the pillar).
+    let m = pillar_map();
+    let risk = scene(&m, vec![]);
+    let (a, b, c) = ([1.0, 3.85], [5.0, 4.6], [9.0, 3.85]);
+    // The control: the straight line a–c is free of contact but deep in the margin.
+    assert!(risk.segment_free(a, c));
+    assert!(worst_static_risk(&risk, &[a, c]) > 0.7, "the test's line does not graze the pillar's margin");
+    let h = Heuristic::new(vec![a, b, c], 0.5, true, &risk);
+    assert!(h.pts.len() == 3, "the shortcut took the line past the pillar: {:?}", h.pts);
+    let worst = worst_static_risk(&risk, &h.pts);
+    assert!(worst <= 0.5, "the heuristic path reaches static risk {worst:.2}");
+    // On an open floor the shortcut still straightens the path.
+    let open = open_map(10.0, 6.0);
+    let free = scene(&open, vec![]);
+    assert_eq!(Heuristic::new(vec![a, b, c], 0.5, true, &free).pts, vec![a, c]);
 }

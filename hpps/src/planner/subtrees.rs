@@ -191,6 +191,22 @@ impl Forest {
     }
 }
 
+/// Static risk a shortcut may reach where its ends are lower: the middle of the wall margin.
+const ROOMY_RISK: f64 = 0.5;
+
+/// Whether the straight line a–b keeps off the walls' margins: its static risk never exceeds
+/// the larger of [`ROOMY_RISK`] and its ends' own. A shortcut that only clears contact runs
+/// along the edge of the margin (the free threshold), and a robot following it past a pillar
+/// stood in that margin with no step better than standing.
+fn roomy(a: [f64; 2], b: [f64; 2], risk: &dyn RiskField) -> bool {
+    let bound = ROOMY_RISK.max(risk.static_risk(a[0], a[1])).max(risk.static_risk(b[0], b[1]));
+    let n = (dist(a, b) / 0.05).ceil().max(1.0) as usize;
+    (1..n).all(|k| {
+        let s = k as f64 / n as f64;
+        risk.static_risk(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])) <= bound
+    })
+}
+
 /// Closest point to `p` on the segment a–b.
 fn project(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     let ab = [b[0] - a[0], b[1] - a[1]];
@@ -220,7 +236,7 @@ impl Heuristic {
             let mut i = 0;
             while i + 1 < pts.len() {
                 let mut j = pts.len() - 1;
-                while j > i + 1 && !risk.segment_free(pts[i], pts[j]) {
+                while j > i + 1 && !(risk.segment_free(pts[i], pts[j]) && roomy(pts[i], pts[j], risk)) {
                     j -= 1;
                 }
                 out.push(pts[j]);
