@@ -133,7 +133,9 @@ fn only_the_ends_of_a_wall_hide_people_from_the_side() {
     assert!(open.corner_distance(5.0, 3.0).is_infinite(), "nothing hides anyone in an empty hall");
     let risk = scene(&m, vec![]);
     let lim = RobotLimits::default();
-    let p = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 1).unwrap();
+    // Asking only that the robot can stop before the corner (`occlusion_walk_speed` 0).
+    let stopping = PlannerParams { occlusion_walk_speed: 0.0, ..PlannerParams::default() };
+    let p = Planner::new(PlannerKind::MultiRiskRrt, stopping, lim, 1).unwrap();
     // Far from the end: full speed; right by it, driving toward it: only the crawl.
     let crawl = PlannerParams::default().occlusion_min_speed;
     assert!(p.occlusion_allows(&Pose2::new(2.0, 5.0, 0.0), lim.v_max, &risk));
@@ -146,11 +148,10 @@ fn only_the_ends_of_a_wall_hide_people_from_the_side() {
     // Just past the end, moving on (the end beside and behind): full speed.
     assert!(p.occlusion_allows(&Pose2::new(5.6, 3.4, 0.0), lim.v_max, &risk));
     // 1.4 m from the end (gap to the disc), driving at it at 0.8 m/s: it can stop before the
-    // corner (0.77 m), but someone stepping out there at 1.2 m/s would meet it first.
+    // corner (0.77 m), but someone stepping out there at 1.2 m/s (the default) would meet it first.
     let before = Pose2::new(5.0 - 1.4 - lim.radius(), 3.0, 0.0);
     assert!(p.occlusion_allows(&before, lim.v_max, &risk));
-    let walking = PlannerParams { occlusion_walk_speed: 1.2, ..PlannerParams::default() };
-    let q = Planner::new(PlannerKind::MultiRiskRrt, walking, lim, 1).unwrap();
+    let q = Planner::new(PlannerKind::MultiRiskRrt, PlannerParams::default(), lim, 1).unwrap();
     assert!(!q.occlusion_allows(&before, lim.v_max, &risk));
     assert!(!q.occlusion_allows(&before, 0.5, &risk));
     assert!(q.occlusion_allows(&before, crawl, &risk));
@@ -301,4 +302,39 @@ fn the_heuristic_path_keeps_off_a_pillars_margin_where_there_is_room() {
     let open = open_map(10.0, 6.0);
     let free = scene(&open, vec![]);
     assert_eq!(Heuristic::new(vec![a, b, c], 0.5, true, &free).pts, vec![a, c]);
+}
+
+/// A robot facing its goal through a wall, with the door off to the side: every step toward
+/// the door takes it farther from the goal in a straight line, so on the straight-line
+/// cost-to-go (Risk-RRT's) no step beats standing, and without the recovery it stood there.
+/// Once it has stayed put for `recovery_after`, the planner goes by a navigation field around
+/// the walls until it has made a metre of progress on it (doorway 180006 with
+/// `occlusion_walk_speed` 1.2 stalled so beside the jamb until the time limit).
+#[test]
+fn a_robot_facing_its_goal_through_a_wall_finds_the_door() {
+    let m =
+        OccupancyMap::from_fn(400, 160, 0.05, [0.0, 0.0], |x, y| (10.0..10.3).contains(&x) && !(3.2..4.8).contains(&y));
+    let risk = scene(&m, vec![]);
+    let start = Pose2::new(8.5, 1.6, 0.0);
+    let goal = Pose2::new(16.0, 1.6, 0.0);
+    let run = |params: PlannerParams, seed: u64| {
+        let mut p = Planner::new(PlannerKind::RiskRrt, params, RobotLimits::default(), seed).unwrap();
+        p.set_goal(goal);
+        drive_ideal(&mut p, &risk, start, 300)
+    };
+    for seed in 1..=3 {
+        let states = run(PlannerParams::default(), seed);
+        let end = states.last().unwrap().pose;
+        assert!(
+            end.distance(&goal) < 0.5,
+            "seed {seed}: at ({:.2}, {:.2}) after {} cycles",
+            end.x,
+            end.y,
+            states.len() - 1
+        );
+        // The control: with the recovery off the robot never gets past the wall.
+        let off = PlannerParams { recovery_after: 1e9, ..PlannerParams::default() };
+        let stuck = run(off, seed);
+        assert!(stuck.iter().all(|s| s.pose.x < 10.0), "seed {seed}: the control passed the wall without the recovery");
+    }
 }

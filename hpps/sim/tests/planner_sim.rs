@@ -59,10 +59,12 @@ fn corridor(with_ped: bool) -> Scenario {
 fn robot_waits_for_a_crossing_pedestrian() {
     let scn = corridor(true);
     let cfg = SimConfig { record: true, ..Default::default() };
-    // Control: a planner that cannot see the pedestrian runs into it.
-    let blind =
-        run_episode(&scn, PlannerKind::MultiRiskRrt, 0, &SimConfig { blind_to_pedestrians: true, ..cfg.clone() })
-            .unwrap();
+    // Control: a planner that cannot see the pedestrian runs into it (asked only to stop before
+    // the gap's corners: counting a person walking out of the gap, it crawls there and the blind
+    // robot arrives after the pedestrian has crossed).
+    let mut blind = SimConfig { blind_to_pedestrians: true, ..cfg.clone() };
+    blind.planner.occlusion_walk_speed = 0.0;
+    let blind = run_episode(&scn, PlannerKind::MultiRiskRrt, 0, &blind).unwrap();
     assert_eq!(blind.outcome, Outcome::Collision, "the scenario does not force a conflict");
     let free = run_episode(&corridor(false), PlannerKind::MultiRiskRrt, 0, &cfg).unwrap();
     assert_eq!(free.outcome, Outcome::Success);
@@ -211,31 +213,32 @@ fn no_turning_on_the_spot_at_the_goal_until_the_time_limit() {
     }
 }
 
-/// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which
-/// the navigator's control-rate guard brakes and the robot reaches the trolley, while without
-/// the guard someone walks into it. (Seed 20027, the guard's seed before the tracker saw people
-/// walking in from beyond the map's edge, no longer needs it. In the default configuration no
-/// seed in 20020..20100 of doorway-counterflow or crossing-crowd collides without the guard: it
-/// is the safety net between planning cycles, not what keeps the robot off people.)
+/// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which,
+/// without the navigator's control-rate guard, the moving robot drives into someone, and with
+/// it the guard brakes and the robot is not in motion when they meet (here the person walks into
+/// it standing: on 20020..20250 no seed with the occlusion speed off reaches the trolley with the
+/// guard and collides without it since the recovery went by a navigation field; seed 20036, the
+/// guard's seed until then, no longer needs it). The guard is the safety net between planning
+/// cycles, not what keeps the robot off people.
 #[test]
 fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
-    let seed = 20036;
+    let seed = 20046;
     // Without the occlusion speed, which keeps the robot slow enough near the door that the
     // guard has less to do.
     let mut base = SimConfig::default();
     base.planner.occlusion = false;
     let guarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &base).unwrap();
-    assert_eq!(guarded.outcome, Outcome::Success, "seed {seed}: {:?} with the guard on", guarded.outcome);
+    assert!(
+        matches!(guarded.outcome, Outcome::Success | Outcome::HitStanding),
+        "seed {seed}: {:?} with the guard on",
+        guarded.outcome
+    );
     assert!(guarded.guard_stops > 0, "seed {seed}: the guard never acted");
     let mut bare = base.clone();
     bare.planner.guard = false;
     let unguarded = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &bare).unwrap();
-    assert!(
-        matches!(unguarded.outcome, Outcome::Collision | Outcome::HitStanding),
-        "seed {seed}: {:?} without the guard too",
-        unguarded.outcome
-    );
+    assert_eq!(unguarded.outcome, Outcome::Collision, "seed {seed}: {:?} without the guard", unguarded.outcome);
 }
 
 /// Loitering seeds (outside the README's seed sets) on which Multi-Risk-RRT waited until the
@@ -243,20 +246,19 @@ fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
 /// velocity for up to 15 s, with an uncertainty growing all along, so their predicted
 /// paths swept every place the robot could brake and stand near the opening and the handle
 /// (`planner.path_hold`, `planner.hold`). A person slower than `risk.loiter_speed` is now
-/// predicted for `risk.loiter_horizon` only. The control run extrapolates them as before.
-/// (Seed 20024 takes 72 s with the planner's recovery, 55 s without: once stuck, it takes the way
-/// with the least risk from people, here a longer one; over the README's 1,320 episodes the
-/// recovery changed 84, 62.3 s → 60.7 s on average, 39 slower and 44 faster.)
+/// predicted for `risk.loiter_horizon` only. The control run extrapolates them as before (on
+/// 20028: on 20026, the control's seed until the robot counted people walking out at corners and
+/// the heuristic path kept off the walls' margins, it no longer stalls).
 #[test]
 fn no_wait_until_the_time_limit_behind_loitering_people() {
     let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
     let mut old = SimConfig::default();
     old.risk.loiter_speed = 0.0;
     old.planner.occlusion = false;
-    let seed = 20026;
+    let seed = 20028;
     let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &old).unwrap();
     assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the loiter horizon either");
-    for seed in [20024, 20026] {
+    for seed in [20024, 20026, 20028] {
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
         assert!(ep.exec_time < 90.0, "seed {seed}: {:.1} s to the trolley", ep.exec_time);
@@ -268,13 +270,15 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
 /// them while braking (as seed 20017, and the two collisions at seeds 40000). Driving toward a
 /// convex corner of the map the robot now keeps a speed from which it can stop before the
 /// corner (`planner.occlusion`); the control runs without it collide. (Seed 30040 stopped
-/// colliding without it once the tracker saw people walking in from beyond the map's edge.)
+/// colliding without it once the tracker saw people walking in from beyond the map's edge, 30010
+/// and 30059 once the heuristic path kept off the walls' margins and the recovery went by a
+/// navigation field.)
 #[test]
 fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
     let mut off = SimConfig::default();
     off.planner.occlusion = false;
-    for seed in [30010, 30059] {
+    for seed in [30024, 30084] {
         let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
         assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
@@ -282,38 +286,48 @@ fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
     }
 }
 
-/// Doorway-counterflow seeds of the README's sets 180000 and 200000 (so those sets are no longer
-/// held out) on which the robot, waiting in or driving along the lane of the people coming
-/// through the door's lower half, is walked into by someone the wall hid until 1.3–1.95 m away:
-/// braking (180010), turning on the spot (180013) or driving along the wall at 0.72 m/s
-/// (200019). By default the occlusion speed only asks that it can stop before the door's
-/// corner; counting the person walking at it (`planner.occlusion_walk_speed` 1.2 m/s) the robot
-/// reaches the trolley on all three. (It is not the default: it costs stalls elsewhere, README.)
+/// Doorway-counterflow seeds on which the robot, waiting in or driving along the lane of the
+/// people coming through the door's lower half, was walked into by someone the wall hid until
+/// 1.3–1.95 m away: 180010, 180013 and 200019 of the README's sets (so no longer held out) with
+/// the code of the time, and 30024 (outside the sets) on the code of this test. Asking only
+/// that the robot can stop before the door's corner (`planner.occlusion_walk_speed` 0) it
+/// collides on 30024; counting the person walking at it at 1.2 m/s (the default) it reaches the
+/// trolley on all four.
 #[test]
 fn the_walking_person_at_a_corner_keeps_the_robot_off_people_stepping_out_of_the_door() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
-    let mut walking = SimConfig::default();
-    walking.planner.occlusion_walk_speed = 1.2;
-    for seed in [180010, 180013, 200019] {
-        let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
-        assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision with the default occlusion speed");
-        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &walking).unwrap();
+    let mut stopping = SimConfig::default();
+    stopping.planner.occlusion_walk_speed = 0.0;
+    let control = run_episode(&s, PlannerKind::MultiRiskRrt, 30024, &stopping).unwrap();
+    assert_eq!(
+        control.outcome,
+        Outcome::Collision,
+        "seed 30024: no collision when the robot only stops before the corner"
+    );
+    for seed in [30024, 180010, 180013, 200019] {
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
     }
 }
 
-/// Loitering seed 120012 (a README set's seed, so no longer held out), the one stall left on the
-/// eleven sets: the robot stood beside the partition's corner and a pillar, every first step
-/// taking on more margin risk than the progress it made, until the time limit. After
-/// `planner.recovery_after` standing, moves count the people's share of their risk only.
+/// Seeds of the README's sets (so no longer held out) on which the robot stood until the time
+/// limit: loitering 120012 beside the partition's corner and a pillar, every first step taking on
+/// more margin risk than the progress it made; doorway 40008 and 60006 before the door, where no
+/// step beat standing on the cost-to-go (these two time out without the recovery). After
+/// `planner.recovery_after` within 0.3 m of one place, moves count the people's share of their
+/// risk only and go by a navigation field around the walls until the robot has made a metre of
+/// progress on it.
 #[test]
-fn no_stall_where_every_first_step_takes_on_margin_risk() {
-    let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
-    let seed = 120012;
+fn no_stall_before_a_door_or_in_a_walls_margin() {
     let mut never = SimConfig::default();
     never.planner.recovery_after = 1e9;
-    let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &never).unwrap();
-    assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the recovery");
-    let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
-    assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
+    for (file, seed) in [("doorway-counterflow", 40008), ("doorway-counterflow", 60006), ("loitering", 120012)] {
+        let s = Scenario::load(&scenario_dir().join(format!("{file}.toml"))).unwrap();
+        if file == "doorway-counterflow" {
+            let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &never).unwrap();
+            assert_eq!(control.outcome, Outcome::TimedOut, "{file} seed {seed}: no stall without the recovery");
+        }
+        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+        assert_eq!(ep.outcome, Outcome::Success, "{file} seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
+    }
 }

@@ -26,11 +26,13 @@
 //!   bring the robot within `guard_margin` of a predicted pedestrian and braking keeps
 //!   more room: it checks the motion the controller really makes, not the plan.
 //! - Toward a convex corner of the map (a wall's end, a pillar) the robot keeps a speed
-//!   from which it stops before the corner, or, with `occlusion_walk_speed` above 0, is at
-//!   rest before a person stepping out there and walking at it at that speed reaches it.
-//! - A robot that has stood for `recovery_after` seconds with no move better than standing
-//!   weighs moves by the people's share of their risk only: waiting never lowers the static
-//!   risk of the way on.
+//!   from which it is at rest before a person stepping out there and walking at it at
+//!   `occlusion_walk_speed` (1.2 m/s) reaches it (with 0: stops before the corner).
+//! - A robot that has stayed within 0.3 m for `recovery_after` seconds is stuck: until it
+//!   has made a metre of progress it weighs moves by the people's share of their risk only
+//!   (waiting never lowers the static risk of the way on) and goes by a navigation field
+//!   around the walls ([`navfield`]) instead of the straight line or the heuristic path,
+//!   which have local minima at walls.
 //! - Within `dock_radius` of the goal the tree is offered one extra branch, a
 //!   turn–drive–turn manoeuvre to the goal ([`dock`]), so the robot cannot
 //!   stall just short of the grasp pose.
@@ -43,6 +45,7 @@ pub mod kanayama;
 pub mod kinematics;
 pub mod map;
 pub mod map_yaml;
+pub mod navfield;
 pub mod navigator;
 pub mod params;
 pub mod risk;

@@ -106,15 +106,16 @@ pub struct PlannerParams {
     /// until the time limit).
     pub occlusion_min_speed: f64,
     /// Walking speed (m/s) of the person who may step out at a corner toward the robot: the
-    /// robot must be at rest before they reach it. 0 (the default) asks only that it can stop
-    /// before the corner. 1.2, the fastest non-yielding walker #13 names, removed the doorway's
-    /// three collisions on sets 180000 and 200000, but the robot then crawls near every pillar
-    /// and wall end, and on six of the README's seed sets the timeouts went from 0 to 24 (README,
-    /// "People walking out of the door"): a setting for whoever prefers waiting to risk.
+    /// robot must be at rest before they reach it. 1.2 (the default), the fastest non-yielding
+    /// walker #13 names, removed the doorway's collisions with people the wall hid; 0 asks only
+    /// that it can stop before the corner. The robot crawls near pillars and wall ends, and it
+    /// stalled there until the heuristic path kept off the walls' margins and the recovery
+    /// went by a navigation field (README, "People walking out of the door").
     pub occlusion_walk_speed: f64,
-    /// Seconds standing still after which the planner weighs moves by the people's share of
-    /// their risk only ([`super::Planner`]'s recovery): a robot held by static risk alone,
-    /// with nobody near, must not stand until the time limit.
+    /// Seconds within 0.3 m of one place after which the robot is stuck and recovers
+    /// ([`super::Planner`]'s recovery: people-only risk, the navigation field as
+    /// cost-to-go): a robot held by static risk or by a wall between it and the goal, with
+    /// nobody near, must not stand until the time limit.
     pub recovery_after: f64,
     /// Multi-Risk-RRT only.
     pub multi: MultiParams,
@@ -149,7 +150,7 @@ impl Default for PlannerParams {
             occlusion: true,
             occlusion_reaction: 0.3,
             occlusion_min_speed: 0.4,
-            occlusion_walk_speed: 0.0,
+            occlusion_walk_speed: 1.2,
             recovery_after: 5.0,
             multi: MultiParams::default(),
         }

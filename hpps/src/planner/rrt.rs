@@ -6,6 +6,7 @@
 use super::dist;
 use super::dock::dock_controls;
 use super::kinematics::{control_window, propagate, RobotLimits};
+use super::navfield::NavField;
 use super::params::{PlannerKind, PlannerParams};
 use super::risk::RiskField;
 use super::subtrees::{Forest, Heuristic};
@@ -98,10 +99,31 @@ pub struct Planner {
     /// it was brake-safe, so it stays a fallback when nothing better is.
     prev_end: Option<u32>,
     norm: f64,
-    /// Since when (planner time) the robot has not driven (it may have turned on the spot),
-    /// if it has not: [`PlannerParams::recovery_after`] counts from here.
-    rest_since: Option<f64>,
+    /// Since when (planner time) the robot has stayed within [`STILL_RADIUS`] of where it
+    /// was then (turning and creeping count as staying): [`PlannerParams::recovery_after`]
+    /// counts from here.
+    still_since: Option<(f64, [f64; 2])>,
+    /// The recovery of a stuck robot, while it lasts.
+    recovery: Option<Recovery>,
 }
+
+/// A robot that has moved less than this (m) counts as standing for the recovery.
+const STILL_RADIUS: f64 = 0.3;
+/// The recovery ends once the robot's cost-to-go on the navigation field has fallen this
+/// much (m) below where it started: out of the local minimum, not just a step from it.
+const RECOVERY_PROGRESS: f64 = 1.0;
+
+/// What a stuck robot plans with ([`Planner::find_path`]): the navigation field toward the
+/// goal as cost-to-go, and the field's value where the recovery started.
+struct Recovery {
+    field: NavField,
+    entry: f64,
+    /// The point [`RECOVERY_AIM`] down the field from the robot, which nodes are to face.
+    aim: [f64; 2],
+}
+
+/// How far down the navigation field (m) the recovering robot aims.
+const RECOVERY_AIM: f64 = 0.5;
 
 fn xy(p: &Pose2) -> [f64; 2] {
     [p.x, p.y]
@@ -138,7 +160,8 @@ impl Planner {
             h_seg: 0,
             prev_end: None,
             norm: 1.0,
-            rest_since: None,
+            still_since: None,
+            recovery: None,
         })
     }
 
@@ -240,7 +263,7 @@ impl Planner {
             return done(PlanStatus::Unreachable, 0);
         }
         let rerooted = self.update(state, risk);
-        self.rest_since = if state.v.abs() > 1e-9 { None } else { self.rest_since.or(Some(state.t)) };
+        self.update_recovery(state, &goal, risk);
         self.update_progress(risk);
         self.norm = dist(xy(&self.tree.nodes[0].pose), xy(&goal)).max(1.0);
         self.add_dock_branch(&goal, risk);
@@ -382,6 +405,32 @@ impl Planner {
         self.params.threshold
     }
 
+    /// Starts the recovery once the robot has stayed within [`STILL_RADIUS`] for
+    /// `recovery_after` seconds, and ends it once the robot has made [`RECOVERY_PROGRESS`] on
+    /// the field or the goal has moved.
+    fn update_recovery(&mut self, state: &RobotState, goal: &Pose2, risk: &dyn RiskField) {
+        let here = xy(&state.pose);
+        if self.still_since.is_none_or(|(_, at)| dist(at, here) > STILL_RADIUS) {
+            self.still_since = Some((state.t, here));
+        }
+        if let Some(r) = &self.recovery {
+            let c = r.field.cost(here[0], here[1]);
+            if dist(r.field.goal(), xy(goal)) > self.params.goal_tol || c <= r.entry - RECOVERY_PROGRESS {
+                self.recovery = None;
+            }
+        }
+        let stuck = self.still_since.is_some_and(|(t0, _)| state.t - t0 >= self.params.recovery_after);
+        if stuck && self.recovery.is_none() {
+            self.recovery = NavField::build(risk, xy(goal)).and_then(|field| {
+                let entry = field.cost(here[0], here[1]);
+                entry.is_finite().then_some(Recovery { field, entry, aim: here })
+            });
+        }
+        if let Some(r) = &mut self.recovery {
+            r.aim = r.field.ahead(here[0], here[1], RECOVERY_AIM);
+        }
+    }
+
     fn update_progress(&mut self, risk: &dyn RiskField) {
         let root = xy(&self.tree.nodes[0].pose);
         self.h_seg = self.heuristic.as_ref().map_or(0, |h| h.progress_segment(root, risk));
@@ -469,13 +518,20 @@ impl Planner {
         let d = gd[0].hypot(gd[1]);
         // With a heuristic path, progress and the direction to face follow it
         // (toward the end of the nearest segment); otherwise the straight line.
+        let a = (d / self.params.align_radius).clamp(0.0, 1.0);
+        let to_goal = (1.0 - a) * angle_diff(g.theta, pose.theta).abs();
+        // A stuck robot goes by the navigation field and faces the way it gives.
+        if let Some(r) = &self.recovery {
+            let way = [r.aim[0] - p[0], r.aim[1] - p[1]];
+            let heading = a * angle_to(dir, way, way[0].hypot(way[1])) + to_goal;
+            return r.field.cost(p[0], p[1]) / self.norm + self.params.rot_weight * heading;
+        }
         let (togo, aim) = match &self.heuristic {
             Some(h) => h.to_go_and_aim(p, self.h_seg, self.params.multi.lambda),
             None => (d, [g.x, g.y]),
         };
         let ad = [aim[0] - p[0], aim[1] - p[1]];
-        let a = (d / self.params.align_radius).clamp(0.0, 1.0);
-        let heading = a * angle_to(dir, ad, ad[0].hypot(ad[1])) + (1.0 - a) * angle_diff(g.theta, pose.theta).abs();
+        let heading = a * angle_to(dir, ad, ad[0].hypot(ad[1])) + to_goal;
         togo / self.norm + self.params.rot_weight * heading
     }
 
@@ -866,16 +922,16 @@ impl Planner {
         let th = self.free_th();
         let root = &self.tree.nodes[0];
         let root_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
-        // Recovery, once the robot has stood for `recovery_after` with nothing better: moves
+        // Recovery (`update_recovery`: the robot has stayed put for `recovery_after`): moves
         // are weighed, against standing and among themselves, by the people's share of their
-        // risk only. Waiting lets people walk on, but the walls stay where they are, so the
+        // risk only, and `goal_cost` reads the navigation field. Waiting lets people walk on, but the walls stay where they are, so the
         // static risk a move takes on is the price of the way on and no reason to stand.
         // Weighing it, the robot stood until the time limit where every first step took on
         // more margin risk than the progress it made: beside a door jamb once the crowd had
         // passed (doorway 180014 with `occlusion_walk_speed` 1.2), by the partition and a
         // pillar (loitering 120012). Only when stuck: weighed so all the time, the robot cut
         // close past pillars and stalled in their margins (crowd-trolley 40016).
-        let stuck = self.rest_since.is_some_and(|t0| root.t - t0 >= p.recovery_after);
+        let stuck = self.recovery.is_some();
         // When stuck: the people's share of each node's path risk (parents come first), and
         // the root's cost weighed so.
         let mut people = vec![];
