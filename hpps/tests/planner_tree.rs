@@ -167,11 +167,15 @@ fn every_edge_respects_the_limits() {
                 assert!(q.distance(&n.pose) < 1e-9 && (q.theta - n.pose.theta).abs() < 1e-9);
                 checked += 1;
             }
-            if plan.status != PlanStatus::Following {
-                break;
+            match plan.status {
+                PlanStatus::Following => {
+                    let n = plan.trajectory[1];
+                    s = RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t };
+                }
+                // Standing (the corner of the wall ahead may hide someone): the tree grows on.
+                PlanStatus::NoSafeTrajectory => s = RobotState { t: s.t + dt, v: 0.0, w: 0.0, ..s },
+                _ => break,
             }
-            let n = plan.trajectory[1];
-            s = RobotState { pose: n.pose, v: n.v, w: n.w, t: n.t };
         }
         assert!(checked > 1000, "{kind:?}: only {checked} edges checked");
     }
