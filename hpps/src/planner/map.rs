@@ -282,12 +282,7 @@ impl OccupancyMap {
             if (i, j) == g {
                 return true;
             }
-            for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, 1), (-1, 1), (1, -1)] {
-                let (ni, nj) = (i as i64 + di, j as i64 + dj);
-                if ni < 0 || nj < 0 || ni >= self.width as i64 || nj >= self.height as i64 {
-                    continue;
-                }
-                let (ni, nj) = (ni as usize, nj as usize);
+            for (ni, nj, _, _) in neighbours8(i, j, self.width, self.height) {
                 let k = nj * self.width + ni;
                 // The start cell may itself be tight (the robot is already there).
                 if !seen[k] && ok(ni, nj) {
@@ -308,6 +303,20 @@ impl OccupancyMap {
 /// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) to the cells where
 /// `site` holds, over a grid padded by one cell that is a site too when `border` (so the
 /// map border acts as a wall). No site at all: infinite.
+/// The eight neighbours of cell (i, j) inside a `cols × rows` grid, with the step (di, dj)
+/// to each: the grid searches (reachability here, the recovery's navigation field) share it.
+pub(crate) fn neighbours8(
+    i: usize,
+    j: usize,
+    cols: usize,
+    rows: usize,
+) -> impl Iterator<Item = (usize, usize, isize, isize)> {
+    [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)].into_iter().filter_map(move |(di, dj)| {
+        let (ni, nj) = (i as isize + di, j as isize + dj);
+        (ni >= 0 && nj >= 0 && ni < cols as isize && nj < rows as isize).then_some((ni as usize, nj as usize, di, dj))
+    })
+}
+
 fn distance_field(m: &OccupancyMap, border: bool, site: impl Fn(usize, usize) -> bool) -> Vec<f32> {
     let (w, h) = (m.width + 2, m.height + 2);
     let inf = 1e20f64;

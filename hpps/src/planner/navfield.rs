@@ -8,6 +8,7 @@
 //! is clear of the map, each step costing its length times (1 + [`MARGIN_COST`] × static risk),
 //! so the way it gives keeps to the middle of openings.
 use super::dist;
+use super::map::neighbours8;
 use super::risk::RiskField;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -52,18 +53,25 @@ impl NavField {
         let cell = CELL.max((area / MAX_CELLS as f64).sqrt());
         let cols = ((x1 - x0) / cell).ceil().max(1.0) as usize;
         let rows = ((y1 - y0) / cell).ceil().max(1.0) as usize;
-        let origin = [x0, y0];
-        let centre = |i: usize, j: usize| [x0 + (i as f64 + 0.5) * cell, y0 + (j as f64 + 0.5) * cell];
-        let mut weight = vec![f64::INFINITY; cols * rows];
-        for j in 0..rows {
-            for i in 0..cols {
-                let [x, y] = centre(i, j);
+        let mut f = NavField {
+            origin: [x0, y0],
+            cell,
+            cols,
+            rows,
+            cost: vec![f64::INFINITY; cols * rows],
+            goal,
+        };
+        let weight: Vec<f64> = (0..cols * rows)
+            .map(|k| {
+                let [x, y] = f.centre(k);
                 let s = risk.static_risk(x, y);
                 if s < 1.0 {
-                    weight[j * cols + i] = 1.0 + MARGIN_COST * s;
+                    1.0 + MARGIN_COST * s
+                } else {
+                    f64::INFINITY
                 }
-            }
-        }
+            })
+            .collect();
         let gi = ((goal[0] - x0) / cell).floor();
         let gj = ((goal[1] - y0) / cell).floor();
         if gi < 0.0 || gj < 0.0 || gi >= cols as f64 || gj >= rows as f64 {
@@ -73,26 +81,18 @@ impl NavField {
         if !weight[g].is_finite() {
             return None;
         }
-        let mut cost = vec![f64::INFINITY; cols * rows];
+        let cost = &mut f.cost;
         cost[g] = 0.0;
-        let mut open = BinaryHeap::from([Open(cost[g], g)]);
+        let mut open = BinaryHeap::from([Open(0.0, g)]);
         while let Some(Open(c, k)) = open.pop() {
             if c > cost[k] {
                 continue;
             }
-            let (i, j) = ((k % cols) as isize, (k / cols) as isize);
-            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-                let (ni, nj) = (i + di, j + dj);
-                if ni < 0 || nj < 0 || ni >= cols as isize || nj >= rows as isize {
-                    continue;
-                }
-                let n = nj as usize * cols + ni as usize;
+            let (i, j) = (k % cols, k / cols);
+            for (ni, nj, di, dj) in neighbours8(i, j, cols, rows) {
+                let n = nj * cols + ni;
                 // A diagonal step needs both cells beside it clear, or it cuts a corner.
-                if di != 0
-                    && dj != 0
-                    && !(weight[j as usize * cols + ni as usize].is_finite()
-                        && weight[nj as usize * cols + i as usize].is_finite())
-                {
+                if di != 0 && dj != 0 && !(weight[j * cols + ni].is_finite() && weight[nj * cols + i].is_finite()) {
                     continue;
                 }
                 let step = cell * ((di * di + dj * dj) as f64).sqrt() * 0.5 * (weight[k] + weight[n]);
@@ -102,7 +102,15 @@ impl NavField {
                 }
             }
         }
-        Some(NavField { origin, cell, cols, rows, cost, goal })
+        Some(f)
+    }
+
+    /// The centre of cell `k` (row-major).
+    fn centre(&self, k: usize) -> [f64; 2] {
+        [
+            self.origin[0] + ((k % self.cols) as f64 + 0.5) * self.cell,
+            self.origin[1] + ((k / self.cols) as f64 + 0.5) * self.cell,
+        ]
     }
 
     /// The goal it leads to.
@@ -121,25 +129,14 @@ impl NavField {
             (i >= 0.0 && j >= 0.0 && i < self.cols as f64 && j < self.rows as f64)
                 .then(|| j as usize * self.cols + i as usize)
         };
-        let centre = |k: usize| {
-            [
-                self.origin[0] + ((k % self.cols) as f64 + 0.5) * self.cell,
-                self.origin[1] + ((k / self.cols) as f64 + 0.5) * self.cell,
-            ]
-        };
         let Some(mut k) = cell_of(x, y).filter(|&k| self.cost[k].is_finite()) else {
             return self.goal;
         };
         let mut walked = 0.0;
         while walked < length && self.cost[k] > 0.0 {
-            let (i, j) = ((k % self.cols) as isize, (k / self.cols) as isize);
             let mut next = k;
-            for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
-                let (ni, nj) = (i + di, j + dj);
-                if ni < 0 || nj < 0 || ni >= self.cols as isize || nj >= self.rows as isize {
-                    continue;
-                }
-                let n = nj as usize * self.cols + ni as usize;
+            for (ni, nj, _, _) in neighbours8(k % self.cols, k / self.cols, self.cols, self.rows) {
+                let n = nj * self.cols + ni;
                 if self.cost[n] < self.cost[next] {
                     next = n;
                 }
@@ -147,11 +144,11 @@ impl NavField {
             if next == k {
                 break;
             }
-            walked += dist(centre(k), centre(next));
+            walked += dist(self.centre(k), self.centre(next));
             k = next;
         }
         if self.cost[k] > 0.0 {
-            centre(k)
+            self.centre(k)
         } else {
             self.goal
         }

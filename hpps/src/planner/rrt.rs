@@ -924,8 +924,9 @@ impl Planner {
         let root_c = p.risk_weight * root.own_risk + self.goal_cost(&root.pose, root.dir);
         // Recovery (`update_recovery`: the robot has stayed put for `recovery_after`): moves
         // are weighed, against standing and among themselves, by the people's share of their
-        // risk only, and `goal_cost` reads the navigation field. Waiting lets people walk on, but the walls stay where they are, so the
-        // static risk a move takes on is the price of the way on and no reason to stand.
+        // risk only, and `goal_cost` reads the navigation field. Waiting lets people walk on,
+        // but the walls stay where they are, so the static risk a move takes on is the price
+        // of the way on and no reason to stand.
         // Weighing it, the robot stood until the time limit where every first step took on
         // more margin risk than the progress it made: beside a door jamb once the crowd had
         // passed (doorway 180014 with `occlusion_walk_speed` 1.2), by the partition and a
