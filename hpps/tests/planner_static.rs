@@ -304,6 +304,31 @@ fn the_heuristic_path_keeps_off_a_pillars_margin_where_there_is_room() {
     assert_eq!(Heuristic::new(vec![a, b, c], 0.5, true, &free).pts, vec![a, c]);
 }
 
+/// The robot heads for the end of the heuristic path's segment it is on. Which segment that is
+/// was chosen by its closest point alone, so beside a partition's end the robot took the
+/// segment round the end, whose far vertex lies behind the wall, faced the wall on the
+/// straight line to it and stood there (static-hall 160000, loitering 40008 by a pillar:
+/// the one timeout of the eleven sets). The segment's end must be in reach too.
+#[test]
+fn the_robot_heads_for_a_point_of_the_heuristic_path_it_can_drive_to() {
+    // The hall's partition: x 9–9.3 up to y = 6, the way round above it.
+    let m = OccupancyMap::from_fn(300, 200, 0.05, [0.0, 0.0], |x, y| (9.0..9.3).contains(&x) && y < 6.0);
+    let risk = scene(&m, vec![]);
+    let pts = vec![[5.3, 5.7], [8.4, 6.7], [9.3, 6.7], [10.1, 6.2], [14.5, 3.0]];
+    let h = Heuristic::new(pts.clone(), 0.5, false, &risk);
+    let p = [7.55, 5.59];
+    // The trap: the segment round the wall's end starts in sight, its end is behind the wall.
+    assert!(risk.segment_free(p, pts[2]) && !risk.segment_free(p, pts[3]));
+    let lambda = PlannerParams::default().multi.lambda;
+    let k = h.progress_segment(p, &risk);
+    let (_, aim) = h.to_go_and_aim(p, k, lambda);
+    assert!(k <= 1, "segment {k}, heading for ({:.1}, {:.1})", aim[0], aim[1]);
+    assert!(risk.segment_free(p, aim), "aims at {aim:?}");
+    // Past the wall's end, the robot goes on along the path.
+    let beyond = [9.6, 6.8];
+    assert!(h.progress_segment(beyond, &risk) >= 2);
+}
+
 /// A robot facing its goal through a wall, with the door off to the side: every step toward
 /// the door takes it farther from the goal in a straight line, so on the straight-line
 /// cost-to-go (Risk-RRT's) no step beats standing, and without the recovery it stood there.

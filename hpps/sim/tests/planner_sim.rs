@@ -216,14 +216,14 @@ fn no_turning_on_the_spot_at_the_goal_until_the_time_limit() {
 /// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which,
 /// without the navigator's control-rate guard, the moving robot drives into someone, and with
 /// it the guard brakes and the robot is not in motion when they meet (here the person walks into
-/// it standing: on 20020..20250 no seed with the occlusion speed off reaches the trolley with the
-/// guard and collides without it since the recovery went by a navigation field; seed 20036, the
-/// guard's seed until then, no longer needs it). The guard is the safety net between planning
-/// cycles, not what keeps the robot off people.
+/// it standing). The seed moves as the planner changes: 20036 until the recovery went by a
+/// navigation field, 20046 until the robot headed only for points of the heuristic path it can
+/// drive to; of 20000–20259, 20219 and 20255 show it now. The guard is the safety net between
+/// planning cycles, not what keeps the robot off people.
 #[test]
 fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
-    let seed = 20046;
+    let seed = 20219;
     // Without the occlusion speed, which keeps the robot slow enough near the door that the
     // guard has less to do.
     let mut base = SimConfig::default();
@@ -247,15 +247,16 @@ fn the_guard_stops_the_collisions_the_planner_alone_drove_into() {
 /// paths swept every place the robot could brake and stand near the opening and the handle
 /// (`planner.path_hold`, `planner.hold`). A person slower than `risk.loiter_speed` is now
 /// predicted for `risk.loiter_horizon` only. The control run extrapolates them as before (on
-/// 20028: on 20026, the control's seed until the robot counted people walking out at corners and
-/// the heuristic path kept off the walls' margins, it no longer stalls).
+/// 20029: on 20026, the control's seed until the robot counted people walking out at corners and
+/// the heuristic path kept off the walls' margins, and on 20028, until the robot headed only for
+/// points of that path it could drive to, it no longer stalls).
 #[test]
 fn no_wait_until_the_time_limit_behind_loitering_people() {
     let s = Scenario::load(&scenario_dir().join("loitering.toml")).unwrap();
     let mut old = SimConfig::default();
     old.risk.loiter_speed = 0.0;
     old.planner.occlusion = false;
-    let seed = 20028;
+    let seed = 20029;
     let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &old).unwrap();
     assert_eq!(control.outcome, Outcome::TimedOut, "seed {seed}: no stall without the loiter horizon either");
     for seed in [20024, 20026, 20028] {
@@ -272,61 +273,62 @@ fn no_wait_until_the_time_limit_behind_loitering_people() {
 /// corner (`planner.occlusion`); the control runs without it collide. (Seed 30040 stopped
 /// colliding without it once the tracker saw people walking in from beyond the map's edge, 30010
 /// and 30059 once the heuristic path kept off the walls' margins and the recovery went by a
-/// navigation field.)
+/// navigation field, 30024 and 30084 once the robot headed only for points of that path it could
+/// drive to; 30030 is the one seed of 30000–30119 where the control now collides.)
 #[test]
 fn no_collision_with_people_stepping_out_from_behind_the_doorway() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
     let mut off = SimConfig::default();
     off.planner.occlusion = false;
-    for seed in [30024, 30084] {
-        let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
-        assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
-        let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
-        assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
-    }
+    let seed = 30030;
+    let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &off).unwrap();
+    assert_eq!(control.outcome, Outcome::Collision, "seed {seed}: no collision without the occlusion speed");
+    let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
+    assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
 }
 
 /// Doorway-counterflow seeds on which the robot, waiting in or driving along the lane of the
 /// people coming through the door's lower half, was walked into by someone the wall hid until
 /// 1.3–1.95 m away: 180010, 180013 and 200019 of the README's sets (so no longer held out) with
-/// the code of the time, and 30024 (outside the sets) on the code of this test. Asking only
+/// the code of the time, and 30329 (outside the sets) on the code of this test. Asking only
 /// that the robot can stop before the door's corner (`planner.occlusion_walk_speed` 0) it
-/// collides on 30024; counting the person walking at it at 1.2 m/s (the default) it reaches the
-/// trolley on all four.
+/// collides on 30329; counting the person walking at it at 1.2 m/s (the default) it reaches the
+/// trolley on all four. (30024, the control's seed until the robot headed only for points of
+/// the heuristic path it can drive to, no longer collides; of 30000–30399 only 30329 does.)
 #[test]
 fn the_walking_person_at_a_corner_keeps_the_robot_off_people_stepping_out_of_the_door() {
     let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
     let mut stopping = SimConfig::default();
     stopping.planner.occlusion_walk_speed = 0.0;
-    let control = run_episode(&s, PlannerKind::MultiRiskRrt, 30024, &stopping).unwrap();
+    let control = run_episode(&s, PlannerKind::MultiRiskRrt, 30329, &stopping).unwrap();
     assert_eq!(
         control.outcome,
         Outcome::Collision,
-        "seed 30024: no collision when the robot only stops before the corner"
+        "seed 30329: no collision when the robot only stops before the corner"
     );
-    for seed in [30024, 180010, 180013, 200019] {
+    for seed in [30329, 180010, 180013, 200019] {
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
     }
 }
 
-/// Seeds of the README's sets (so no longer held out) on which the robot stood until the time
-/// limit: loitering 120012 beside the partition's corner and a pillar, every first step taking on
-/// more margin risk than the progress it made; doorway 40008 and 60006 before the door, where no
-/// step beat standing on the cost-to-go (these two time out without the recovery). After
-/// `planner.recovery_after` within 0.3 m of one place, moves count the people's share of their
-/// risk only and go by a navigation field around the walls until the robot has made a metre of
-/// progress on it.
+/// Seeds of the README's sets (so no longer held out) on which the robot stood or crawled until
+/// the time limit: loitering 120012 beside the partition's corner and a pillar, every first step
+/// taking on more margin risk than the progress it made; doorway 40008 and 60006 before the door,
+/// where no step beat standing on the cost-to-go; loitering 40008, facing the end of a heuristic
+/// segment behind the pillar and then the partition. After `planner.recovery_after` within 0.3 m
+/// of one place, moves count the people's share of their risk only and go by a navigation field
+/// around the walls until the robot has made a metre of progress on it; and the robot heads only
+/// for points of the heuristic path it can drive to. Since the second, Multi-Risk-RRT no longer
+/// times out on these seeds even without the recovery (nor on 20000–20199 of the doorway, 20000–20079
+/// of loitering, static-hall and crowd-trolley), so the recovery's control is Risk-RRT's
+/// (`a_robot_facing_its_goal_through_a_wall_finds_the_door` in `hpps/tests/planner_static.rs`).
 #[test]
 fn no_stall_before_a_door_or_in_a_walls_margin() {
-    let mut never = SimConfig::default();
-    never.planner.recovery_after = 1e9;
-    for (file, seed) in [("doorway-counterflow", 40008), ("doorway-counterflow", 60006), ("loitering", 120012)] {
+    let seeds =
+        [("doorway-counterflow", 40008), ("doorway-counterflow", 60006), ("loitering", 120012), ("loitering", 40008)];
+    for (file, seed) in seeds {
         let s = Scenario::load(&scenario_dir().join(format!("{file}.toml"))).unwrap();
-        if file == "doorway-counterflow" {
-            let control = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &never).unwrap();
-            assert_eq!(control.outcome, Outcome::TimedOut, "{file} seed {seed}: no stall without the recovery");
-        }
         let ep = run_episode(&s, PlannerKind::MultiRiskRrt, seed, &SimConfig::default()).unwrap();
         assert_eq!(ep.outcome, Outcome::Success, "{file} seed {seed}: {:?} after {:.1} s", ep.outcome, ep.exec_time);
     }

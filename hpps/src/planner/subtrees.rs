@@ -291,14 +291,18 @@ impl Heuristic {
         best
     }
 
-    /// The segment the robot at `p` is on: the best one whose closest point it
-    /// can reach in a straight line (0 when none can be).
+    /// The segment the robot at `p` is on: the best one whose closest point it can reach in a
+    /// straight line and whose end, where the robot heads ([`Heuristic::to_go_and_aim`]), it
+    /// can drive to in a straight line off the margins (0 when none can be). Reaching the
+    /// closest point alone, the robot aimed at a segment's end past a wall's end or a pillar
+    /// and stood facing it.
     pub fn progress_segment(&self, p: [f64; 2], risk: &dyn RiskField) -> usize {
         let mut best = (f64::INFINITY, 0);
         for k in 0..self.pts.len().saturating_sub(1) {
             let q = project(p, self.pts[k], self.pts[k + 1]);
-            let c = dist(p, q) + dist(q, self.pts[k + 1]) + self.togo[k + 1];
-            if c < best.0 && risk.segment_free(p, q) {
+            let b = self.pts[k + 1];
+            let c = dist(p, q) + dist(q, b) + self.togo[k + 1];
+            if c < best.0 && risk.segment_free(p, q) && risk.segment_free(p, b) && roomy(p, b, risk) {
                 best = (c, k);
             }
         }
