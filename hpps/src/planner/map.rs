@@ -300,9 +300,6 @@ impl OccupancyMap {
     }
 }
 
-/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) to the cells where
-/// `site` holds, over a grid padded by one cell that is a site too when `border` (so the
-/// map border acts as a wall). No site at all: infinite.
 /// The eight neighbours of cell (i, j) inside a `cols × rows` grid, with the step (di, dj)
 /// to each: the grid searches (reachability here, the recovery's navigation field) share it.
 pub(crate) fn neighbours8(
@@ -317,6 +314,9 @@ pub(crate) fn neighbours8(
     })
 }
 
+/// Exact Euclidean distance transform (Felzenszwalb & Huttenlocher) to the cells where
+/// `site` holds, over a grid padded by one cell that is a site too when `border` (so the
+/// map border acts as a wall). No site at all: infinite.
 fn distance_field(m: &OccupancyMap, border: bool, site: impl Fn(usize, usize) -> bool) -> Vec<f32> {
     let (w, h) = (m.width + 2, m.height + 2);
     let inf = 1e20f64;

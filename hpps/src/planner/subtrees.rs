@@ -207,6 +207,12 @@ fn roomy(a: [f64; 2], b: [f64; 2], risk: &dyn RiskField) -> bool {
     })
 }
 
+/// Whether the robot may follow the straight line a–b on a heuristic path: free of contact and
+/// [`roomy`]. Shortcuts must be, and so must the line to the end of the segment it heads for.
+fn followable(a: [f64; 2], b: [f64; 2], risk: &dyn RiskField) -> bool {
+    risk.segment_free(a, b) && roomy(a, b, risk)
+}
+
 /// Closest point to `p` on the segment a–b.
 fn project(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> [f64; 2] {
     let ab = [b[0] - a[0], b[1] - a[1]];
@@ -236,7 +242,7 @@ impl Heuristic {
             let mut i = 0;
             while i + 1 < pts.len() {
                 let mut j = pts.len() - 1;
-                while j > i + 1 && !(risk.segment_free(pts[i], pts[j]) && roomy(pts[i], pts[j], risk)) {
+                while j > i + 1 && !followable(pts[i], pts[j], risk) {
                     j -= 1;
                 }
                 out.push(pts[j]);
@@ -302,7 +308,7 @@ impl Heuristic {
             let q = project(p, self.pts[k], self.pts[k + 1]);
             let b = self.pts[k + 1];
             let c = dist(p, q) + dist(q, b) + self.togo[k + 1];
-            if c < best.0 && risk.segment_free(p, q) && risk.segment_free(p, b) && roomy(p, b, risk) {
+            if c < best.0 && risk.segment_free(p, q) && followable(p, b, risk) {
                 best = (c, k);
             }
         }
