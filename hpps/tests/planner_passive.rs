@@ -118,6 +118,7 @@ fn a_robot_in_a_persons_way_drives_out_of_it_rather_than_braking_there() {
                     pose: q,
                     half_length: 0.5 * lim.length,
                     half_width: 0.5 * lim.width,
+                    margin: 0.0,
                 };
                 closest = closest.min(body.distance(ped.x + ped.vx * tq, ped.y + ped.vy * tq) - ped.radius);
             }

@@ -130,6 +130,7 @@ fn a_robot_that_overshot_into_an_obstacles_margin_turns_round_and_backs_out_to_t
         pose: Pose2::new(7.0, 3.0, 0.0),
         half_length: 0.55,
         half_width: 0.35,
+        margin: 0.0,
     };
     let params = PlannerParams { goal_tol: 0.05, goal_tol_theta: 0.04, ..Default::default() };
     let th = params.threshold;
@@ -147,5 +148,36 @@ fn a_robot_that_overshot_into_an_obstacles_margin_turns_round_and_backs_out_to_t
         let states = drive_ideal(&mut p, &risk, Pose2::new(x, 3.0, 0.0), 150);
         let last = states.last().unwrap();
         assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
+    }
+}
+
+#[test]
+fn a_robot_the_trolley_estimate_moved_onto_turns_on_the_spot_and_leaves() {
+    // Doorway-counterflow 180012: the robot stopped past its goal and the trolley estimate then
+    // came 0.11 m closer, so its disc overlapped the room kept round the estimate for its
+    // error, though not the trolley. Turning on the spot counted as contact, it cannot
+    // reverse, and it stood there from 60 s to the time limit.
+    let map = open_map(12.0, 6.0);
+    let trolley = BoxObstacle {
+        pose: Pose2::new(7.0, 3.0, 0.0),
+        half_length: 0.395,
+        half_width: 0.2625,
+        margin: 0.1,
+    };
+    let lim = RobotLimits::default();
+    // The disc 3 cm into the margin, 7 cm clear of the trolley; the goal 0.2 m behind.
+    let x = 7.0 - trolley.half_length - trolley.margin - lim.radius() + 0.03;
+    let goal = Pose2::new(x - 0.2, 3.0, 0.0);
+    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
+        let mut risk = scene(&map, vec![]);
+        risk.boxes = vec![trolley];
+        assert!(risk.static_risk(x, 3.0) >= 1.0 && !risk.contact(x, 3.0), "in the margin, clear of the trolley");
+        let mut p = Planner::new(kind, PlannerParams::default(), lim, 7).unwrap();
+        p.set_goal(goal);
+        let states = drive_ideal(&mut p, &risk, Pose2::new(x, 3.0, -0.2), 150);
+        let last = states.last().unwrap();
+        assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
+        let closest = states.iter().map(|s| trolley.core_distance(s.pose.x, s.pose.y)).fold(f64::INFINITY, f64::min);
+        assert!(closest > lim.radius(), "{kind:?} came {closest:.3} m from the trolley");
     }
 }

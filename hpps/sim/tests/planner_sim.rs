@@ -213,6 +213,18 @@ fn no_turning_on_the_spot_at_the_goal_until_the_time_limit() {
     }
 }
 
+/// Doorway 180012 of the README's sets: the robot stopped 0.2 m past its goal, and the trolley
+/// estimate, 0.14 m too far on the way in, then came back onto it, so the robot's disc lay in the
+/// margin kept round the estimate; turning on the spot counted as contact, it cannot reverse,
+/// and it stood from 60 s to the time limit. A box's margin is not contact: it turns round,
+/// drives back and turns again.
+#[test]
+fn no_standing_where_the_trolley_estimate_moved_onto_the_robot() {
+    let s = Scenario::load(&scenario_dir().join("doorway-counterflow.toml")).unwrap();
+    let ep = run_episode(&s, PlannerKind::MultiRiskRrt, 180012, &SimConfig::default()).unwrap();
+    assert_eq!(ep.outcome, Outcome::Success, "{:?} after {:.1} s, {:?}", ep.outcome, ep.exec_time, ep.final_error);
+}
+
 /// A doorway-counterflow seed (outside the other tests' range, occlusion speed off) on which,
 /// without the navigator's control-rate guard, the moving robot drives into someone, and with
 /// it the guard brakes and the robot is not in motion when they meet (here the person walks into

@@ -20,6 +20,7 @@ pub fn trolley_obstacle(trolley: &Pose2, model: &TrolleyModel) -> BoxObstacle {
         pose: *trolley,
         half_length: 0.5 * model.body.length,
         half_width: 0.5 * model.body.width,
+        margin: 0.0,
     }
 }
 

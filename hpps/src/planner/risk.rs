@@ -14,6 +14,11 @@ pub trait RiskField {
     fn risk(&self, x: f64, y: f64, t: f64) -> f64;
     /// Risk from static obstacles only (used by the geometric sub-trees).
     fn static_risk(&self, x: f64, y: f64) -> f64;
+    /// Whether the robot disc at (x, y) may touch a static obstacle, where even turning on
+    /// the spot can put a corner of the body into it. The default: static risk 1.
+    fn contact(&self, x: f64, y: f64) -> bool {
+        self.static_risk(x, y) >= 1.0
+    }
     /// Whether the disc can move straight from `a` to `b` past static obstacles.
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool;
     /// Sampling region `[x_min, y_min, x_max, y_max]`.
@@ -128,14 +133,33 @@ pub struct BoxObstacle {
     pub half_length: f64,
     /// Half the extent along the box's own y axis, metres.
     pub half_width: f64,
+    /// Room (m) kept on every side for the error of the box's estimated pose. The planner
+    /// keeps off it as off the box, but a disc in it does not touch the box: when the
+    /// estimate moves onto a robot standing near it, the robot may still turn on the spot
+    /// to leave ([`RiskField::contact`]).
+    pub margin: f64,
 }
 
 impl BoxObstacle {
-    /// Distance from a point to the box (0 inside).
+    /// Distance from a point to the box grown by its margin (0 inside).
     pub fn distance(&self, x: f64, y: f64) -> f64 {
+        self.distance_grown(x, y, self.margin)
+    }
+
+    /// Distance from a point to the box itself, without its margin.
+    pub fn core_distance(&self, x: f64, y: f64) -> f64 {
+        self.distance_grown(x, y, 0.0)
+    }
+
+    /// The same box with `m` more margin on every side.
+    pub fn padded(self, m: f64) -> Self {
+        BoxObstacle { margin: self.margin + m, ..self }
+    }
+
+    fn distance_grown(&self, x: f64, y: f64, m: f64) -> f64 {
         let [lx, ly] = self.pose.inverse_transform_point([x, y]);
-        let dx = (lx.abs() - self.half_length).max(0.0);
-        let dy = (ly.abs() - self.half_width).max(0.0);
+        let dx = (lx.abs() - self.half_length - m).max(0.0);
+        let dy = (ly.abs() - self.half_width - m).max(0.0);
         dx.hypot(dy)
     }
 }
@@ -228,6 +252,12 @@ impl RiskField for SceneRisk<'_> {
         self.static_from_clearance(self.static_clearance(x, y))
     }
 
+    fn contact(&self, x: f64, y: f64) -> bool {
+        // A box's margin is room for its estimate's error, not the box.
+        let r = self.robot_radius;
+        self.map.clearance(x, y) <= r || self.boxes.iter().any(|b| b.core_distance(x, y) <= r)
+    }
+
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
         let len = dist(a, b);
         let step = 0.5 * self.map.resolution;
@@ -295,9 +325,39 @@ mod tests {
             pose: Pose2::new(5.0, 2.0, 0.5),
             half_length: 0.4,
             half_width: 0.25,
+            margin: 0.0,
         };
         assert_eq!(b.distance(5.0, 2.0), 0.0);
         assert!((b.distance(5.0 + 1.4 * 0.5f64.cos(), 2.0 + 1.4 * 0.5f64.sin()) - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_disc_in_a_boxs_margin_has_static_risk_1_but_no_contact() {
+        let map = OccupancyMap::from_fn(100, 100, 0.1, [0.0, 0.0], |_, _| false);
+        let b = BoxObstacle {
+            pose: Pose2::new(5.0, 5.0, 0.0),
+            half_length: 0.4,
+            half_width: 0.25,
+            margin: 0.0,
+        };
+        let r = SceneRisk {
+            map: &map,
+            boxes: vec![b.padded(0.1)],
+            pedestrians: vec![],
+            now: 0.0,
+            robot_radius: 0.3,
+            params: RiskParams::default(),
+        };
+        // The grown box has square corners, as the box itself.
+        assert!((r.boxes[0].distance(6.0, 5.0) - 0.5).abs() < 1e-12);
+        assert!((r.boxes[0].core_distance(6.0, 5.0) - 0.6).abs() < 1e-12);
+        assert!((r.boxes[0].distance(6.0, 5.75) - 0.5f64.hypot(0.4)).abs() < 1e-12);
+        // 0.05 m into the margin: as blocked as the box for the risk, but not touching it.
+        assert_eq!(r.static_risk(5.75, 5.0), 1.0);
+        assert!(!r.contact(5.75, 5.0));
+        assert!(r.contact(5.65, 5.0));
+        // A wall is contact at once (the map border).
+        assert!(r.contact(0.25, 5.0));
     }
 
     #[test]

@@ -460,10 +460,10 @@ impl Planner {
             let c0 = risk.smooth_clearance(parent.pose.x, parent.pose.y);
             let c1 = risk.smooth_clearance(pose.x, pose.y).min(risk.smooth_clearance(mid.x, mid.y));
             let people = risk.dynamic_risk(pose.x, pose.y, t).max(risk.dynamic_risk(mid.x, mid.y, t - half));
-            // Never into contact: where the disc may touch a static obstacle (static risk 1,
-            // from a clearance that is a lower bound), even turning on the spot can put a
-            // corner of the body into it.
-            let contact = risk.static_risk(pose.x, pose.y).max(risk.static_risk(mid.x, mid.y)) >= 1.0;
+            // Never into contact: where the disc may touch a static obstacle (from a
+            // clearance that is a lower bound), even turning on the spot can put a corner of
+            // the body into it. A box's margin is not contact.
+            let contact = risk.contact(pose.x, pose.y) || risk.contact(mid.x, mid.y);
             if c1 >= c0 - 1e-9 && people <= th && !contact {
                 return th;
             }

@@ -12,7 +12,7 @@
 //!
 //! Everything the robot knows is in its odometry frame, which starts equal to
 //! the world frame and drifts with the odometry error.
-use super::closed_loop::{padded, robot_box};
+use super::closed_loop::robot_box;
 use super::pedestrians::{step, Pedestrian};
 use super::scenario::{PedModel, PedSpec};
 use super::tracking::{PedTracker, TrackingSpec};
@@ -465,7 +465,7 @@ impl ApproachLoop {
                         q
                     })
                     .collect();
-                let mut boxes = vec![padded(trolley_obstacle(&est, &self.synth.model), c.trolley_margin)];
+                let mut boxes = vec![trolley_obstacle(&est, &self.synth.model).padded(c.trolley_margin)];
                 boxes.extend(
                     self.known_boxes
                         .iter()

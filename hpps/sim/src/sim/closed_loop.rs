@@ -132,15 +132,7 @@ pub fn robot_box(pose: &Pose2, lim: &RobotLimits) -> BoxObstacle {
         pose: *pose,
         half_length: 0.5 * lim.length,
         half_width: 0.5 * lim.width,
-    }
-}
-
-/// A box grown by `m` on every side.
-pub fn padded(b: BoxObstacle, m: f64) -> BoxObstacle {
-    BoxObstacle {
-        half_length: b.half_length + m,
-        half_width: b.half_width + m,
-        ..b
+        margin: 0.0,
     }
 }
 
@@ -243,7 +235,7 @@ pub fn run_episode(scn: &Scenario, kind: PlannerKind, seed: u64, cfg: &SimConfig
             };
             let risk = SceneRisk {
                 map: &scn.map,
-                boxes: vec![padded(trolley_obstacle(&est, &cfg.trolley), cfg.trolley_margin)],
+                boxes: vec![trolley_obstacle(&est, &cfg.trolley).padded(cfg.trolley_margin)],
                 pedestrians,
                 now: t,
                 robot_radius: radius,
