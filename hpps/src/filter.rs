@@ -29,6 +29,7 @@
 use crate::pose::{angle_diff, circular_mean, Pose2};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
+use std::f64::consts::FRAC_PI_2;
 
 /// A row-major 3×3 covariance of (x, y, θ): m², m·rad, rad².
 pub type Cov3 = [[f64; 3]; 3];
@@ -193,12 +194,18 @@ struct SetAside {
     radius: f64,
 }
 
-/// Whether every view of `run` is within its own gate radius of the run's mean centre.
+/// Whether every view of `run` is within its own gate radius of the run's mean centre and
+/// on the same side of the circle (within 90°) as every other in heading. A front/rear flip
+/// is not the same reading: in `hpps sim-approach` seed 7001 (static obstacles), a person
+/// standing at the trolley hid its far half, and three views 0.6–0.7 m too far, the first of
+/// them flipped, restarted a right window; the robot, too close for new views to be admitted,
+/// drove into the trolley.
 fn agree(run: &[SetAside]) -> bool {
     let n = run.len() as f64;
     let mx = run.iter().map(|v| v.obs.x).sum::<f64>() / n;
     let my = run.iter().map(|v| v.obs.y).sum::<f64>() / n;
-    run.iter().all(|v| (v.obs.x - mx).hypot(v.obs.y - my) <= v.radius)
+    let same_side = |a: &SetAside, b: &SetAside| angle_diff(a.obs.theta, b.obs.theta).abs() <= FRAC_PI_2;
+    run.iter().all(|v| (v.obs.x - mx).hypot(v.obs.y - my) <= v.radius && run.iter().all(|u| same_side(u, v)))
 }
 
 /// The MMAF over poses in one fixed frame.
@@ -405,7 +412,7 @@ impl Mmaf {
     /// heading stands.
     fn heading_consensus(&self) -> Vec<usize> {
         let w: Vec<Pose2> = self.window.iter().copied().collect();
-        let agree = |a: &Pose2, b: &Pose2| angle_diff(a.theta, b.theta).abs() <= std::f64::consts::FRAC_PI_2;
+        let agree = |a: &Pose2, b: &Pose2| angle_diff(a.theta, b.theta).abs() <= FRAC_PI_2;
         // The anchor with the most agreeing observations; the oldest wins a tie.
         let mut best = (0usize, 0usize);
         for (i, a) in w.iter().enumerate() {

@@ -445,3 +445,40 @@ fn close_views_that_agree_outvote_a_window_of_far_views_sharing_a_bias() {
     let e = plain.push(Pose2::new(trolley.x, trolley.y - 0.01, trolley.theta));
     assert!(e.distance(&trolley) > 0.1 && plain.last_inliers() == 7, "{e:?}, {} inliers", plain.last_inliers());
 }
+
+#[test]
+fn views_set_aside_that_agree_on_a_place_but_not_on_front_and_rear_do_not_restart_the_window() {
+    // sim-approach seed 7001 (static obstacles): a person at the trolley hid its far half and
+    // three views put it 0.6–0.7 m too far, the first of them flipped. They agreed on a place
+    // and restarted a right window. A flip is another reading, not the same one: no restart,
+    // and the next right view is admitted.
+    let trolley = Pose2::new(6.75, 0.3, 0.35);
+    let robot = |x: f64| Pose2::new(x, 0.0, 0.0);
+    let mut wf = WorldFilter::new(MmafParams::default());
+    for k in 0..6 {
+        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
+    }
+    let wrong = [(0.72, 0.07, PI), (0.64, 0.19, 0.0), (0.59, 0.25, 0.05)];
+    for (k, (dx, dy, dth)) in wrong.into_iter().enumerate() {
+        let at = 2.0 + 0.5 * k as f64;
+        let seen = Pose2::new(trolley.x + dx, trolley.y + dy, trolley.theta + dth);
+        let e = wf.push(robot(at).between(&seen), robot(at));
+        assert!(e.distance(&trolley) < 1e-9, "view {k} set aside: {e:?}");
+    }
+    assert_eq!(wf.mmaf().gated(), 3);
+    let e = wf.push(robot(4.9).between(&trolley), robot(4.9));
+    assert!(e.distance(&trolley) < 1e-9, "{e:?}");
+    assert_eq!(wf.mmaf().gated(), 3, "the right view is admitted");
+    // The same three views with one heading restart the window (the control).
+    let mut wf = WorldFilter::new(MmafParams::default());
+    for k in 0..6 {
+        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
+    }
+    let mut e = Pose2::default();
+    for (k, (dx, dy, _)) in wrong.into_iter().enumerate() {
+        let at = 2.0 + 0.5 * k as f64;
+        let seen = Pose2::new(trolley.x + dx, trolley.y + dy, trolley.theta);
+        e = wf.push(robot(at).between(&seen), robot(at));
+    }
+    assert!(e.distance(&trolley) > 0.5, "restarted: {e:?}");
+}
