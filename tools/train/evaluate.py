@@ -5,7 +5,8 @@
 In the paper's terms (its Tab. I and II):
 * detection: precision and recall at confidence 0.25 and IoU 0.5, AP50 and AP50-95 (IoU 0.50:0.05:0.95,
   101-point interpolated precision envelope, detections at confidence >= 0.001 after class-aware
-  NMS at IoU 0.6, 300 per image) per class, on the 320x320 letterboxed images;
+  NMS at IoU 0.6, 300 per image) per class, on images letterboxed to the detector's own input size
+  (`imgsz` in its metadata, 320 for the bundled one);
 * keypoints: keypoint detection accuracy (KDA) by the trolley's visibility level, PCK style: a
   keypoint is correct when the decoded heatmap peak lies within 0.1 x the longer side of the
   trolley's full (unoccluded, unclipped) box of the true position; over visible keypoints (v = 2)
@@ -279,7 +280,7 @@ def main():
          f"{synth.get('count', len(ds.images))} --seed {synth.get('seed', '?')}` (all of it; training used other "
          f"seeds), {len(ds.images)} images, {sum(len(g) for g in gts)} trolleys with a visible box.", "",
          "Weights: " + ", ".join(f"`{os.path.basename(p)}` sha256 {sha(p)}…" for p in (det_path, kp_path, or_path)),
-         "", "## Detection (YOLOv5n, 320x320)", "",
+         "", f"## Detection (YOLOv5n, {size}x{size})", "",
          "Precision and recall at confidence 0.25, IoU 0.5; AP 101-point interpolated; NMS IoU 0.6.", "",
          "| class | trolleys | P | R | mAP50 | mAP50-95 |", "|---|---|---|---|---|---|"]
     for name, r in det.items():
