@@ -110,7 +110,7 @@ pub struct PlannerParams {
     /// walker #13 names, removed the doorway's collisions with people the wall hid; 0 asks only
     /// that it can stop before the corner. The robot crawls near pillars and wall ends, and it
     /// stalled there until the heuristic path kept off the walls' margins and the recovery
-    /// went by a navigation field (README, "People walking out of the door").
+    /// went by a navigation field (`docs/planner-notes.md`, "People walking out of the door").
     pub occlusion_walk_speed: f64,
     /// Seconds within 0.3 m of one place after which the robot is stuck and recovers
     /// ([`super::Planner`]'s recovery: people-only risk, the navigation field as
