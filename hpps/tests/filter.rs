@@ -367,16 +367,24 @@ fn a_view_outside_the_gate_is_set_aside_until_enough_in_a_row_restart_the_window
     assert!(open.push(robot(4.0).between(&off), robot(4.0)).distance(&e0) > 0.2);
 }
 
+/// A default world filter given `views` exact views of `trolley`, from a robot facing +x at
+/// x = 0, 0.3, 0.6, … m.
+fn seen_from_afar(trolley: Pose2, views: usize) -> WorldFilter {
+    let mut wf = WorldFilter::new(MmafParams::default());
+    for k in 0..views {
+        let robot = Pose2::new(0.3 * k as f64, 0.0, 0.0);
+        wf.push(robot.between(&trolley), robot);
+    }
+    wf
+}
+
 #[test]
 fn views_set_aside_that_scatter_do_not_restart_the_window() {
     // A good estimate from afar, then views each 0.4–1 m off in its own direction (a trolley
     // that was hidden and came back cut by the image edge): no restart, however many.
     let trolley = Pose2::new(6.0, 0.5, 0.3);
     let robot = |x: f64| Pose2::new(x, 0.0, 0.0);
-    let mut wf = WorldFilter::new(MmafParams::default());
-    for k in 0..4 {
-        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
-    }
+    let mut wf = seen_from_afar(trolley, 4);
     let offs = [(1.0, 0.2), (-0.1, 0.45), (0.3, -0.5), (-0.45, -0.1), (0.6, 0.4)];
     for (k, (dx, dy)) in offs.into_iter().enumerate() {
         let wrong = Pose2::new(trolley.x + dx, trolley.y + dy, trolley.theta);
@@ -454,10 +462,7 @@ fn views_set_aside_that_agree_on_a_place_but_not_on_front_and_rear_do_not_restar
     // and the next right view is admitted.
     let trolley = Pose2::new(6.75, 0.3, 0.35);
     let robot = |x: f64| Pose2::new(x, 0.0, 0.0);
-    let mut wf = WorldFilter::new(MmafParams::default());
-    for k in 0..6 {
-        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
-    }
+    let mut wf = seen_from_afar(trolley, 6);
     let wrong = [(0.72, 0.07, PI), (0.64, 0.19, 0.0), (0.59, 0.25, 0.05)];
     for (k, (dx, dy, dth)) in wrong.into_iter().enumerate() {
         let at = 2.0 + 0.5 * k as f64;
@@ -470,10 +475,7 @@ fn views_set_aside_that_agree_on_a_place_but_not_on_front_and_rear_do_not_restar
     assert!(e.distance(&trolley) < 1e-9, "{e:?}");
     assert_eq!(wf.mmaf().gated(), 3, "the right view is admitted");
     // The same three views with one heading restart the window (the control).
-    let mut wf = WorldFilter::new(MmafParams::default());
-    for k in 0..6 {
-        wf.push(robot(0.3 * k as f64).between(&trolley), robot(0.3 * k as f64));
-    }
+    let mut wf = seen_from_afar(trolley, 6);
     let mut e = Pose2::default();
     for (k, (dx, dy, _)) in wrong.into_iter().enumerate() {
         let at = 2.0 + 0.5 * k as f64;

@@ -114,12 +114,7 @@ fn a_robot_in_a_persons_way_drives_out_of_it_rather_than_braking_there() {
                 let f = k as f64 / 10.0;
                 let tq = s.t + f * dt;
                 let q = propagate(&s.pose, s.v + f * 0.5 * (next.v - s.v), s.w, f * dt);
-                let body = BoxObstacle {
-                    pose: q,
-                    half_length: 0.5 * lim.length,
-                    half_width: 0.5 * lim.width,
-                    margin: 0.0,
-                };
+                let body = BoxObstacle::new(q, 0.5 * lim.length, 0.5 * lim.width);
                 closest = closest.min(body.distance(ped.x + ped.vx * tq, ped.y + ped.vy * tq) - ped.radius);
             }
             s = next;

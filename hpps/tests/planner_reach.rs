@@ -118,6 +118,22 @@ fn a_robot_that_stopped_off_the_goal_it_planned_to_is_not_left_standing_there() 
     }
 }
 
+/// Both planners driven from `start` to `goal` (ideal tracking, at most 150 cycles); each must
+/// end at the goal. Their states, Risk-RRT's first.
+fn both_reach(risk: &SceneRisk, params: &PlannerParams, start: Pose2, goal: Pose2) -> Vec<Vec<RobotState>> {
+    [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt]
+        .into_iter()
+        .map(|kind| {
+            let mut p = Planner::new(kind, params.clone(), RobotLimits::default(), 7).unwrap();
+            p.set_goal(goal);
+            let states = drive_ideal(&mut p, risk, start, 150);
+            let last = states.last().unwrap();
+            assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
+            states
+        })
+        .collect()
+}
+
 #[test]
 fn a_robot_that_overshot_into_an_obstacles_margin_turns_round_and_backs_out_to_the_goal() {
     // The closed loop's other stall: the robot ended 10 cm past the grasp pose, inside the
@@ -126,29 +142,17 @@ fn a_robot_that_overshot_into_an_obstacles_margin_turns_round_and_backs_out_to_t
     // turning step keeps the risk it starts with, and the planner used to refuse all but the
     // first of them.
     let map = open_map(12.0, 6.0);
-    let trolley = BoxObstacle {
-        pose: Pose2::new(7.0, 3.0, 0.0),
-        half_length: 0.55,
-        half_width: 0.35,
-        margin: 0.0,
-    };
     let params = PlannerParams { goal_tol: 0.05, goal_tol_theta: 0.04, ..Default::default() };
     let th = params.threshold;
-    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
-        let mut risk = scene(&map, vec![]);
-        risk.boxes = vec![trolley];
-        // 2 cm inside the margin, where the risk first exceeds the threshold on the way in.
-        let edge = (0..300).map(|k| 5.0 + 0.005 * k as f64).find(|&x| risk.risk(x, 3.0, 0.0) > th).unwrap();
-        let x = edge + 0.02;
-        assert!(risk.risk(x, 3.0, 0.0) > th && risk.clearance(x, 3.0) > 0.0, "inside the margin, not touching");
-        let goal = Pose2::new(x - 0.1, 3.0, 0.0);
-        assert!(risk.risk(goal.x, goal.y, 0.0) <= th, "the goal itself is free");
-        let mut p = Planner::new(kind, params.clone(), RobotLimits::default(), 7).unwrap();
-        p.set_goal(goal);
-        let states = drive_ideal(&mut p, &risk, Pose2::new(x, 3.0, 0.0), 150);
-        let last = states.last().unwrap();
-        assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
-    }
+    let mut risk = scene(&map, vec![]);
+    risk.boxes = vec![BoxObstacle::new(Pose2::new(7.0, 3.0, 0.0), 0.55, 0.35)];
+    // 2 cm inside the margin, where the risk first exceeds the threshold on the way in.
+    let edge = (0..300).map(|k| 5.0 + 0.005 * k as f64).find(|&x| risk.risk(x, 3.0, 0.0) > th).unwrap();
+    let x = edge + 0.02;
+    assert!(risk.risk(x, 3.0, 0.0) > th && risk.clearance(x, 3.0) > 0.0, "inside the margin, not touching");
+    let goal = Pose2::new(x - 0.1, 3.0, 0.0);
+    assert!(risk.risk(goal.x, goal.y, 0.0) <= th, "the goal itself is free");
+    both_reach(&risk, &params, Pose2::new(x, 3.0, 0.0), goal);
 }
 
 #[test]
@@ -158,26 +162,16 @@ fn a_robot_the_trolley_estimate_moved_onto_turns_on_the_spot_and_leaves() {
     // error, though not the trolley. Turning on the spot counted as contact, it cannot
     // reverse, and it stood there from 60 s to the time limit.
     let map = open_map(12.0, 6.0);
-    let trolley = BoxObstacle {
-        pose: Pose2::new(7.0, 3.0, 0.0),
-        half_length: 0.395,
-        half_width: 0.2625,
-        margin: 0.1,
-    };
-    let lim = RobotLimits::default();
+    let trolley = BoxObstacle::new(Pose2::new(7.0, 3.0, 0.0), 0.395, 0.2625).padded(0.1);
+    let r = RobotLimits::default().radius();
     // The disc 3 cm into the margin, 7 cm clear of the trolley; the goal 0.2 m behind.
-    let x = 7.0 - trolley.half_length - trolley.margin - lim.radius() + 0.03;
-    let goal = Pose2::new(x - 0.2, 3.0, 0.0);
-    for kind in [PlannerKind::RiskRrt, PlannerKind::MultiRiskRrt] {
-        let mut risk = scene(&map, vec![]);
-        risk.boxes = vec![trolley];
-        assert!(risk.static_risk(x, 3.0) >= 1.0 && !risk.contact(x, 3.0), "in the margin, clear of the trolley");
-        let mut p = Planner::new(kind, PlannerParams::default(), lim, 7).unwrap();
-        p.set_goal(goal);
-        let states = drive_ideal(&mut p, &risk, Pose2::new(x, 3.0, -0.2), 150);
-        let last = states.last().unwrap();
-        assert!(p.at_goal(&last.pose), "{kind:?} stood at {:?} (goal {goal:?})", last.pose);
+    let x = 7.0 - trolley.half_length - trolley.margin - r + 0.03;
+    let mut risk = scene(&map, vec![]);
+    risk.boxes = vec![trolley];
+    assert!(risk.static_risk(x, 3.0) >= 1.0 && !risk.contact(x, 3.0), "in the margin, clear of the trolley");
+    for states in both_reach(&risk, &PlannerParams::default(), Pose2::new(x, 3.0, -0.2), Pose2::new(x - 0.2, 3.0, 0.0))
+    {
         let closest = states.iter().map(|s| trolley.core_distance(s.pose.x, s.pose.y)).fold(f64::INFINITY, f64::min);
-        assert!(closest > lim.radius(), "{kind:?} came {closest:.3} m from the trolley");
+        assert!(closest > r, "came {closest:.3} m from the trolley");
     }
 }

@@ -16,12 +16,7 @@ pub fn grasp_pose(trolley: &Pose2, model: &TrolleyModel, standoff: f64) -> Pose2
 
 /// The trolley body as a static obstacle for the planner.
 pub fn trolley_obstacle(trolley: &Pose2, model: &TrolleyModel) -> BoxObstacle {
-    BoxObstacle {
-        pose: *trolley,
-        half_length: 0.5 * model.body.length,
-        half_width: 0.5 * model.body.width,
-        margin: 0.0,
-    }
+    BoxObstacle::new(*trolley, 0.5 * model.body.length, 0.5 * model.body.width)
 }
 
 #[cfg(test)]

@@ -141,6 +141,11 @@ pub struct BoxObstacle {
 }
 
 impl BoxObstacle {
+    /// A box without margin.
+    pub fn new(pose: Pose2, half_length: f64, half_width: f64) -> Self {
+        BoxObstacle { pose, half_length, half_width, margin: 0.0 }
+    }
+
     /// Distance from a point to the box grown by its margin (0 inside).
     pub fn distance(&self, x: f64, y: f64) -> f64 {
         self.distance_grown(x, y, self.margin)
@@ -184,11 +189,12 @@ pub struct SceneRisk<'a> {
 impl<'a> SceneRisk<'a> {
     /// Clearance (m) from the robot centre to the nearest static obstacle.
     pub fn static_clearance(&self, x: f64, y: f64) -> f64 {
-        let mut c = self.map.clearance(x, y);
-        for b in &self.boxes {
-            c = c.min(b.distance(x, y));
-        }
-        c
+        self.boxes.iter().fold(self.map.clearance(x, y), |c, b| c.min(b.distance(x, y)))
+    }
+
+    /// As [`SceneRisk::static_clearance`], to the boxes themselves without their margins.
+    fn core_clearance(&self, x: f64, y: f64) -> f64 {
+        self.boxes.iter().fold(self.map.clearance(x, y), |c, b| c.min(b.core_distance(x, y)))
     }
 
     fn static_from_clearance(&self, c: f64) -> f64 {
@@ -253,9 +259,9 @@ impl RiskField for SceneRisk<'_> {
     }
 
     fn contact(&self, x: f64, y: f64) -> bool {
-        // A box's margin is room for its estimate's error, not the box.
-        let r = self.robot_radius;
-        self.map.clearance(x, y) <= r || self.boxes.iter().any(|b| b.core_distance(x, y) <= r)
+        // The static risk's own contact rule, with a box's margin (room for its estimate's
+        // error) not counted as the box.
+        self.static_from_clearance(self.core_clearance(x, y)) >= 1.0
     }
 
     fn segment_free(&self, a: [f64; 2], b: [f64; 2]) -> bool {
@@ -321,12 +327,7 @@ mod tests {
         assert!(r.risk(5.0, 5.0, 10.0) < 1e-3);
         // Next to the map border (a wall): static risk 1.
         assert_eq!(r.risk(0.2, 5.0, 10.0), 1.0);
-        let b = BoxObstacle {
-            pose: Pose2::new(5.0, 2.0, 0.5),
-            half_length: 0.4,
-            half_width: 0.25,
-            margin: 0.0,
-        };
+        let b = BoxObstacle::new(Pose2::new(5.0, 2.0, 0.5), 0.4, 0.25);
         assert_eq!(b.distance(5.0, 2.0), 0.0);
         assert!((b.distance(5.0 + 1.4 * 0.5f64.cos(), 2.0 + 1.4 * 0.5f64.sin()) - 1.0).abs() < 1e-9);
     }
@@ -334,12 +335,7 @@ mod tests {
     #[test]
     fn a_disc_in_a_boxs_margin_has_static_risk_1_but_no_contact() {
         let map = OccupancyMap::from_fn(100, 100, 0.1, [0.0, 0.0], |_, _| false);
-        let b = BoxObstacle {
-            pose: Pose2::new(5.0, 5.0, 0.0),
-            half_length: 0.4,
-            half_width: 0.25,
-            margin: 0.0,
-        };
+        let b = BoxObstacle::new(Pose2::new(5.0, 5.0, 0.0), 0.4, 0.25);
         let r = SceneRisk {
             map: &map,
             boxes: vec![b.padded(0.1)],

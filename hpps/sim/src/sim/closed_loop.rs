@@ -128,12 +128,7 @@ pub struct Episode {
 
 /// The robot body as a box obstacle (for distance queries).
 pub fn robot_box(pose: &Pose2, lim: &RobotLimits) -> BoxObstacle {
-    BoxObstacle {
-        pose: *pose,
-        half_length: 0.5 * lim.length,
-        half_width: 0.5 * lim.width,
-        margin: 0.0,
-    }
+    BoxObstacle::new(*pose, 0.5 * lim.length, 0.5 * lim.width)
 }
 
 /// Whether the robot body touches a blocked map cell or the trolley box.
