@@ -22,6 +22,8 @@ pub enum Command {
     EvalLocalization(cmd::eval_localization::Args),
     /// The paper's evaluation from rendered pixels: localisation table, keypoint and orientation accuracy, detector mAP, approach.
     EvalPipeline(cmd::eval_pipeline::Args),
+    /// The runtime's perception scored on a labelled folder (`hpps synth` output): mAP, keypoints, orientation, pose by visibility.
+    EvalDataset(cmd::eval_dataset::Args),
     /// Trolley pose from keypoints (kp.json) and a camera file: the geometry alone, as JSON.
     Locate(cmd::locate::Args),
     /// Closed-loop planner benchmark: Multi-Risk-RRT vs Risk-RRT on scenario files.
@@ -54,6 +56,7 @@ pub fn run(cli: Cli) -> CliResult {
         Some(Command::Devices(a)) => cmd::devices::run(a),
         Some(Command::EvalLocalization(a)) => cmd::eval_localization::run(a),
         Some(Command::EvalPipeline(a)) => cmd::eval_pipeline::run(a),
+        Some(Command::EvalDataset(a)) => cmd::eval_dataset::run(a),
         Some(Command::Locate(a)) => cmd::locate::run(a),
         Some(Command::SimPlan(a)) => cmd::sim_plan::run(a),
         Some(Command::SimApproach(a)) => cmd::sim_approach::run(a),

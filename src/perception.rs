@@ -22,9 +22,10 @@ pub struct NetworkArgs {
     /// exists, else the keypoint network must carry the orientation head.
     #[arg(long)]
     pub orientation: Option<PathBuf>,
-    /// Detector input size N: a square N x N letterbox, a multiple of 32.
-    #[arg(long, default_value_t = 320)]
-    pub size: usize,
+    /// Detector input size N: a square N x N letterbox, a multiple of 32 [default: the `imgsz`
+    /// the detector's weights record, else 320].
+    #[arg(long)]
+    pub size: Option<usize>,
     /// Views of a trolley closer than this (m) are not admitted to its filter once a view from
     /// farther has been; the estimate rides on odometry from there. The bundled networks fail
     /// close up (see `hpps::filter::MmafParams::min_range`); 0 admits every view.
@@ -38,7 +39,7 @@ impl Default for NetworkArgs {
             detector: PathBuf::from("models/weights/detector.safetensors"),
             keypoints: PathBuf::from("models/weights/keypoints.safetensors"),
             orientation: None,
-            size: 320,
+            size: None,
             min_range: MmafParams::DEFAULT.min_range,
         }
     }

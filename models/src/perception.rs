@@ -127,7 +127,7 @@ impl TrackedTrolley {
 }
 
 /// Which networks to load and how to run them. The default is the bundled weights in
-/// `models/weights/` (paths relative to the working directory) at a 320 px detector input.
+/// `models/weights/` (paths relative to the working directory) at the detector's own input size.
 #[derive(Clone, Debug)]
 pub struct PerceptionConfig {
     /// YOLOv5 detector weights.
@@ -136,8 +136,10 @@ pub struct PerceptionConfig {
     pub keypoints: PathBuf,
     /// Separate orientation network, if the keypoint network has no orientation head.
     pub orientation: Option<PathBuf>,
-    /// Detector input size, pixels (square, multiple of 32).
-    pub size: usize,
+    /// Detector input size, pixels (square, multiple of 32); `None`: the `imgsz` the
+    /// detector's weights record, else 320. A detector run at another size than it was trained
+    /// at loses much of its accuracy.
+    pub size: Option<usize>,
     /// Detector thresholds.
     pub nms: NmsConfig,
     /// Tracker and per-track filter settings.
@@ -151,7 +153,7 @@ impl Default for PerceptionConfig {
             detector: "models/weights/detector.safetensors".into(),
             keypoints: "models/weights/keypoints.safetensors".into(),
             orientation: orientation.exists().then_some(orientation),
-            size: 320,
+            size: None,
             nms: NmsConfig::default(),
             tracker: TrackerParams::default(),
         }
@@ -215,6 +217,18 @@ impl Perception {
         let det_w = open(&config.detector, "detector")?;
         let kp_w = open(&config.keypoints, "keypoint")?;
         let or_w = config.orientation.as_deref().map(|p| open(p, "orientation")).transpose()?;
+        let size = match config.size {
+            Some(n) => n,
+            None => match det_w.metadata().get("imgsz") {
+                Some(m) => m.trim().parse::<usize>().map_err(|_| {
+                    PerceptionError::Setup(format!(
+                        "{}: metadata `imgsz` = {m:?} is not one square size; give the detector input size",
+                        config.detector.display()
+                    ))
+                })?,
+                None => 320,
+            },
+        };
         let mut detector = Yolov5::new(gpu, &det_w)?;
         let poser = PoseEstimator::new(gpu, &kp_w, or_w.as_ref())?;
         if poser.bins().is_none() {
@@ -236,13 +250,13 @@ impl Perception {
         let names = detector.names().to_vec();
         let idle_class = names.iter().position(|n| n.contains("idle")).unwrap_or(0);
         let warm = Image::new(8, 8, vec![128; 256])?;
-        detector.detect(&[&warm], config.size, config.size, &config.nms)?;
+        detector.detect(&[&warm], size, size, &config.nms)?;
         let mut p = Perception {
             detector,
             poser,
             names,
             idle_class,
-            size: config.size,
+            size,
             nms: config.nms,
             setup,
             model,
@@ -349,6 +363,17 @@ impl Perception {
                 (s as f64 >= self.geometry.min_conf).then(|| KeypointObs::new(j, u, v, s as f64))
             })
             .collect()
+    }
+
+    /// The detector's input size in use, pixels (square).
+    pub fn detector_size(&self) -> usize {
+        self.size
+    }
+
+    /// The detector alone with another NMS (an evaluation's AP wants every detection from
+    /// confidence 0.001, the pipeline only those it acts on), sorted by confidence.
+    pub fn detect(&mut self, img: &Image, nms: &NmsConfig) -> Result<Vec<Detection>, PerceptionError> {
+        Ok(self.detector.detect(&[img], self.size, self.size, nms)?.remove(0).detections)
     }
 
     /// Detection, keypoints, orientation and geometry of one frame, without tracking.

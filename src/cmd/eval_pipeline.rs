@@ -7,10 +7,11 @@
 //! and the approach by distance. Scoring lives in `hpps_sim::eval::pipeline`.
 use super::{CliResult, DeviceArgs, Progress};
 use crate::annotate;
-use crate::perception::NetworkArgs;
+use crate::perception::{IdleTrolley, NetworkArgs, Perception};
 use hpps::geometry::{locate, GeometryParams};
 use hpps::tracker::Tracker;
 use hpps::Pose2;
+use hpps_models::nms::Detection;
 use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::pipeline::{
     approach_json, condition_scene, format_approach, iou, pose_error, render_approach_frame, render_condition_frame,
@@ -58,68 +59,66 @@ pub struct Args {
     pub device: DeviceArgs,
 }
 
-/// The networks' output on one rendered frame, matched to the evaluated trolley.
-fn run_frame(
-    p: &mut crate::perception::Perception,
-    tf: &TruthFrame,
-) -> Result<(NetFrame, Vec<Pose2>), Box<dyn std::error::Error>> {
-    let rgba = image::DynamicImage::ImageRgb8(tf.rendered.image.clone()).to_rgba8();
-    let fr = p.frame(&annotate::to_runtime(&rgba)?)?;
-    let detections = fr
-        .detections
-        .iter()
+/// Detections in the form the scoring takes, for the detector's AP.
+pub(crate) fn net_detections(dets: &[Detection]) -> Vec<NetDetection> {
+    dets.iter()
         .map(|d| NetDetection {
             class: d.class,
             conf: d.conf as f64,
             bbox: [d.x0 as f64, d.y0 as f64, d.x1 as f64, d.y1 as f64],
         })
-        .collect();
+        .collect()
+}
+
+/// The detected box of an idle trolley, `[x0, y0, x1, y1]` pixels.
+pub(crate) fn idle_box(t: &IdleTrolley) -> [f64; 4] {
+    [t.detection.x0 as f64, t.detection.y0 as f64, t.detection.x1 as f64, t.detection.y1 as f64]
+}
+
+/// What the pipeline gave for one idle trolley, in the form the scoring takes.
+pub(crate) fn net_trolley(p: &Perception, t: &IdleTrolley) -> NetTrolley {
+    let keypoints = t.keypoint_obs();
+    let net_keypoints = keypoints.clone();
+    let orientation: Vec<f64> = t.orientation_bins.iter().map(|&x| x as f64).collect();
+    let pose = t.estimate.as_ref().map(|e| e.pose);
+    let plain = GeometryParams { relabel: false, ..p.geometry };
+    let pose_plain = t
+        .orientation
+        .as_ref()
+        .and_then(|o| locate(&p.setup, &p.model, &keypoints, &o.yaw_input(), &plain).estimate)
+        .map(|e| e.pose);
+    // The keypoints as the geometry labelled them (what the accuracy is scored on).
+    let (keypoints, relabel) = match t.estimate.as_ref() {
+        Some(e) if p.geometry.relabel => (t.labelled.clone(), Some(e.relabel.clone())),
+        _ => (keypoints, None),
+    };
+    // The orientation network's own yaw (a relabeling flip is counted separately).
+    let yaw = t.orientation.map(|o| o.yaw);
+    NetTrolley {
+        keypoints,
+        net_keypoints,
+        orientation,
+        yaw,
+        pose,
+        pose_plain,
+        relabel,
+    }
+}
+
+/// The networks' output on one rendered frame, matched to the evaluated trolley.
+fn run_frame(p: &mut Perception, tf: &TruthFrame) -> Result<(NetFrame, Vec<Pose2>), Box<dyn std::error::Error>> {
+    let rgba = image::DynamicImage::ImageRgb8(tf.rendered.image.clone()).to_rgba8();
+    let fr = p.frame(&annotate::to_runtime(&rgba)?)?;
     let poses: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
-    let label = tf.target_label();
-    let target = label.bbox_visible.and_then(|b| {
+    let target = tf.target_label().bbox_visible.and_then(|b| {
         fr.idle
             .iter()
-            .map(|t| {
-                (
-                    t,
-                    iou(
-                        &[t.detection.x0 as f64, t.detection.y0 as f64, t.detection.x1 as f64, t.detection.y1 as f64],
-                        &b,
-                    ),
-                )
-            })
+            .map(|t| (t, iou(&idle_box(t), &b)))
             .filter(|(_, v)| *v >= 0.3)
             .max_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(t, _)| {
-                let keypoints = t.keypoint_obs();
-                let net_keypoints = keypoints.clone();
-                let orientation: Vec<f64> = t.orientation_bins.iter().map(|&x| x as f64).collect();
-                let pose = t.estimate.as_ref().map(|e| e.pose);
-                let plain = GeometryParams { relabel: false, ..p.geometry };
-                let pose_plain = t
-                    .orientation
-                    .as_ref()
-                    .and_then(|o| locate(&p.setup, &p.model, &keypoints, &o.yaw_input(), &plain).estimate)
-                    .map(|e| e.pose);
-                // The keypoints as the geometry labelled them (what the accuracy is scored on).
-                let (keypoints, relabel) = match t.estimate.as_ref() {
-                    Some(e) if p.geometry.relabel => (t.labelled.clone(), Some(e.relabel.clone())),
-                    _ => (keypoints, None),
-                };
-                // The orientation network's own yaw (a relabeling flip is counted separately).
-                let yaw = t.orientation.map(|o| o.yaw);
-                NetTrolley {
-                    keypoints,
-                    net_keypoints,
-                    orientation,
-                    yaw,
-                    pose,
-                    pose_plain,
-                    relabel,
-                }
-            })
+            .map(|(t, _)| net_trolley(p, t))
     });
-    Ok((NetFrame { detections, target }, poses))
+    Ok((NetFrame { detections: net_detections(&fr.detections), target }, poses))
 }
 
 /// Runs `hpps eval-pipeline`.
@@ -241,7 +240,7 @@ pub fn run(a: Args) -> CliResult {
         }
     }
     println!();
-    print!("{}", tally.format(&names));
+    print!("{}", tally.format(&names, "frames"));
     if !rows.is_empty() {
         println!();
         print!("{}", format_approach(&rows));

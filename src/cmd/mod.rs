@@ -4,6 +4,7 @@ pub mod bench;
 pub mod demo;
 pub mod detect;
 pub mod devices;
+pub mod eval_dataset;
 pub mod eval_localization;
 pub mod eval_pipeline;
 pub mod forward;

@@ -275,7 +275,7 @@ pub fn nets() -> hpps_cli::perception::NetworkArgs {
         detector: golden("yolov5n_nc2.weights.safetensors"),
         keypoints: golden("mebow_small_b360.weights.safetensors"),
         orientation: Some(golden("mebow_small_b360.weights.safetensors")),
-        size: 256,
+        size: Some(256),
         ..Default::default()
     }
 }

@@ -334,20 +334,33 @@ pub struct PerceptionTally {
     /// on a visible joint within 0.1 × the box, on a visible joint farther off, on a hidden
     /// joint (in the picture, behind something) within 0.1 × the box, anywhere else.
     pub placed: [usize; 4],
+    /// Per visibility bucket: the located pose's error against the truth (robot frame),
+    /// `[position m, |yaw| deg]`, after relabeling (front/rear resolved).
+    pub poses: [Vec<[f64; 2]>; 3],
 }
 
 impl PerceptionTally {
-    /// Scores one frame.
+    /// Scores one frame: its detections and its evaluated trolley.
     pub fn add(&mut self, truth: &TruthFrame, net: &NetFrame) {
         self.detection.add(&truth.rendered.labels, &net.detections);
-        let t = truth.target_label();
+        self.add_trolley(truth.target_label(), net.target.as_ref());
+    }
+
+    /// Scores one evaluated idle trolley `t` against what the networks gave for it (`None`:
+    /// no detection matched it). The detections of its image go to [`Self::detection`] apart,
+    /// once per image.
+    pub fn add_trolley(&mut self, t: &TrolleyLabel, n: Option<&NetTrolley>) {
         if t.bbox_visible.is_none() {
             return;
         }
         let b = bucket(t.visible_fraction);
         self.targets[b] += 1;
-        let Some(n) = &net.target else { return };
+        let Some(n) = n else { return };
         self.matched[b] += 1;
+        if let Some(p) = &n.pose {
+            let (d, yaw) = pose_error(p, &t.pose_base);
+            self.poses[b].push([d, yaw.to_degrees()]);
+        }
         if let Some(full) = t.bbox_full {
             let side = (full[2] - full[0]).max(full[3] - full[1]);
             for (j, k) in t.keypoints.iter().enumerate() {
@@ -393,10 +406,11 @@ impl PerceptionTally {
     }
 
     /// The printed perception tables (detector, keypoints, orientation, relabeling);
-    /// `names` are the detector's class names.
-    pub fn format(&self, names: &[String]) -> String {
+    /// `names` are the detector's class names, `unit` what an evaluated trolley is counted in
+    /// (`frames` of one trolley, or `trolleys` of a dataset).
+    pub fn format(&self, names: &[String], unit: &str) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "Detector (all rendered frames; AP 101-point, IoU with the labelled visible boxes):");
+        let _ = writeln!(s, "Detector (all images; AP 101-point, IoU with the labelled visible boxes):");
         let _ = writeln!(s, "{:<20} {:>8} {:>8} {:>10}", "class", "labelled", "mAP50", "mAP50-95");
         for c in 0..2 {
             let _ = writeln!(
@@ -411,13 +425,13 @@ impl PerceptionTally {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "Keypoints of the evaluated idle trolley (pipeline output: crop from the detected box, labels chosen by the \
-             geometry from the heatmap peaks; the last column with the network's own labels), visible ones:"
+            "Keypoints of the evaluated idle trolleys (pipeline output: crop from the detected box, labels chosen by \
+             the geometry from the heatmap peaks; the last column with the network's own labels), visible ones:"
         );
         let _ = writeln!(
             s,
             "{:<10} {:>8} {:>8} {:>6} {:>14} {:>14} {:>14}",
-            "visibility", "frames", "matched", "kps", "<=0.1 box", "|dx|+|dy|<=6", "net's labels"
+            "visibility", unit, "matched", "kps", "<=0.1 box", "|dx|+|dy|<=6", "net's labels"
         );
         for (b, name) in BUCKETS.iter().enumerate() {
             let k = &self.keypoints[b];
@@ -435,7 +449,7 @@ impl PerceptionTally {
             );
         }
         let _ = writeln!(s);
-        let _ = writeln!(s, "Orientation of the evaluated idle trolley (viewing-ray yaw):");
+        let _ = writeln!(s, "Orientation of the evaluated idle trolleys (the network's viewing-ray yaw):");
         let _ = writeln!(
             s,
             "{:<10} {:>6} {:>9} {:>7} {:>7} {:>7}",
@@ -468,8 +482,24 @@ impl PerceptionTally {
         let _ = writeln!(s);
         let _ = writeln!(
             s,
-            "Relabeling changed the answer in {} of {} matched frames (a keypoint given another label in {}, the yaw \
-             flipped in {}, an outlier keypoint dropped in {}); position error on those frames {:.3} m with it, \
+            "Located pose of the evaluated idle trolleys (robot frame, front and rear as the geometry resolved them):"
+        );
+        let _ = writeln!(
+            s,
+            "{:<10} {:>8} {:>8} {:>12} {:>10} {:>9} {:>7} {:>7}",
+            "visibility", "matched", "located", "pos. median", "pos. mean", "yaw mean", "yaw<=5", "yaw<=15"
+        );
+        let mut all: Vec<[f64; 2]> = vec![];
+        for (b, name) in BUCKETS.iter().enumerate() {
+            all.extend(&self.poses[b]);
+            let _ = writeln!(s, "{}", pose_row(name, self.matched[b], &self.poses[b]));
+        }
+        let _ = writeln!(s, "{}", pose_row("all", self.matched.iter().sum(), &all));
+        let _ = writeln!(s);
+        let _ = writeln!(
+            s,
+            "Relabeling changed the answer in {} of {} matched {unit} (a keypoint given another label in {}, the yaw \
+             flipped in {}, an outlier keypoint dropped in {}); position error on those {unit} {:.3} m with it, \
              {:.3} m without",
             self.relabelled,
             self.matched.iter().sum::<usize>(),
@@ -513,13 +543,59 @@ impl PerceptionTally {
                     "acc5": nan_null(o.acc(5.0)), "acc15": nan_null(o.acc(15.0)), "acc30": nan_null(o.acc(30.0))})
             })
             .collect();
-        serde_json::json!({"detector": det, "keypoints": kp, "orientation": or,
+        let located: Vec<serde_json::Value> = (0..3)
+            .map(|b| {
+                let [med, m, yaw, a5, a15] = pose_stats(&self.poses[b]);
+                serde_json::json!({"visibility": BUCKETS[b], "matched": self.matched[b], "located": self.poses[b].len(),
+                    "position_median_m": nan_null(med), "position_mean_m": nan_null(m), "yaw_mean_deg": nan_null(yaw),
+                    "yaw_acc5": nan_null(a5), "yaw_acc15": nan_null(a15)})
+            })
+            .collect();
+        serde_json::json!({"detector": det, "keypoints": kp, "orientation": or, "located": located,
             "relabeling": {"changed_frames": self.relabelled, "moved_frames": self.moved,
                 "flipped_frames": self.flipped, "dropped_frames": self.dropped, "err_with_m": nan_null(mean(&self.relabel_err)),
                 "err_without_m": nan_null(mean(&self.plain_err))},
             "placed_by_pose": {"visible_within_0.1_box": self.placed[0], "visible_farther": self.placed[1],
                 "hidden_within_0.1_box": self.placed[2], "elsewhere": self.placed[3]}})
     }
+}
+
+/// Median of `v` (NaN when empty).
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// The located-pose numbers of one bucket: position median and mean (m), yaw mean (deg),
+/// and the shares within 5° and 15°.
+fn pose_stats(poses: &[[f64; 2]]) -> [f64; 5] {
+    let d: Vec<f64> = poses.iter().map(|p| p[0]).collect();
+    let yaw = OrientationErrors { errors_deg: poses.iter().map(|p| p[1]).collect() };
+    [median(&d), mean(&d), yaw.ade(), yaw.acc(5.0), yaw.acc(15.0)]
+}
+
+fn pose_row(name: &str, matched: usize, poses: &[[f64; 2]]) -> String {
+    let [med, m, yaw, a5, a15] = pose_stats(poses);
+    format!(
+        "{:<10} {:>8} {:>8} {:>12.3} {:>10.3} {:>9.2} {:>7.3} {:>7.3}",
+        name,
+        matched,
+        poses.len(),
+        med,
+        m,
+        yaw,
+        a5,
+        a15
+    )
 }
 
 fn nan_null(x: f64) -> serde_json::Value {

@@ -8,7 +8,7 @@
 //! geometry agree exactly. Everything is deterministic by seed.
 //!
 //! Entry points: [`Scene::random`] + [`render()`] for one dataset image,
-//! [`dataset::write_dataset`] for a YOLO + COCO dataset, and
+//! [`dataset::write_dataset`] for a YOLO + COCO dataset ([`load::load_dataset`] reads one back), and
 //! [`approach::ApproachSequence`] for a robot approaching a trolley (the demo).
 //!
 //! Conventions: world and robot frames are REP-103 (z up); the robot base frame is the
@@ -22,6 +22,7 @@ pub mod approach;
 pub mod background;
 pub mod dataset;
 pub mod labels;
+pub mod load;
 pub mod mesh;
 #[doc(hidden)]
 pub mod progress;
