@@ -38,6 +38,16 @@ impl Default for NmsConfig {
 }
 
 impl NmsConfig {
+    /// The thresholds of YOLOv5's `val.py` for measuring AP (confidence 0.001, IoU 0.6): a
+    /// pipeline's own confidence threshold would cut the precision-recall curve short.
+    pub const AP: NmsConfig = NmsConfig {
+        conf: 0.001,
+        iou: 0.6,
+        max_det: 300,
+        max_nms: 30000,
+        agnostic: false,
+    };
+
     /// Fails unless both thresholds are in [0, 1] and `max_det` ≥ 1.
     pub fn check(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.conf) {

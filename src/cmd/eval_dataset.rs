@@ -25,16 +25,6 @@ use std::time::Instant;
 /// IoU from which a detection counts as the labelled trolley's (as in `eval-pipeline`).
 const MATCH_IOU: f64 = 0.3;
 
-/// The detector's NMS for the AP (YOLOv5's `val.py` and `tools/train/evaluate.py`): the
-/// pipeline's own threshold (0.25) would cut the precision-recall curve short.
-const AP_NMS: NmsConfig = NmsConfig {
-    conf: 0.001,
-    iou: 0.6,
-    max_det: 300,
-    max_nms: 30000,
-    agnostic: false,
-};
-
 /// `hpps eval-dataset` options.
 #[derive(clap::Args)]
 pub struct Args {
@@ -158,7 +148,7 @@ pub fn run(a: Args) -> CliResult {
             super::note_software_cost(&gpu, "the first image", t_frame.elapsed().as_secs_f64());
         }
         // The AP as YOLOv5's val and evaluate.py take it: every detection from confidence 0.001.
-        tally.detection.add(&im.labels, &net_detections(&p.detect(&rgba, &AP_NMS)?));
+        tally.detection.add(&im.labels, &net_detections(&p.detect(&rgba, &NmsConfig::AP)?));
         let idle: Vec<_> = im.labels.trolleys.iter().filter(|t| !t.occupied).collect();
         let boxes: Vec<[f64; 4]> = fr.idle.iter().map(idle_box).collect();
         let matched = match_boxes(&idle.iter().map(|t| t.bbox_visible).collect::<Vec<_>>(), &boxes);
@@ -192,13 +182,6 @@ pub fn run(a: Args) -> CliResult {
         a.nets.detector.display(),
         a.nets.keypoints.display(),
         p.detector_size()
-    );
-    println!(
-        "The detector's AP counts every detection from confidence {} (NMS IoU {}), as YOLOv5's val.py; the pipeline \
-         acts on those from {}.",
-        AP_NMS.conf,
-        AP_NMS.iou,
-        NmsConfig::default().conf
     );
     println!();
     print!("{}", tally.format(&names, "trolleys"));

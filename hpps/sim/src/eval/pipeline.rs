@@ -410,7 +410,11 @@ impl PerceptionTally {
     /// (`frames` of one trolley, or `trolleys` of a dataset).
     pub fn format(&self, names: &[String], unit: &str) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "Detector (all images; AP 101-point, IoU with the labelled visible boxes):");
+        let _ = writeln!(
+            s,
+            "Detector (all images; every detection from confidence 0.001 as YOLOv5's val.py, AP 101-point, \
+             IoU with the labelled visible boxes):"
+        );
         let _ = writeln!(s, "{:<20} {:>8} {:>8} {:>10}", "class", "labelled", "mAP50", "mAP50-95");
         for c in 0..2 {
             let _ = writeln!(
