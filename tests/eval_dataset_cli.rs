@@ -69,6 +69,12 @@ fn four_rendered_images_are_scored_against_their_labels() {
     let e = run(args(&data, Some(out.clone()))).expect_err("an existing --out needs --force").to_string();
     assert!(e.contains("scores.json"), "{e}");
     assert_eq!(std::fs::read(&out).unwrap(), before);
+    // Nor is any file of the folder, even with --force.
+    let label_file = data.join("camera.toml");
+    let e =
+        run(Args { force: true, ..args(&data, Some(label_file.clone())) }).expect_err("--out on an input").to_string();
+    assert!(e.contains("camera.toml"), "{e}");
+    assert!(hpps::CameraSetup::load(&label_file).is_ok(), "camera.toml is left as it was");
 }
 
 #[test]

@@ -117,7 +117,14 @@ pub fn run(a: Args) -> CliResult {
         .into());
     }
     if let Some(o) = &a.out {
-        OutputPlan::new(a.force).input("annotations.json", &a.data.join("annotations.json")).output("--out", o)?;
+        let mut plan = OutputPlan::new(a.force);
+        for f in ["annotations.json", "camera.toml", "trolley.toml"] {
+            plan = plan.input(f, &a.data.join(f));
+        }
+        for im in &data.images {
+            plan = plan.input("an image of the folder", &im.path);
+        }
+        plan.output("--out", o)?;
     }
     let t0 = Instant::now();
     let gpu = a.device.open()?;
