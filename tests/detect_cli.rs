@@ -215,7 +215,8 @@ fn defaults_are_the_bundled_detector_at_its_imgsz_without_redraws_off_a_terminal
     assert!(stdout.contains("img0.png (320x256)") && stdout.contains("img1.png (640x512)"), "{stdout}");
     let doc: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(doc["detector"], "models/weights/detector.safetensors");
-    assert_eq!(doc["input_size"], serde_json::json!([320, 320]), "the bundled detector's imgsz");
+    let n = common::bundled_detector_size();
+    assert_eq!(doc["input_size"], serde_json::json!([n, n]), "the bundled detector's imgsz");
     assert_eq!(doc["classes"], serde_json::json!(["idle_trolley", "occupied_trolley"]));
     assert_eq!(doc["images"].as_array().unwrap().len(), 2);
 }

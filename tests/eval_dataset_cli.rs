@@ -41,7 +41,11 @@ fn four_rendered_images_are_scored_against_their_labels() {
     run(args(&data, Some(out.clone()))).expect("eval-dataset runs");
     let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).expect("JSON");
     assert_eq!(j["images"], 4);
-    assert_eq!(j["detector_size"], 320, "the bundled detector runs at the imgsz its weights record");
+    assert_eq!(
+        j["detector_size"],
+        common::bundled_detector_size(),
+        "the bundled detector runs at the imgsz its weights record"
+    );
     let p = &j["perception"];
     let det = p["detector"].as_array().unwrap();
     assert_eq!((det[0]["labelled"].as_u64(), det[1]["labelled"].as_u64()), (Some(6), Some(2)), "{det:?}");

@@ -292,3 +292,10 @@ pub fn picture(images: &HostTensor, b: usize, f: u32) -> image::RgbaImage {
         image::Rgba([c(0), c(1), c(2), 255])
     })
 }
+
+/// The input size the bundled detector's weights record (`imgsz`), what the commands run it at.
+pub fn bundled_detector_size() -> usize {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models/weights/detector.safetensors");
+    let w = hpps_cli::runtime::Weights::open(&path).expect("the bundled detector");
+    w.metadata().get("imgsz").and_then(|s| s.trim().parse().ok()).expect("the bundled detector records its imgsz")
+}

@@ -160,7 +160,7 @@ def main():
     logfile = os.path.splitext(args.ckpt)[0] + ".log"
     curves = args.curves or os.path.splitext(args.out)[0] + "-curves.png"
     fields = [("box", "box loss (EMA)"), ("obj", "objectness loss (EMA)"), ("cls", "class loss (EMA)")]
-    run = np.zeros(3)
+    run = None  # the running mean starts from the first step of this process, also on --resume
     model.train()
     while budget.left():
         perm = rng.permutation(n)
@@ -178,7 +178,7 @@ def main():
             opt.step()
             ema.update(model)
             step += 1
-            run = 0.95 * run + 0.05 * parts.numpy() if step > 1 else parts.numpy()
+            run = parts.numpy() if run is None else 0.95 * run + 0.05 * parts.numpy()
             if step % 20 == 0:
                 log(f"step {step} epoch {epoch} lr {opt.param_groups[0]['lr']:.2e} box {run[0]:.4f} "
                     f"obj {run[1]:.4f} cls {run[2]:.4f} ({(spent + budget.elapsed()) / 60:.1f} min)", logfile)
