@@ -5,9 +5,10 @@ mod common;
 
 use common::{golden, gpu, picture};
 use hpps_cli::cmd::{detect, DeviceArgs};
+use hpps_cli::models::nms::NmsConfig;
 use hpps_cli::models::yolov5::Yolov5;
 use hpps_cli::models::Network;
-use hpps_cli::runtime::{HostTensor, Weights};
+use hpps_cli::runtime::{HostTensor, Image, Weights};
 use std::path::PathBuf;
 
 struct TempDir(PathBuf);
@@ -171,4 +172,29 @@ fn forward_rejects_bad_tensors() {
     let out = net.forward(&HostTensor::zeros(vec![1, 3, 128, 128]), false).unwrap();
     assert_eq!(out[0].0, "pred");
     assert_eq!(out[0].1.shape, [1, 3 * (16 * 16 + 8 * 8 + 4 * 4), 7]);
+}
+
+#[test]
+fn one_forward_pass_gives_each_nms_setting_what_its_own_pass_gives() {
+    let Some(gpu) = gpu() else { return };
+    let reference = Weights::open(golden("yolov5n_nc2.ref.safetensors")).unwrap();
+    let pic = picture(&reference.get("images").unwrap(), 0, 1);
+    let img = Image::new(pic.width(), pic.height(), pic.into_raw()).unwrap();
+    let w = Weights::open(golden("yolov5n_nc2.weights.safetensors")).unwrap();
+    let mut net = Yolov5::new(&gpu, &w).unwrap();
+    let strict = NmsConfig::default();
+    let cfgs = [strict, NmsConfig::AP];
+    let both = net.detect_each(&[&img, &img], 320, 256, &cfgs).unwrap();
+    assert_eq!(both.len(), 2, "one entry per image");
+    for (cfg, k) in cfgs.iter().zip(0..) {
+        let alone = net.detect(&[&img], 320, 256, cfg).unwrap().remove(0);
+        for per_image in &both {
+            assert_eq!(per_image.len(), 2, "one result per NMS setting");
+            assert_eq!(per_image[k].detections, alone.detections, "setting {k}");
+        }
+    }
+    // The AP setting keeps every box from confidence 0.001: more than the pipeline's.
+    assert!(both[0][1].detections.len() > both[0][0].detections.len());
+    let e = net.detect_each(&[&img], 320, 256, &[]).err().map(|e| e.to_string()).unwrap();
+    assert!(e.contains("at least one NMS setting"), "{e}");
 }

@@ -370,10 +370,20 @@ impl Perception {
         self.size
     }
 
-    /// The detector alone with another NMS (an evaluation's AP wants every detection from
-    /// confidence 0.001, the pipeline only those it acts on), sorted by confidence.
-    pub fn detect(&mut self, img: &Image, nms: &NmsConfig) -> Result<Vec<Detection>, PerceptionError> {
-        Ok(self.detector.detect(&[img], self.size, self.size, nms)?.remove(0).detections)
+    /// [`Perception::frame`], and from the same forward pass the detections under another NMS
+    /// (an evaluation's AP wants every detection from confidence 0.001, the pipeline only those
+    /// it acts on), sorted by confidence.
+    pub fn frame_and_detections(
+        &mut self,
+        img: &Image,
+        nms: &NmsConfig,
+    ) -> Result<(FrameResult, Vec<Detection>), PerceptionError> {
+        let t0 = Instant::now();
+        let cfgs = [self.nms, *nms];
+        let mut per_cfg = self.detector.detect_each(&[img], self.size, self.size, &cfgs)?.remove(0);
+        let other = per_cfg.remove(1).detections;
+        let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok((self.frame_from(img, per_cfg.remove(0).detections, detect_ms)?, other))
     }
 
     /// Detection, keypoints, orientation and geometry of one frame, without tracking.
@@ -381,6 +391,16 @@ impl Perception {
         let t0 = Instant::now();
         let detections = self.detector.detect(&[img], self.size, self.size, &self.nms)?.remove(0).detections;
         let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.frame_from(img, detections, detect_ms)
+    }
+
+    /// The stages after the detector, on its `detections` of `img`.
+    fn frame_from(
+        &mut self,
+        img: &Image,
+        detections: Vec<Detection>,
+        detect_ms: f64,
+    ) -> Result<FrameResult, PerceptionError> {
         // Detections come sorted by confidence; the keypoint stage takes the best idle ones.
         let idle_dets: Vec<Detection> =
             detections.iter().filter(|d| d.class == self.idle_class).take(MAX_IDLE).cloned().collect();

@@ -150,12 +150,13 @@ pub fn run(a: Args) -> CliResult {
         p.setup.mount = im.mount;
         let t_frame = Instant::now();
         let rgba = annotate::to_runtime(&img)?;
-        let fr = p.frame(&rgba)?;
+        // The AP as YOLOv5's val and evaluate.py take it: every detection from confidence 0.001,
+        // from the same forward pass.
+        let (fr, all) = p.frame_and_detections(&rgba, &NmsConfig::AP)?;
         if i == 0 {
             super::note_software_cost(&gpu, "the first image", t_frame.elapsed().as_secs_f64());
         }
-        // The AP as YOLOv5's val and evaluate.py take it: every detection from confidence 0.001.
-        tally.detection.add(&im.labels, &net_detections(&p.detect(&rgba, &NmsConfig::AP)?));
+        tally.detection.add(&im.labels, &net_detections(&all));
         let idle: Vec<_> = im.labels.trolleys.iter().filter(|t| !t.occupied).collect();
         let boxes: Vec<[f64; 4]> = fr.idle.iter().map(idle_box).collect();
         let matched = match_boxes(&idle.iter().map(|t| t.bbox_visible).collect::<Vec<_>>(), &boxes);

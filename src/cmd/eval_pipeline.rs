@@ -108,7 +108,8 @@ pub(crate) fn net_trolley(p: &Perception, t: &IdleTrolley) -> NetTrolley {
 /// The networks' output on one rendered frame, matched to the evaluated trolley.
 fn run_frame(p: &mut Perception, tf: &TruthFrame) -> Result<(NetFrame, Vec<Pose2>), Box<dyn std::error::Error>> {
     let rgba = annotate::to_runtime(&image::DynamicImage::ImageRgb8(tf.rendered.image.clone()).to_rgba8())?;
-    let fr = p.frame(&rgba)?;
+    // The AP as YOLOv5's val.py takes it: every detection from confidence 0.001, same forward pass.
+    let (fr, all) = p.frame_and_detections(&rgba, &NmsConfig::AP)?;
     let poses: Vec<Pose2> = fr.idle.iter().filter_map(|t| t.estimate.as_ref().map(|e| e.pose)).collect();
     let target = tf.target_label().bbox_visible.and_then(|b| {
         fr.idle
@@ -118,8 +119,7 @@ fn run_frame(p: &mut Perception, tf: &TruthFrame) -> Result<(NetFrame, Vec<Pose2
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(t, _)| net_trolley(p, t))
     });
-    // The AP as YOLOv5's val.py takes it: every detection from confidence 0.001.
-    let detections = net_detections(&p.detect(&rgba, &NmsConfig::AP)?);
+    let detections = net_detections(&all);
     Ok((NetFrame { detections, target }, poses))
 }
 

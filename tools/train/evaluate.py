@@ -5,8 +5,8 @@
 In the paper's terms (its Tab. I and II):
 * detection: precision and recall at confidence 0.25 and IoU 0.5, AP50 and AP50-95 (IoU 0.50:0.05:0.95,
   101-point interpolated precision envelope, detections at confidence >= 0.001 after class-aware
-  NMS at IoU 0.6, 300 per image) per class, on images letterboxed to the detector's own input size
-  (`imgsz` in its metadata, 320 for the bundled one);
+  NMS at IoU 0.6, 300 per image, boxes clipped to the image as val.py clips them) per class, on
+  images letterboxed to the detector's own input size (`imgsz` in its metadata, else 320);
 * keypoints: keypoint detection accuracy (KDA) by the trolley's visibility level, PCK style: a
   keypoint is correct when the decoded heatmap peak lies within 0.1 x the longer side of the
   trolley's full (unoccluded, unclipped) box of the true position; over visible keypoints (v = 2)
@@ -68,6 +68,22 @@ def detect(model, imgs, conf=0.001, iou=0.6, max_det=300, batch=8):
                                      p[:, 0] + p[:, 2] / 2, p[:, 1] + p[:, 3] / 2], 1)
                 k = torch.from_numpy(batched_nms(boxes.numpy(), c.numpy(), cls.numpy(), iou)[:max_det])
                 out.append(torch.cat([boxes[k], c[k, None], cls[k, None].float()], 1).numpy())
+    return out
+
+
+def clip_to_images(dets, ds, size):
+    """Each image's boxes clipped to where the letterbox put the image, as YOLOv5's val.py
+    (`scale_boxes`) and the runtime (`Detection::unletterbox`) clip them to the original image:
+    a box of a trolley cut by the image edge otherwise reaches into the padding and loses IoU."""
+    out = []
+    for d, im in zip(dets, ds.images):
+        h0, w0 = im["height"], im["width"]
+        r = min(size / h0, size / w0)
+        dw, dh = (size - w0 * r) / 2, (size - h0 * r) / 2
+        d = d.copy()
+        d[:, [0, 2]] = d[:, [0, 2]].clip(dw, dw + w0 * r)
+        d[:, [1, 3]] = d[:, [1, 3]].clip(dh, dh + h0 * r)
+        out.append(d)
     return out
 
 
@@ -266,7 +282,7 @@ def main():
     model, meta = load_detector(det_path)
     size = int(meta.get("imgsz", "320"))
     imgs, gts = load_detection_set(ds, size)
-    dets = detect(model, imgs)
+    dets = clip_to_images(detect(model, imgs), ds, size)
     det = detection_metrics(dets, gts)
     by_vis = recall_by_visibility(ds, dets, gts)
     print("detection", det, by_vis, flush=True)

@@ -75,22 +75,41 @@ impl Yolov5 {
         height: usize,
         cfg: &NmsConfig,
     ) -> Result<Vec<ImageDetections>> {
+        let per_image = self.detect_each(images, width, height, std::slice::from_ref(cfg))?;
+        Ok(per_image.into_iter().map(|mut d| d.remove(0)).collect())
+    }
+
+    /// [`Yolov5::detect`] with several NMS settings on one forward pass: per image, one result
+    /// per entry of `cfgs`, in order. An evaluation scores AP on every detection from confidence
+    /// 0.001 while the pipeline acts on those above 0.25; the network runs once for both.
+    pub fn detect_each(
+        &mut self,
+        images: &[&Image],
+        width: usize,
+        height: usize,
+        cfgs: &[NmsConfig],
+    ) -> Result<Vec<Vec<ImageDetections>>> {
         if images.is_empty() {
             return Ok(vec![]);
         }
         graph::check_input(Shape::new(images.len(), 3, height, width))?;
-        cfg.check()?;
-        halve_on_limit(images, &mut |part| self.detect_batch(part, width, height, cfg), &extend)
+        if cfgs.is_empty() {
+            return Err(Error::invalid("detect_each needs at least one NMS setting"));
+        }
+        for cfg in cfgs {
+            cfg.check()?;
+        }
+        halve_on_limit(images, &mut |part| self.detect_batch(part, width, height, cfgs), &extend)
     }
 
-    /// [`Yolov5::detect`] on one batch, as large as given.
+    /// [`Yolov5::detect_each`] on one batch, as large as given.
     fn detect_batch(
         &mut self,
         images: &[&Image],
         width: usize,
         height: usize,
-        cfg: &NmsConfig,
-    ) -> Result<Vec<ImageDetections>> {
+        cfgs: &[NmsConfig],
+    ) -> Result<Vec<Vec<ImageDetections>>> {
         let s = Shape::new(images.len(), 3, height, width);
         let exe = self.runner.executable(s, false)?;
         let boxes = self.pre.prepare_letterbox(images, exe.input_buffer("images")?, width as u32, height as u32)?;
@@ -102,14 +121,17 @@ impl Yolov5 {
             .map(|(_, t)| t)
             .ok_or_else(|| Error::invalid("no pred output"))?;
         pred.check_finite("the detector's output `pred`")?;
-        let per_image = nms(&pred, cfg)?;
-        Ok(per_image
-            .into_iter()
-            .zip(boxes)
-            .zip(images)
-            .map(|((dets, lb), img)| ImageDetections {
-                letterbox: lb,
-                detections: dets.iter().map(|d| d.unletterbox(&lb, img.width, img.height)).collect(),
+        let per_cfg = cfgs.iter().map(|cfg| nms(&pred, cfg)).collect::<Result<Vec<_>>>()?;
+        Ok((0..images.len())
+            .map(|i| {
+                let (lb, img) = (boxes[i], images[i]);
+                per_cfg
+                    .iter()
+                    .map(|per_image| ImageDetections {
+                        letterbox: lb,
+                        detections: per_image[i].iter().map(|d| d.unletterbox(&lb, img.width, img.height)).collect(),
+                    })
+                    .collect()
             })
             .collect())
     }
