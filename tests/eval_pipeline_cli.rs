@@ -38,6 +38,12 @@ fn five_frames_give_every_table_and_a_pose_on_the_clear_view() {
     assert_eq!(j["perception"]["detector"].as_array().unwrap().len(), 2);
     assert_eq!(j["perception"]["keypoints"].as_array().unwrap().len(), 3);
     assert!(j["approach"].as_array().is_some_and(|a| !a.is_empty()));
+    // Frame by frame: the robot drives towards the trolley, so the distance falls.
+    let frames = j["approach_per_frame"].as_array().expect("approach_per_frame");
+    assert_eq!(frames.len(), 2, "{frames:?}");
+    let d = |k: usize| frames[k]["distance_m"].as_f64().unwrap();
+    assert!(d(1) < d(0) && d(1) > 0.0, "{frames:?}");
+    assert_eq!(frames[1]["frame"], 1);
     for f in ["no_occlusion.png", "static_obstacles.png", "occupied_trolley.png"] {
         assert!(out.join(f).exists(), "{f} missing");
     }

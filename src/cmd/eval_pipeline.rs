@@ -14,8 +14,9 @@ use hpps::Pose2;
 use hpps_models::nms::Detection;
 use hpps_models::nms::NmsConfig;
 use hpps_sim::eval::pipeline::{
-    approach_json, condition_scene, format_approach, iou, pose_error, render_approach_frame, render_condition_frame,
-    sequence_from_net, ApproachRow, NetDetection, NetFrame, NetTrolley, PerceptionTally, TruthFrame,
+    approach_frames_json, approach_json, condition_scene, format_approach, iou, pose_error, render_approach_frame,
+    render_condition_frame, sequence_from_net, ApproachRow, NetDetection, NetFrame, NetTrolley, PerceptionTally,
+    TruthFrame,
 };
 use hpps_sim::eval::scene::Condition;
 use hpps_sim::eval::{format_report, prepare_out_dir, run_sequence, write_plots, EvalConfig};
@@ -210,6 +211,7 @@ pub fn run(a: Args) -> CliResult {
         "seed": a.seed, "frames_per_condition": a.frames, "stride": a.stride, "approach_frames": a.approach_frames,
         "weights": {"detector": a.nets.detector, "keypoints": a.nets.keypoints, "orientation": a.nets.orientation_path()},
         "localization": table, "perception": tally.to_json(&names), "approach": approach_json(&rows),
+        "approach_per_frame": approach_frames_json(&rows),
         "frames_run": frames_run, "seconds": secs,
     });
     let jpath = a.out.join("pipeline.json");

@@ -743,6 +743,22 @@ pub fn approach_json(rows: &[ApproachRow]) -> serde_json::Value {
     serde_json::json!(parts)
 }
 
+/// One entry per approach frame (distance, per-frame and filtered errors), so that a bad third
+/// in [`approach_json`] can be traced to the frames that made it.
+pub fn approach_frames_json(rows: &[ApproachRow]) -> serde_json::Value {
+    let err = |e: Option<(f64, f64)>, k: usize| e.map(|x| if k == 0 { x.0 } else { x.1.to_degrees() });
+    let frames: Vec<serde_json::Value> = rows
+        .iter()
+        .enumerate()
+        .map(|(k, r)| {
+            serde_json::json!({"frame": k, "distance_m": r.distance, "visible": r.visible,
+                "raw_pos_m": err(r.raw, 0), "raw_yaw_deg": err(r.raw, 1),
+                "mmaf_pos_m": err(r.filtered, 0), "mmaf_yaw_deg": err(r.filtered, 1)})
+        })
+        .collect();
+    serde_json::json!(frames)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
