@@ -161,6 +161,28 @@ def hsv_jitter(img, rng, hgain=0.015, sgain=0.5, vgain=0.35):
 # Crops for the keypoint / orientation net
 # ---------------------------------------------------------------------------------------------
 
+def random_affine(img, boxes, rng, scale=0.3, translate=0.1, min_area=0.1):
+    """YOLOv5's scale/translate augmentation on a letterboxed detector image: zoom by a factor
+    in [1 - scale, 1 + scale] about the centre and shift by up to `translate` of the side, gray
+    114 outside. Boxes ([n, 5] = class, x0, y0, x1, y1 in pixels) are moved, clipped to the image,
+    and dropped when under 2 px on a side or under `min_area` of their zoomed area (YOLOv5's
+    `box_candidates`): a zoom in makes trolleys cut by the edge, a zoom out small ones."""
+    h, w = img.shape[:2]
+    s = rng.uniform(1 - scale, 1 + scale)
+    tx, ty = rng.uniform(-translate, translate, 2) * (w, h)
+    m = np.array([[s, 0, (1 - s) * w / 2 + tx], [0, s, (1 - s) * h / 2 + ty]], np.float64)
+    out = cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LINEAR, borderValue=(114, 114, 114))
+    b = boxes.copy()
+    b[:, [1, 3]] = b[:, [1, 3]] * s + m[0, 2]
+    b[:, [2, 4]] = b[:, [2, 4]] * s + m[1, 2]
+    full = (b[:, 3] - b[:, 1]) * (b[:, 4] - b[:, 2])
+    b[:, [1, 3]] = b[:, [1, 3]].clip(0, w)
+    b[:, [2, 4]] = b[:, [2, 4]].clip(0, h)
+    bw, bh = b[:, 3] - b[:, 1], b[:, 4] - b[:, 2]
+    keep = (bw > 2) & (bh > 2) & (bw * bh > min_area * np.maximum(full, 1e-9))
+    return out, b[keep]
+
+
 def randomise_domain(crop, rng):
     """Photometric domain randomisation on a uint8 RGB crop: Gaussian blur or motion-free defocus,
     per-pixel sensor noise, and JPEG re-encoding, each with its own probability, so the nets do

@@ -20,7 +20,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 from common import (TOOLS, Budget, export_state, log, refuse_existing, save_checkpoint, save_curves,  # noqa: E402
                     save_weights, setup)
-from data import NAMES, DataError, SynthDataset, hsv_jitter, load_detection_set, randomise_domain  # noqa: E402
+from data import (NAMES, DataError, SynthDataset, hsv_jitter, load_detection_set, random_affine,  # noqa: E402
+                  randomise_domain)
 from yolo_loss import YoloLoss, init_detect_biases, raw_forward  # noqa: E402
 
 sys.path.insert(0, TOOLS)
@@ -48,12 +49,15 @@ class ModelEMA:
                     v.copy_(msd[k])
 
 
-def make_batch(imgs, labels, idx, rng, augment, size, randomise=False):
-    """uint8 images -> float tensor [B,3,S,S] /255 and targets [nt, 6] (normalised cxcywh)."""
+def make_batch(imgs, labels, idx, rng, augment, size, randomise=False, zoom=None):
+    """uint8 images -> float tensor [B,3,S,S] /255 and targets [nt, 6] (normalised cxcywh).
+    `zoom`: (scale, translate) of `random_affine`, applied to half the images."""
     xs, ts = [], []
     for bi, i in enumerate(idx):
         img = imgs[i]
         b = labels[i].copy()
+        if augment and zoom and rng.uniform() < 0.5:
+            img, b = random_affine(img, b, rng, *zoom)
         if augment:
             if rng.uniform() < 0.5:
                 img = img[:, ::-1]
@@ -104,6 +108,9 @@ def main():
     ap.add_argument("--wd", type=float, default=5e-4)
     ap.add_argument("--init-from", help="start from these weights (a yolov5n safetensors, e.g. the bundled detector)")
     ap.add_argument("--randomise", action="store_true", help="blur, noise and JPEG domain randomisation")
+    ap.add_argument("--scale", type=float, default=0.0,
+                    help="zoom half the images by 1 +- SCALE with --translate shifts (YOLOv5's scale/translate); 0: off")
+    ap.add_argument("--translate", type=float, default=0.1, help="shift of --scale's zoom, share of the side")
     ap.add_argument("--curves", help="training curves PNG (default: beside --out)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
@@ -170,7 +177,8 @@ def main():
             frac = (spent + budget.elapsed()) / total
             for gi, g in enumerate(opt.param_groups):
                 g["lr"] = args.lr * lr_factor(frac)
-            x, t = make_batch(imgs, labels, perm[s:s + args.batch], rng, True, args.imgsz, args.randomise)
+            zoom = (args.scale, args.translate) if args.scale > 0 else None
+            x, t = make_batch(imgs, labels, perm[s:s + args.batch], rng, True, args.imgsz, args.randomise, zoom)
             loss, parts = loss_fn(raw_forward(model, x), t)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -196,7 +204,8 @@ def main():
     export(ema.ema, args.out, args.imgsz, {"train_steps": str(step), "train_epochs": str(epoch),
                                            "train_minutes": f"{spent / 60:.1f}", "seed": str(args.seed),
                                            "init_from": os.path.basename(args.init_from) if args.init_from else "scratch",
-                                           "augment": "flip, HSV" + (", blur, noise, JPEG" if args.randomise else "")})
+                                           "augment": "flip, HSV" + (", blur, noise, JPEG" if args.randomise else "")
+                                           + (f", zoom {args.scale} shift {args.translate}" if args.scale > 0 else "")})
     save_curves(logfile, curves, fields)
     log(f"done: {step} steps, {epoch} epochs, {spent / 60:.1f} min; wrote {args.out} and {args.ckpt}", logfile)
 
