@@ -60,6 +60,14 @@ fn four_rendered_images_are_scored_against_their_labels() {
     assert_eq!(rows.len(), 6, "one row per idle trolley");
     let matched: u64 = kp.iter().map(|b| b["matched"].as_u64().unwrap()).sum();
     assert_eq!(rows.iter().filter(|r| r["matched"] == true).count() as u64, matched, "{rows:?}");
+    // Each row lists its visible keypoints; over the rows they are the tables' keypoints and hits.
+    let kps: Vec<&serde_json::Value> = rows.iter().filter_map(|r| r["keypoints"].as_array()).flatten().collect();
+    assert_eq!(kps.len() as u64, kp.iter().map(|b| b["keypoints"].as_u64().unwrap()).sum::<u64>(), "{kps:?}");
+    let hits = kps.iter().filter(|k| k["hit"] == true).count() as f64;
+    let table_hits: f64 =
+        kp.iter().filter_map(|b| Some(b["within_0.1_box"].as_f64()? * b["keypoints"].as_u64()? as f64)).sum();
+    assert!((hits - table_hits).abs() < 1e-6, "{hits} hits in the rows, {table_hits} in the table");
+    assert!(kps.iter().all(|k| k["truth"].as_array().is_some_and(|t| t.len() == 2)), "{kps:?}");
     let located_rows = rows.iter().filter(|r| r["position_error_m"].is_number()).count() as u64;
     let located_all: u64 = p["located"].as_array().unwrap().iter().map(|b| b["located"].as_u64().unwrap()).sum();
     assert_eq!(located_rows, located_all, "{rows:?}");

@@ -88,7 +88,25 @@ fn trolley_row(image: &Path, t: &TrolleyLabel, n: Option<&NetTrolley>) -> serde_
         "net_yaw_error_deg": n.and_then(|n| n.yaw).map(|y| deg(y, t.yaw_relative)),
         "position_error_m": located.map(|e| e.0), "yaw_error_deg": located.map(|e| e.1.to_degrees()),
         "flipped_by_geometry": n.and_then(|n| n.relabel.as_ref()).map(|r| r.flipped),
+        "keypoints": n.map(|n| keypoint_rows(t, n)),
     })
+}
+
+/// Each visible keypoint of `t` (v = 2): where the pipeline put it, if anywhere, and whether that
+/// is within 0.1 × the full box's longer side, the accuracy criterion of the tables.
+fn keypoint_rows(t: &TrolleyLabel, n: &NetTrolley) -> Vec<serde_json::Value> {
+    let side = t.bbox_full.map(|f| (f[2] - f[0]).max(f[3] - f[1]));
+    t.keypoints
+        .iter()
+        .enumerate()
+        .filter(|(_, k)| k.visibility == 2)
+        .map(|(j, k)| {
+            let p = n.keypoints.iter().find(|p| p.id == j);
+            let err = p.map(|p| (p.u - k.u).hypot(p.v - k.v));
+            serde_json::json!({"joint": j, "truth": [k.u, k.v], "found": p.map(|p| [p.u, p.v]),
+                "error_px": err, "hit": err.zip(side).map(|(e, s)| e <= 0.1 * s)})
+        })
+        .collect()
 }
 
 /// Runs `hpps eval-dataset`.
