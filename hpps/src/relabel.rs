@@ -20,6 +20,12 @@
 //! more than the visible half, and reading that half as the hidden side puts the trolley
 //! beside where it stands with the rest of it outside the crop, where nothing would count
 //! it missing; the detector saw the whole picture and boxed no more of the trolley.
+//! The detector's box is also a bound of its own ([`View::detected`]): the trolley's body,
+//! placed where a reading puts it, must cover the box, since the box is of the trolley's
+//! visible part. Close up, with the near wheels at the image's bottom edge and no peak there,
+//! reading the far wheels as the near pair shifts the trolley by its wheelbase (0.65 m) away
+//! from the camera, and its body then ends well above the box's bottom edge
+//! ([`BOX_SLACK`], [`BOX_SIGMA`]).
 //! [`resolve`] does the same for one labelled keypoint per joint (a mirror swap
 //! free, other labels not allowed).
 use crate::camera::CameraSetup;
@@ -47,6 +53,30 @@ pub const MAX_PEAKS: usize = 8;
 /// What a joint costs that the labelling puts in view but no peak was given to: less than
 /// leaving out a peak, since people and the trolley's own body hide joints.
 pub const MISSING_COST: f64 = 0.25 * DROP_COST;
+/// Share of the detected box's longer side by which the box may reach beyond the body's
+/// projection at no cost: the rendered trolley overflows its body box by up to 4 % of it at
+/// the true pose (held-out sets), and the detector's boxes are a few pixels off.
+pub const BOX_SLACK: f64 = 0.05;
+/// Beyond [`BOX_SLACK`], each further share of the box's longer side this large costs as
+/// much as the per-keypoint centres one [`CENTRE_SIGMA`] apart.
+pub const BOX_SIGMA: f64 = 0.05;
+
+/// Where the trolley was seen, what [`resolve_peaks`] checks a reading against.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct View {
+    /// (u0, v0, u1, v1), pixels: where a joint could have been seen (the picture); all
+    /// zero for nowhere, when no joint is known to be missing.
+    pub picture: [f64; 4],
+    /// The detector's box (x0, y0, x1, y1, pixels) of the trolley's visible part.
+    pub detected: Option<[f64; 4]>,
+}
+
+impl View {
+    /// The whole picture, no box.
+    pub fn picture(picture: [f64; 4]) -> View {
+        View { picture, detected: None }
+    }
+}
 
 /// One heatmap peak: a place in the image (pixels) where the keypoint net sees a joint, and
 /// the response of every joint's map there (`scores[j]`, heatmap values).
@@ -170,7 +200,8 @@ pub fn resolve(
         screen_keypoints(setup, model, kps, p).iter().map(|o| o.result == Err(Rejection::Duplicate)).collect();
     let pick =
         |dup: bool| -> Vec<KeypointObs> { kps.iter().zip(&is_dup).filter(|d| *d.1 == dup).map(|d| *d.0).collect() };
-    let (mut out, yaw, r) = resolve_peaks(setup, model, &peaks_from_labels(model, &pick(false)), [0.0; 4], yaw, p);
+    let (mut out, yaw, r) =
+        resolve_peaks(setup, model, &peaks_from_labels(model, &pick(false)), View::default(), yaw, p);
     out.extend(pick(true));
     (out, yaw, r)
 }
@@ -187,7 +218,7 @@ struct Reading {
 struct Search<'a> {
     setup: &'a CameraSetup,
     model: &'a TrolleyModel,
-    region: [f64; 4],
+    view: View,
     readings: Vec<Vec<Reading>>,
     drop: Vec<f64>,
     thetas: [f64; 2],
@@ -220,7 +251,7 @@ impl Search<'_> {
     /// with yaw θ, projects into the view region in front of the camera.
     fn missing(&self, centre: [f64; 2], theta: f64) -> f64 {
         let pose = Pose2::new(centre[0], centre[1], theta);
-        let [u0, v0, u1, v1] = self.region;
+        let [u0, v0, u1, v1] = self.view.picture;
         (0..self.model.len())
             .filter(|&l| !self.used[l])
             .filter(|&l| {
@@ -229,6 +260,19 @@ impl Search<'_> {
             })
             .count() as f64
             * MISSING_COST
+    }
+
+    /// The cost of the detected box reaching beyond the trolley body's projection for the
+    /// trolley at `centre` with yaw θ: the overflow of its four sides as a share of its longer
+    /// side, less [`BOX_SLACK`], in units of [`BOX_SIGMA`], squared. Zero without a box or when
+    /// a corner of the body is behind the camera.
+    fn outside_box(&self, centre: [f64; 2], theta: f64) -> f64 {
+        let Some([x0, y0, x1, y1]) = self.view.detected else { return 0.0 };
+        let pose = Pose2::new(centre[0], centre[1], theta);
+        let Some([u0, v0, u1, v1]) = body_box(self.setup, self.model, &pose, self.view.picture) else { return 0.0 };
+        let over = (u0 - x0).max(0.0) + (v0 - y0).max(0.0) + (x1 - u1).max(0.0) + (y1 - v1).max(0.0);
+        let share = over / (x1 - x0).max(y1 - y0).max(1.0);
+        ((share - BOX_SLACK).max(0.0) / BOX_SIGMA).powi(2)
     }
 
     fn run(&mut self, i: usize, cost: f64) {
@@ -242,7 +286,8 @@ impl Search<'_> {
             for f in 0..2 {
                 let (spread, _, centre) = self.spread(self.thetas[f]);
                 let flip = if f == 1 { self.flip_cost } else { 0.0 };
-                let total = cost + spread + flip + self.missing(centre, self.thetas[f]);
+                let theta = self.thetas[f];
+                let total = cost + spread + flip + self.missing(centre, theta) + self.outside_box(centre, theta);
                 if self.best.as_ref().is_none_or(|b| total < b.0) {
                     self.best = Some((total, self.chosen.clone(), f));
                 }
@@ -261,6 +306,24 @@ impl Search<'_> {
         }
         self.run(i + 1, cost + self.drop[i]);
     }
+}
+
+/// The box (u0, v0, u1, v1, pixels) of the trolley body's eight corners at `pose`, clipped to
+/// `picture` when that is not empty; `None` when a corner is behind the camera.
+fn body_box(setup: &CameraSetup, model: &TrolleyModel, pose: &Pose2, picture: [f64; 4]) -> Option<[f64; 4]> {
+    let b = model.body;
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for corner in 0..8 {
+        let sign = |bit: usize| if corner >> bit & 1 == 1 { 0.5 } else { -0.5 };
+        let [x, y] = pose.transform_point([sign(0) * b.length, sign(1) * b.width]);
+        let q = setup.project_base(DVec3::new(x, y, (sign(2) + 0.5) * b.height))?;
+        (lo, hi) = (lo.min(q), hi.max(q));
+    }
+    let [u0, v0, u1, v1] = picture;
+    if u1 > u0 && v1 > v0 {
+        (lo, hi) = (lo.max(DVec2::new(u0, v0)), hi.min(DVec2::new(u1, v1)));
+    }
+    Some([lo.x, lo.y, hi.x, hi.y])
 }
 
 /// The joints left without a peak that the pose puts within a kept peak's reach of the joint
@@ -292,15 +355,15 @@ fn shared_joints(search: &Search, peaks: &[&Peak], pose: Pose2, min_conf: f64) -
         .collect()
 }
 
-/// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc);
-/// `region` (u0, v0, u1, v1, pixels) is where a joint could have been seen: the picture. Returns the kept points as labelled keypoints (by label), the yaw input to use and what
+/// Chooses the labelling and yaw for the heatmap peaks of one crop (see the module doc),
+/// seen in `view` (the picture and the detector's box). Returns the kept points as labelled keypoints (by label), the yaw input to use and what
 /// was done. A peak none of whose labels passes the geometry's guards is passed on with its
 /// best label (when free), so `locate` still reports why.
 pub fn resolve_peaks(
     setup: &CameraSetup,
     model: &TrolleyModel,
     peaks: &[Peak],
-    region: [f64; 4],
+    view: View,
     yaw: &YawInput,
     p: &GeometryParams,
 ) -> (Vec<KeypointObs>, YawInput, Relabeling) {
@@ -355,7 +418,7 @@ pub fn resolve_peaks(
     let mut search = Search {
         setup,
         model,
-        region,
+        view,
         readings,
         drop,
         thetas: [theta0, wrap_angle(theta0 + PI)],
@@ -526,7 +589,8 @@ mod tests {
                 reach: 0.0,
             });
             let image = [0.0, 0.0, 640.0, 480.0];
-            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, image, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+            let (kps, y, r) =
+                resolve_peaks(&s, &m, &peaks, View::picture(image), &robot_yaw(pose.theta + 0.02, 0.05), &p);
             let truth = observe(&s, &m, &pose);
             assert_eq!(kps.len(), truth.len(), "{pose:?}: {r:?}");
             for k in &kps {
@@ -558,7 +622,7 @@ mod tests {
                 .filter(|q| (q.u - at(5).u).hypot(q.v - at(5).v) > 1e-9)
                 .map(|q| Peak { reach, ..q })
                 .collect();
-            let (kps, _, r) = resolve_peaks(&s, &m, &peaks, image, &yaw, &p);
+            let (kps, _, r) = resolve_peaks(&s, &m, &peaks, View::picture(image), &yaw, &p);
             assert_eq!(kps.len(), 5, "one peak, one label, for the position: {kps:?}");
             assert_eq!(r.shared.len(), shared as usize, "reach {reach:.1} px: {r:?}");
             if let Some(k) = r.shared.first() {
@@ -587,13 +651,54 @@ mod tests {
                 .collect();
             let wheels: Vec<&Peak> = peaks.iter().filter(|q| q.scores[0] > 0.5).collect();
             assert_eq!(wheels.len(), 2, "{pose:?}: only one pair in view");
-            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, image, &robot_yaw(pose.theta, 0.05), &p);
+            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, View::picture(image), &robot_yaw(pose.theta, 0.05), &p);
             let ids: Vec<usize> = kps.iter().filter(|k| k.id < 4).map(|k| k.id).collect();
             assert_eq!(ids, far, "{pose:?}: {r:?}");
             let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
             assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 1e-6, "{pose:?}: {:?}", e.pose);
         }
     }
+    #[test]
+    fn close_up_the_detected_box_tells_the_far_wheels_from_the_near_ones() {
+        // Front towards the camera at 1.5-2 m, all four wheels in the picture, but the net
+        // found only the far (rear) pair, and ranks it as the front pair: the near wheels at the
+        // picture's bottom edge and the handles gave no peak. Read as the near pair, the trolley stands a wheelbase farther
+        // and misses as many joints in view as the right reading; but its body would then end
+        // well above the bottom of the detector's box.
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let mut misread = 0;
+        for pose in [Pose2::new(1.5, 0.05, PI - 0.1), Pose2::new(1.7, -0.1, PI + 0.15), Pose2::new(2.0, 0.15, PI)] {
+            let seen = observe(&s, &m, &pose);
+            let inside = |k: &KeypointObs| k.u >= 0.0 && k.u < image[2] && k.v >= 0.0 && k.v < image[3];
+            assert_eq!(seen.iter().filter(|k| k.id < 4 && inside(k)).count(), 4, "{pose:?}: four wheels in view");
+            // The net's maps rank the front-wheel labels first there: it took them for the near pair.
+            let peaks: Vec<Peak> = seen
+                .iter()
+                .filter(|k| k.id == 2 || k.id == 3)
+                .map(|k| {
+                    let scores = (0..m.len()).map(|l| [0.9, 0.9, 0.6, 0.6, 0.02, 0.02][l]).collect();
+                    Peak { u: k.u, v: k.v, scores, reach: 0.0 }
+                })
+                .collect();
+            // The detector's box: the body as the picture shows it, a few pixels tight.
+            let b = body_box(&s, &m, &pose, image).unwrap();
+            let detected = [b[0] + 3.0, b[1] + 3.0, b[2] - 3.0, b[3] - 3.0];
+            let off = |view: View| {
+                let (kps, y, _) = resolve_peaks(&s, &m, &peaks, view, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+                let e = locate_labelled(&s, &m, &kps, &y, &p).estimate.unwrap();
+                (e.pose.x - pose.x).hypot(e.pose.y - pose.y)
+            };
+            let with_box = off(View { picture: image, detected: Some(detected) });
+            assert!(with_box < 0.05, "{pose:?}: {with_box} m off with the box");
+            if off(View::picture(image)) > 0.4 {
+                misread += 1;
+            }
+        }
+        assert!(misread > 0, "without the box, the far pair passes for the near one at least once");
+    }
+
     #[test]
     fn a_half_hidden_trolley_is_read_against_the_whole_picture_not_its_crop() {
         let (s, m, _) = setup();
@@ -620,7 +725,7 @@ mod tests {
             let crop = [cu - 0.375 * h, cv - 0.5 * h, cu + 0.375 * h, cv + 0.5 * h];
             let yaw = robot_yaw(pose.theta + 0.02, 0.05);
             let off = |region: [f64; 4]| {
-                let (kps, y, _) = resolve_peaks(&s, &m, &peaks, region, &yaw, &p);
+                let (kps, y, _) = resolve_peaks(&s, &m, &peaks, View::picture(region), &yaw, &p);
                 let e = locate_labelled(&s, &m, &kps, &y, &p).estimate.unwrap();
                 (e.pose.x - pose.x).hypot(e.pose.y - pose.y)
             };

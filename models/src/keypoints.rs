@@ -82,8 +82,48 @@ impl CropHeatmaps {
                 }
             }
         }
-        best.map(|(s, xx, yy)| (decode_peak(plane, w, h, xx, yy, &self.crop), s))
+        best.map(|(s, xx, yy)| (locate_peak(plane, w, h, xx, yy, &self.crop), s))
     }
+}
+
+/// Where the peak at cell (`x`, `y`) of one `w` x `h` map is, in original image pixels.
+///
+/// The targets are Gaussians (σ 2 cells), so the log of the map near a peak is a quadratic:
+/// fitted to the 3x3 cells around a local maximum (gradient and Hessian by central
+/// differences, the idea of DARK, Zhang et al. 2020), its vertex is the peak to a fraction of a
+/// cell, where HRNet's quarter-cell shift ([`decode_peak`]) is off by up to a quarter of a cell:
+/// at docking range a cell is 10-17 image pixels, and the paper's criterion allows 6. Where the
+/// fit does not apply (a border cell, a cell that is no local maximum, a non-positive cell, a
+/// log that is not concave) it is HRNet's decode. The official decode stays the GPU's
+/// ([`hpps_runtime::reference::heatmap_decode`]), which the parity goldens check.
+pub fn locate_peak(plane: &[f32], w: usize, h: usize, x: usize, y: usize, crop: &Crop) -> [f64; 2] {
+    let fallback = || decode_peak(plane, w, h, x, y, crop);
+    if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
+        return fallback();
+    }
+    let at = |dx: isize, dy: isize| plane[(y as isize + dy) as usize * w + (x as isize + dx) as usize] as f64;
+    let c = at(0, 0);
+    let cells = [-1isize, 0, 1].iter().flat_map(|&dy| [-1isize, 0, 1].map(|dx| at(dx, dy))).collect::<Vec<_>>();
+    if cells.iter().any(|&v| !(v > 0.0) || v > c) {
+        return fallback();
+    }
+    let l = |dx: isize, dy: isize| at(dx, dy).ln();
+    let (gx, gy) = (0.5 * (l(1, 0) - l(-1, 0)), 0.5 * (l(0, 1) - l(0, -1)));
+    let hxx = l(1, 0) - 2.0 * l(0, 0) + l(-1, 0);
+    let hyy = l(0, 1) - 2.0 * l(0, 0) + l(0, -1);
+    let hxy = 0.25 * (l(1, 1) - l(1, -1) - l(-1, 1) + l(-1, -1));
+    let det = hxx * hyy - hxy * hxy;
+    if !(hxx < 0.0 && det > 0.0) {
+        return fallback();
+    }
+    // The vertex of the quadratic: -H⁻¹ g, within the half cell a local maximum can be off.
+    let ox = (-(hyy * gx - hxy * gy) / det).clamp(-0.5, 0.5);
+    let oy = (-(hxx * gy - hxy * gx) / det).clamp(-0.5, 0.5);
+    let sc = crop.scale[0] as f64 * 200.0 / w as f64;
+    [
+        crop.center[0] as f64 + (x as f64 + ox - w as f64 * 0.5) * sc,
+        crop.center[1] as f64 + (y as f64 + oy - h as f64 * 0.5) * sc,
+    ]
 }
 
 /// Heatmap local maxima below this value are not peaks (the geometry's `min_conf` is 0.2).
@@ -98,9 +138,7 @@ pub const MAX_PEAKS: usize = 12;
 /// pooled across joints (within [`PEAK_MERGE_CELLS`] cells they are one place), each with the
 /// largest response of every joint's map within that distance. A net that cannot tell the
 /// wheels apart gives each wheel map a peak at every wheel; pooled, that is one peak per
-/// wheel, responding to all four wheel labels. Positions use HRNet's decode (quarter-cell
-/// shift towards the larger neighbour, then the crop's affine), so the strongest peak of a
-/// joint is where [`hpps_runtime::reference::heatmap_decode`] puts it.
+/// wheel, responding to all four wheel labels. Positions are [`locate_peak`]'s.
 pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop) -> Vec<Peak> {
     let plane = |j: usize| &hm[j * h * w..(j + 1) * h * w];
     let mut maxima = vec![];
@@ -136,7 +174,7 @@ pub fn heatmap_peaks(hm: &[f32], joints: usize, h: usize, w: usize, crop: &Crop)
     places
         .into_iter()
         .map(|(j, x, y)| {
-            let [u, v] = decode_peak(plane(j), w, h, x, y, crop);
+            let [u, v] = locate_peak(plane(j), w, h, x, y, crop);
             let r = PEAK_MERGE_CELLS;
             // Maxima within `r` cells (either way) were merged into this one: joints that
             // close look alike.
@@ -410,7 +448,7 @@ mod tests {
         let wheel = &peaks[2];
         assert!((wheel.scores[0] - 0.7).abs() < 1e-6 && (wheel.scores[1] - 0.75).abs() < 1e-6, "{wheel:?}");
         assert!((wheel.scores[2] - 0.6).abs() < 1e-6 && wheel.scores[3] < 0.01, "{wheel:?}");
-        // Each joint's strongest peak is the reference decode of that joint's map.
+        // Blobs centred on cells: each joint's strongest peak is where the reference decode puts it.
         let t = Tensor::new(Shape::new(1, 4, 64, 48), hm.iter().map(|&v| v as f64).collect());
         let decoded = heatmap_decode(&t, &[crop]);
         for (j, d) in decoded.iter().enumerate() {
@@ -453,6 +491,39 @@ mod tests {
         assert!(maps.strongest_near(0, fu, fv, 2).is_some_and(|(_, s)| s == 0.0), "nothing responds there");
         assert!(maps.strongest_near(0, 300.0 + 30.0 * sc, v, 2).is_none(), "off the heatmap");
         assert!(maps.strongest_near(1, u, v, 2).is_none(), "no map for joint 1");
+    }
+
+    #[test]
+    fn a_gaussian_peak_between_cells_is_located_to_a_fraction_of_a_cell() {
+        let crop = Crop { center: [300.0, 200.0], scale: [0.96, 1.28] };
+        let sc = 0.96 * 200.0 / 48.0;
+        let (mut fit, mut quarter) = (0.0f64, 0.0f64);
+        for &(bx, by) in &[(17.3f32, 40.7f32), (30.5, 12.2), (8.9, 55.45), (24.0, 32.0), (40.2, 20.6)] {
+            let hm = maps(1, &[(0, bx, by, 0.8)]);
+            let peaks = heatmap_peaks(&hm, 1, 64, 48, &crop);
+            assert_eq!(peaks.len(), 1, "{peaks:?}");
+            let truth = (300.0 + (bx as f64 - 24.0) * sc, 200.0 + (by as f64 - 32.0) * sc);
+            let err = |u: f64, v: f64| (u - truth.0).abs().max((v - truth.1).abs()) / sc;
+            fit = fit.max(err(peaks[0].u, peaks[0].v));
+            let (x, y) = ((bx.round()) as usize, (by.round()) as usize);
+            let [qu, qv] = decode_peak(&hm, 48, 64, x, y, &crop);
+            quarter = quarter.max(err(qu, qv));
+        }
+        assert!(fit < 0.01, "fitted peak {fit} cells off");
+        assert!(quarter > 0.2, "HRNet's quarter shift is up to a quarter cell off ({quarter})");
+    }
+
+    #[test]
+    fn a_map_the_fit_does_not_apply_to_gets_the_quarter_shift() {
+        let crop = Crop { center: [300.0, 200.0], scale: [0.96, 1.28] };
+        // A peak with a zero neighbour (no log), and one on the border.
+        let mut hm = vec![0.0f32; 64 * 48];
+        hm[20 * 48 + 10] = 0.9;
+        hm[20 * 48 + 11] = 0.5;
+        hm[30] = 0.7;
+        for &(x, y) in &[(10usize, 20usize), (30, 0)] {
+            assert_eq!(locate_peak(&hm, 48, 64, x, y, &crop), decode_peak(&hm, 48, 64, x, y, &crop));
+        }
     }
 
     #[test]

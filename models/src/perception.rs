@@ -31,7 +31,7 @@ use crate::yolov5::Yolov5;
 use hpps::filter::{rotate_covariance, Cov3};
 use hpps::geometry::{locate_labelled, GeometryParams, KeypointObs, TrolleyEstimate};
 use hpps::orientation::{decode_standard, OrientationEstimate};
-use hpps::relabel::{resolve_peaks, Relabeling};
+use hpps::relabel::{resolve_peaks, Relabeling, View};
 use hpps::ros::{PoseWithCovarianceStamped, BASE_FOOTPRINT, ODOM};
 use hpps::tracker::{Tracker, TrackerParams};
 use hpps::{CameraSetup, Pose2, TrolleyModel};
@@ -424,9 +424,13 @@ impl Perception {
                         // The whole picture, not the crop: the crop is cut from the visible box, and
                         // a reading that puts joints outside it but in the picture claims parts of
                         // the trolley the detector did not see (`hpps::relabel` module doc).
-                        let region = [0.0, 0.0, img.width as f64, img.height as f64];
+                        let d = &detection;
+                        let view = View {
+                            picture: [0.0, 0.0, img.width as f64, img.height as f64],
+                            detected: Some([d.x0, d.y0, d.x1, d.y1].map(f64::from)),
+                        };
                         (labelled, yaw, relabel) =
-                            resolve_peaks(&self.setup, &self.model, &p.peaks, region, &yaw, &self.geometry);
+                            resolve_peaks(&self.setup, &self.model, &p.peaks, view, &yaw, &self.geometry);
                     }
                     let mut e = locate_labelled(&self.setup, &self.model, &labelled, &yaw, &self.geometry).estimate?;
                     if self.geometry.relabel {
