@@ -67,8 +67,10 @@ pub struct View {
     /// (u0, v0, u1, v1), pixels: where a joint could have been seen (the picture); all
     /// zero for nowhere, when no joint is known to be missing.
     pub picture: [f64; 4],
-    /// The detector's box (x0, y0, x1, y1, pixels) of the trolley's visible part.
-    pub detected: Option<[f64; 4]>,
+    /// The detector's box (x0, y0, x1, y1, pixels) of the trolley's visible part, and its
+    /// confidence, which scales what the box costs a reading: a box the detector is unsure of
+    /// is more often two trolleys boxed as one, or a trolley with what stands beside it.
+    pub detected: Option<([f64; 4], f64)>,
 }
 
 impl View {
@@ -264,15 +266,15 @@ impl Search<'_> {
 
     /// The cost of the detected box reaching beyond the trolley body's projection for the
     /// trolley at `centre` with yaw θ: the overflow of its four sides as a share of its longer
-    /// side, less [`BOX_SLACK`], in units of [`BOX_SIGMA`], squared. Zero without a box or when
-    /// a corner of the body is behind the camera.
+    /// side, less [`BOX_SLACK`], in units of [`BOX_SIGMA`], squared, times the box's confidence.
+    /// Zero without a box or when a corner of the body is behind the camera.
     fn outside_box(&self, centre: [f64; 2], theta: f64) -> f64 {
-        let Some([x0, y0, x1, y1]) = self.view.detected else { return 0.0 };
+        let Some(([x0, y0, x1, y1], confidence)) = self.view.detected else { return 0.0 };
         let pose = Pose2::new(centre[0], centre[1], theta);
         let Some([u0, v0, u1, v1]) = body_box(self.setup, self.model, &pose, self.view.picture) else { return 0.0 };
         let over = (u0 - x0).max(0.0) + (v0 - y0).max(0.0) + (x1 - u1).max(0.0) + (y1 - v1).max(0.0);
         let share = over / (x1 - x0).max(y1 - y0).max(1.0);
-        ((share - BOX_SLACK).max(0.0) / BOX_SIGMA).powi(2)
+        confidence.clamp(0.0, 1.0).powi(2) * ((share - BOX_SLACK).max(0.0) / BOX_SIGMA).powi(2)
     }
 
     fn run(&mut self, i: usize, cost: f64) {
@@ -690,13 +692,45 @@ mod tests {
                 let e = locate_labelled(&s, &m, &kps, &y, &p).estimate.unwrap();
                 (e.pose.x - pose.x).hypot(e.pose.y - pose.y)
             };
-            let with_box = off(View { picture: image, detected: Some(detected) });
+            let with_box = off(View { picture: image, detected: Some((detected, 0.9)) });
             assert!(with_box < 0.05, "{pose:?}: {with_box} m off with the box");
             if off(View::picture(image)) > 0.4 {
                 misread += 1;
             }
         }
         assert!(misread > 0, "without the box, the far pair passes for the near one at least once");
+    }
+
+    #[test]
+    fn the_box_costs_what_it_overflows_the_body_by_times_the_square_of_its_confidence() {
+        let (s, m, _) = setup();
+        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let pose = Pose2::new(4.0, 0.3, 0.7);
+        let body = body_box(&s, &m, &pose, image).unwrap();
+        let side = (body[2] - body[0]).max(body[3] - body[1]);
+        let cost = |detected: [f64; 4], confidence: f64| {
+            let search = Search {
+                setup: &s,
+                model: &m,
+                view: View { picture: image, detected: Some((detected, confidence)) },
+                readings: vec![],
+                drop: vec![],
+                thetas: [0.0; 2],
+                flip_cost: 0.0,
+                used: vec![],
+                chosen: vec![],
+                best: None,
+            };
+            search.outside_box([pose.x, pose.y], pose.theta)
+        };
+        // Inside the body, or beyond it by less than the slack: free.
+        assert_eq!(cost([body[0] + 2.0, body[1] + 2.0, body[2] - 2.0, body[3] - 2.0], 1.0), 0.0);
+        assert_eq!(cost([body[0] - 0.04 * side, body[1], body[2], body[3]], 1.0), 0.0);
+        // 0.15 of the side beyond it on the left: two BOX_SIGMAs past the slack.
+        let wide = [body[0] - 0.15 * side, body[1], body[2], body[3]];
+        assert!((cost(wide, 1.0) - 4.0).abs() < 1e-9, "{}", cost(wide, 1.0));
+        assert!((cost(wide, 0.5) - 1.0).abs() < 1e-9, "{}", cost(wide, 0.5));
+        assert_eq!(View::picture(image).detected, None);
     }
 
     #[test]

@@ -427,7 +427,7 @@ impl Perception {
                         let d = &detection;
                         let view = View {
                             picture: [0.0, 0.0, img.width as f64, img.height as f64],
-                            detected: Some([d.x0, d.y0, d.x1, d.y1].map(f64::from)),
+                            detected: Some(([d.x0, d.y0, d.x1, d.y1].map(f64::from), d.conf as f64)),
                         };
                         (labelled, yaw, relabel) =
                             resolve_peaks(&self.setup, &self.model, &p.peaks, view, &yaw, &self.geometry);
