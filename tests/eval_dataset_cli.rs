@@ -68,6 +68,12 @@ fn four_rendered_images_are_scored_against_their_labels() {
         kp.iter().filter_map(|b| Some(b["within_0.1_box"].as_f64()? * b["keypoints"].as_u64()? as f64)).sum();
     assert!((hits - table_hits).abs() < 1e-6, "{hits} hits in the rows, {table_hits} in the table");
     assert!(kps.iter().all(|k| k["truth"].as_array().is_some_and(|t| t.len() == 2)), "{kps:?}");
+    // The visible joints the pose placed are the table's count of them.
+    let by_pose = |hit: bool| kps.iter().filter(|k| k["placed_by_pose"] == true && k["hit"] == hit).count() as u64;
+    let placed = &p["placed_by_pose"];
+    assert_eq!(by_pose(true), placed["visible_within_0.1_box"].as_u64().unwrap(), "{placed}");
+    assert_eq!(by_pose(false), placed["visible_farther"].as_u64().unwrap(), "{placed}");
+    assert!(kps.iter().all(|k| k["placed_by_pose"].is_boolean()), "{kps:?}");
     let located_rows = rows.iter().filter(|r| r["position_error_m"].is_number()).count() as u64;
     let located_all: u64 = p["located"].as_array().unwrap().iter().map(|b| b["located"].as_u64().unwrap()).sum();
     assert_eq!(located_rows, located_all, "{rows:?}");

@@ -103,8 +103,9 @@ fn keypoint_rows(t: &TrolleyLabel, n: &NetTrolley) -> Vec<serde_json::Value> {
         .map(|(j, k)| {
             let p = n.keypoints.iter().find(|p| p.id == j);
             let err = p.map(|p| (p.u - k.u).hypot(p.v - k.v));
+            let by_pose = p.is_some() && n.relabel.as_ref().is_some_and(|r| r.placed_by_pose(j));
             serde_json::json!({"joint": j, "truth": [k.u, k.v], "found": p.map(|p| [p.u, p.v]),
-                "error_px": err, "hit": err.zip(side).map(|(e, s)| e <= 0.1 * s)})
+                "error_px": err, "hit": err.zip(side).map(|(e, s)| e <= 0.1 * s), "placed_by_pose": by_pose})
         })
         .collect()
 }
