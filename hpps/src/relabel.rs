@@ -128,6 +128,10 @@ pub struct Relabeling {
     /// not used for the position. Filled by the caller that holds the heatmaps.
     #[serde(default)]
     pub guided: Vec<KeypointObs>,
+    /// Whether the detector's box decided the choice: without its bound ([`View::detected`])
+    /// another labelling or yaw would have won.
+    #[serde(default)]
+    pub box_decided: bool,
 }
 
 impl Relabeling {
@@ -434,10 +438,17 @@ pub fn resolve_peaks(
         let out = kept_peaks.iter().chain(&unusable).map(|q| passthrough(q)).collect();
         return (out, *yaw, Relabeling::default());
     };
+    // The same search without the box, to say whether the box decided it (the search leaves
+    // `used` and `chosen` as it found them).
+    let box_decided = view.detected.is_some() && {
+        search.view.detected = None;
+        search.run(0, 0.0);
+        search.best.take().is_some_and(|(_, c, g)| (c, g) != (chosen.clone(), f))
+    };
     search.chosen = chosen.clone();
     let (_, spread, centre) = search.spread(search.thetas[f]);
     let mut out = vec![];
-    let mut r = Relabeling { flipped: f == 1, spread, ..Default::default() };
+    let mut r = Relabeling { flipped: f == 1, spread, box_decided, ..Default::default() };
     r.shared = shared_joints(&search, &kept_peaks, Pose2::new(centre[0], centre[1], search.thetas[f]), p.min_conf);
     for (i, ch) in chosen.iter().enumerate() {
         let q = kept_peaks[i];
@@ -688,14 +699,17 @@ mod tests {
             let b = body_box(&s, &m, &pose, image).unwrap();
             let detected = [b[0] + 3.0, b[1] + 3.0, b[2] - 3.0, b[3] - 3.0];
             let off = |view: View| {
-                let (kps, y, _) = resolve_peaks(&s, &m, &peaks, view, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+                let (kps, y, r) = resolve_peaks(&s, &m, &peaks, view, &robot_yaw(pose.theta + 0.02, 0.05), &p);
                 let e = locate_labelled(&s, &m, &kps, &y, &p).estimate.unwrap();
-                (e.pose.x - pose.x).hypot(e.pose.y - pose.y)
+                ((e.pose.x - pose.x).hypot(e.pose.y - pose.y), r.box_decided)
             };
-            let with_box = off(View { picture: image, detected: Some((detected, 0.9)) });
+            let (with_box, decided) = off(View { picture: image, detected: Some((detected, 0.9)) });
             assert!(with_box < 0.05, "{pose:?}: {with_box} m off with the box");
-            if off(View::picture(image)) > 0.4 {
+            let (without, undecided) = off(View::picture(image));
+            assert!(!undecided, "no box, nothing for it to decide");
+            if without > 0.4 {
                 misread += 1;
+                assert!(decided, "{pose:?}: the box turned the reading, and says so");
             }
         }
         assert!(misread > 0, "without the box, the far pair passes for the near one at least once");

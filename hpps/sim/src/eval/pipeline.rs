@@ -340,6 +340,8 @@ pub struct PerceptionTally {
     pub flipped: usize,
     /// Of those: frames with a keypoint dropped.
     pub dropped: usize,
+    /// Of those: frames where the detector's box decided the labelling or the yaw.
+    pub box_decided: usize,
     /// Position error with relabeling on those frames, metres (where both poses exist).
     pub relabel_err: Vec<f64>,
     /// Position error without relabeling on the same frames, metres.
@@ -411,6 +413,7 @@ impl PerceptionTally {
             self.moved += !r.moved.is_empty() as usize;
             self.flipped += r.flipped as usize;
             self.dropped += !r.dropped.is_empty() as usize;
+            self.box_decided += r.box_decided as usize;
             let e = |p: &Option<Pose2>| p.map(|p| (p.x - t.pose_base.x).hypot(p.y - t.pose_base.y));
             if let (Some(a), Some(b)) = (e(&n.pose), e(&n.pose_plain)) {
                 self.relabel_err.push(a);
@@ -517,13 +520,14 @@ impl PerceptionTally {
         let _ = writeln!(
             s,
             "Relabeling changed the answer in {} of {} matched {unit} (a keypoint given another label in {}, the yaw \
-             flipped in {}, an outlier keypoint dropped in {}); position error on those {unit} {:.3} m with it, \
-             {:.3} m without",
+             flipped in {}, an outlier keypoint dropped in {}, decided by the detector's box in {}); position error \
+             on those {unit} {:.3} m with it, {:.3} m without",
             self.relabelled,
             self.matched.iter().sum::<usize>(),
             self.moved,
             self.flipped,
             self.dropped,
+            self.box_decided,
             mean(&self.relabel_err),
             mean(&self.plain_err)
         );
@@ -571,7 +575,8 @@ impl PerceptionTally {
             .collect();
         serde_json::json!({"detector": det, "keypoints": kp, "orientation": or, "located": located,
             "relabeling": {"changed_frames": self.relabelled, "moved_frames": self.moved,
-                "flipped_frames": self.flipped, "dropped_frames": self.dropped, "err_with_m": nan_null(mean(&self.relabel_err)),
+                "flipped_frames": self.flipped, "dropped_frames": self.dropped, "box_decided_frames": self.box_decided,
+                "err_with_m": nan_null(mean(&self.relabel_err)),
                 "err_without_m": nan_null(mean(&self.plain_err))},
             "placed_by_pose": {"visible_within_0.1_box": self.placed[0], "visible_farther": self.placed[1],
                 "hidden_within_0.1_box": self.placed[2], "elsewhere": self.placed[3]}})
