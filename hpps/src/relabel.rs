@@ -232,6 +232,8 @@ struct Search<'a> {
     used: Vec<bool>,
     chosen: Vec<Option<usize>>,
     best: Option<(f64, Vec<Option<usize>>, usize)>,
+    /// The best leaving the box's cost out, to say whether the box decided ([`Relabeling::box_decided`]).
+    best_unboxed: Option<(f64, Vec<Option<usize>>, usize)>,
 }
 
 impl Search<'_> {
@@ -268,22 +270,11 @@ impl Search<'_> {
             * MISSING_COST
     }
 
-    /// The cost of the detected box reaching beyond the trolley body's projection for the
-    /// trolley at `centre` with yaw θ: the overflow of its four sides as a share of its longer
-    /// side, less [`BOX_SLACK`], in units of [`BOX_SIGMA`], squared, times the box's confidence.
-    /// Zero without a box or when a corner of the body is behind the camera.
-    fn outside_box(&self, centre: [f64; 2], theta: f64) -> f64 {
-        let Some(([x0, y0, x1, y1], confidence)) = self.view.detected else { return 0.0 };
-        let pose = Pose2::new(centre[0], centre[1], theta);
-        let Some([u0, v0, u1, v1]) = body_box(self.setup, self.model, &pose, self.view.picture) else { return 0.0 };
-        let over = (u0 - x0).max(0.0) + (v0 - y0).max(0.0) + (x1 - u1).max(0.0) + (y1 - v1).max(0.0);
-        let share = over / (x1 - x0).max(y1 - y0).max(1.0);
-        confidence.clamp(0.0, 1.0).powi(2) * ((share - BOX_SLACK).max(0.0) / BOX_SIGMA).powi(2)
-    }
-
     fn run(&mut self, i: usize, cost: f64) {
+        // The spread only adds, and the box's cost too: what cannot beat the best with the box
+        // cannot beat the best without it either, which is never higher.
         if self.best.as_ref().is_some_and(|b| cost >= b.0) {
-            return; // the spread only adds
+            return;
         }
         if i == self.readings.len() {
             if self.chosen.iter().all(Option::is_none) {
@@ -293,9 +284,14 @@ impl Search<'_> {
                 let (spread, _, centre) = self.spread(self.thetas[f]);
                 let flip = if f == 1 { self.flip_cost } else { 0.0 };
                 let theta = self.thetas[f];
-                let total = cost + spread + flip + self.missing(centre, theta) + self.outside_box(centre, theta);
+                let unboxed = cost + spread + flip + self.missing(centre, theta);
+                let pose = Pose2::new(centre[0], centre[1], theta);
+                let total = unboxed + box_cost(self.setup, self.model, &self.view, &pose);
                 if self.best.as_ref().is_none_or(|b| total < b.0) {
                     self.best = Some((total, self.chosen.clone(), f));
+                }
+                if self.best_unboxed.as_ref().is_none_or(|b| unboxed < b.0) {
+                    self.best_unboxed = Some((unboxed, self.chosen.clone(), f));
                 }
             }
             return;
@@ -312,6 +308,18 @@ impl Search<'_> {
         }
         self.run(i + 1, cost + self.drop[i]);
     }
+}
+
+/// What the detected box of `view` costs the trolley at `pose`: the overflow of the box's four
+/// sides beyond the body's projection as a share of its longer side, less [`BOX_SLACK`], in
+/// units of [`BOX_SIGMA`], squared, times the square of the box's confidence. Zero without a box
+/// or when a corner of the body is behind the camera.
+fn box_cost(setup: &CameraSetup, model: &TrolleyModel, view: &View, pose: &Pose2) -> f64 {
+    let Some(([x0, y0, x1, y1], confidence)) = view.detected else { return 0.0 };
+    let Some([u0, v0, u1, v1]) = body_box(setup, model, pose, view.picture) else { return 0.0 };
+    let over = (u0 - x0).max(0.0) + (v0 - y0).max(0.0) + (x1 - u1).max(0.0) + (y1 - v1).max(0.0);
+    let share = over / (x1 - x0).max(y1 - y0).max(1.0);
+    confidence.clamp(0.0, 1.0).powi(2) * ((share - BOX_SLACK).max(0.0) / BOX_SIGMA).powi(2)
 }
 
 /// The box (u0, v0, u1, v1, pixels) of the trolley body's eight corners at `pose`, clipped to
@@ -432,19 +440,14 @@ pub fn resolve_peaks(
         used: vec![false; model.len()],
         chosen: vec![None; n],
         best: None,
+        best_unboxed: None,
     };
     search.run(0, 0.0);
     let Some((_, chosen, f)) = search.best.take() else {
         let out = kept_peaks.iter().chain(&unusable).map(|q| passthrough(q)).collect();
         return (out, *yaw, Relabeling::default());
     };
-    // The same search without the box, to say whether the box decided it (the search leaves
-    // `used` and `chosen` as it found them).
-    let box_decided = view.detected.is_some() && {
-        search.view.detected = None;
-        search.run(0, 0.0);
-        search.best.take().is_some_and(|(_, c, g)| (c, g) != (chosen.clone(), f))
-    };
+    let box_decided = search.best_unboxed.take().is_some_and(|(_, c, g)| (c, g) != (chosen.clone(), f));
     search.chosen = chosen.clone();
     let (_, spread, centre) = search.spread(search.thetas[f]);
     let mut out = vec![];
@@ -493,6 +496,11 @@ mod tests {
             .enumerate()
             .filter_map(|(i, p)| p.map(|p| KeypointObs::new(i, p.x, p.y, 0.9)))
             .collect()
+    }
+
+    /// The whole picture of `s`'s camera, (u0, v0, u1, v1).
+    fn picture(s: &CameraSetup) -> [f64; 4] {
+        [0.0, 0.0, s.camera.width as f64, s.camera.height as f64]
     }
 
     fn robot_yaw(theta: f64, sigma: f64) -> YawInput {
@@ -655,7 +663,7 @@ mod tests {
     fn close_up_the_one_wheel_pair_in_view_is_read_as_the_far_pair() {
         let (s, m, _) = setup();
         let p = GeometryParams::default();
-        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let image = picture(&s);
         for (pose, far) in [(Pose2::new(1.2, 0.05, PI), [2, 3]), (Pose2::new(1.2, -0.05, 0.0), [0, 1])] {
             let inside = |k: &KeypointObs| k.u >= 0.0 && k.u < image[2] && k.v >= 0.0 && k.v < image[3];
             let peaks: Vec<Peak> = collapsed_peaks(&s, &m, &pose)
@@ -671,16 +679,17 @@ mod tests {
             assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 1e-6, "{pose:?}: {:?}", e.pose);
         }
     }
+
     #[test]
     fn close_up_the_detected_box_tells_the_far_wheels_from_the_near_ones() {
-        // Front towards the camera at 1.5-2 m, all four wheels in the picture, but the net
-        // found only the far (rear) pair, and ranks it as the front pair: the near wheels at the
-        // picture's bottom edge and the handles gave no peak. Read as the near pair, the trolley stands a wheelbase farther
-        // and misses as many joints in view as the right reading; but its body would then end
-        // well above the bottom of the detector's box.
+        // Front towards the camera at 1.5-2 m, all four wheels in the picture, but the net found
+        // only the far (rear) pair, and ranks it as the front pair: the near wheels at the
+        // picture's bottom edge and the handles gave no peak. Read as the near pair, the trolley
+        // stands a wheelbase farther and misses as many joints in view as the right reading; but
+        // its body would then end well above the bottom of the detector's box.
         let (s, m, _) = setup();
         let p = GeometryParams::default();
-        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let image = picture(&s);
         let mut misread = 0;
         for pose in [Pose2::new(1.5, 0.05, PI - 0.1), Pose2::new(1.7, -0.1, PI + 0.15), Pose2::new(2.0, 0.15, PI)] {
             let seen = observe(&s, &m, &pose);
@@ -718,24 +727,12 @@ mod tests {
     #[test]
     fn the_box_costs_what_it_overflows_the_body_by_times_the_square_of_its_confidence() {
         let (s, m, _) = setup();
-        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let image = picture(&s);
         let pose = Pose2::new(4.0, 0.3, 0.7);
         let body = body_box(&s, &m, &pose, image).unwrap();
         let side = (body[2] - body[0]).max(body[3] - body[1]);
         let cost = |detected: [f64; 4], confidence: f64| {
-            let search = Search {
-                setup: &s,
-                model: &m,
-                view: View { picture: image, detected: Some((detected, confidence)) },
-                readings: vec![],
-                drop: vec![],
-                thetas: [0.0; 2],
-                flip_cost: 0.0,
-                used: vec![],
-                chosen: vec![],
-                best: None,
-            };
-            search.outside_box([pose.x, pose.y], pose.theta)
+            box_cost(&s, &m, &View { picture: image, detected: Some((detected, confidence)) }, &pose)
         };
         // Inside the body, or beyond it by less than the slack: free.
         assert_eq!(cost([body[0] + 2.0, body[1] + 2.0, body[2] - 2.0, body[3] - 2.0], 1.0), 0.0);
@@ -751,7 +748,7 @@ mod tests {
     fn a_half_hidden_trolley_is_read_against_the_whole_picture_not_its_crop() {
         let (s, m, _) = setup();
         let p = GeometryParams::default();
-        let image = [0.0, 0.0, s.camera.width as f64, s.camera.height as f64];
+        let image = picture(&s);
         let mut beside = 0;
         for pose in [Pose2::new(7.5, 1.0, 0.55), Pose2::new(6.0, -0.8, -0.4), Pose2::new(5.0, 0.3, 2.8)] {
             let all = observe(&s, &m, &pose);

@@ -103,8 +103,8 @@ pub fn locate_peak(plane: &[f32], w: usize, h: usize, x: usize, y: usize, crop: 
     }
     let at = |dx: isize, dy: isize| plane[(y as isize + dy) as usize * w + (x as isize + dx) as usize] as f64;
     let c = at(0, 0);
-    let cells = [-1isize, 0, 1].iter().flat_map(|&dy| [-1isize, 0, 1].map(|dx| at(dx, dy))).collect::<Vec<_>>();
-    if cells.iter().any(|&v| v.is_nan() || v <= 0.0 || v > c) {
+    let mut cells = [-1isize, 0, 1].into_iter().flat_map(|dy| [-1isize, 0, 1].map(|dx| at(dx, dy)));
+    if cells.any(|v| v.is_nan() || v <= 0.0 || v > c) {
         return fallback();
     }
     let l = |dx: isize, dy: isize| at(dx, dy).ln();
