@@ -10,7 +10,8 @@
 //! twice) × (yaw or yaw + π) of least cost: the confidence-weighted squared distances of the
 //! per-point centres from their mean in units of [`CENTRE_SIGMA`], plus for each peak left
 //! out its confidence × [`DROP_COST`], for each label a peak's own map ranks below its best
-//! [`LABEL_COST`] × ln(best / own), for each joint the labelling puts inside the view (the
+//! [`LABEL_COST`] × ln(best / own) (a joint responds as its mirror twin does: the geometry, not
+//! the net, tells left from right), for each joint the labelling puts inside the view (the
 //! picture) in front of the camera but no peak was given [`MISSING_COST`], and for the flip
 //! (π/σ)² (a sharp orientation peak is not overturned). The missing-joint cost is what tells
 //! the front wheels from the rear ones close up, where only one pair is in view: read as the
@@ -165,27 +166,33 @@ pub fn mirror_pairs(model: &TrolleyModel) -> Vec<(usize, usize)> {
     out
 }
 
-/// Labelled keypoints (one per joint) as peaks: each responds fully to its own label and, a
-/// hair less, to its mirror twin's, so a mirror swap is free but other labels are not allowed.
+/// Labelled keypoints (one per joint) as peaks, each responding to its own label only;
+/// [`resolve_peaks`] lets its mirror twin have it too, so a mirror swap is free but other
+/// labels are not allowed.
 pub fn peaks_from_labels(model: &TrolleyModel, kps: &[KeypointObs]) -> Vec<Peak> {
-    let pairs = mirror_pairs(model);
     kps.iter()
         .map(|k| {
             let mut scores = vec![0.0; model.len().max(k.id + 1)];
             scores[k.id] = k.conf;
-            for &(a, b) in &pairs {
-                let twin = if k.id == a {
-                    b
-                } else if k.id == b {
-                    a
-                } else {
-                    continue;
-                };
-                scores[twin] = k.conf * (1.0 - 1e-6);
-            }
             Peak { u: k.u, v: k.v, scores, reach: 0.0 }
         })
         .collect()
+}
+
+/// The peak with each joint of a mirror pair responding as its twin does where the twin's
+/// map responds more, a hair less than the twin (so a tie goes to the net's own label): a
+/// mirror swap costs nothing. The net's left and right carry no weight, the geometry decides
+/// them; a net trained with a swap-invariant loss has no left or right of its own at all.
+fn with_mirror_scores(q: &Peak, pairs: &[(usize, usize)]) -> Peak {
+    let mut scores = q.scores.clone();
+    for &(a, b) in pairs {
+        if let (Some(&sa), Some(&sb)) = (q.scores.get(a), q.scores.get(b)) {
+            let twin = |own: f64, other: f64| own.max(other * (1.0 - 1e-6));
+            scores[a] = twin(sa, sb);
+            scores[b] = twin(sb, sa);
+        }
+    }
+    Peak { scores, ..q.clone() }
 }
 
 /// [`resolve_peaks`] for labelled keypoints, one per joint ([`peaks_from_labels`]). A joint
@@ -381,6 +388,8 @@ pub fn resolve_peaks(
     yaw: &YawInput,
     p: &GeometryParams,
 ) -> (Vec<KeypointObs>, YawInput, Relabeling) {
+    let pairs = mirror_pairs(model);
+    let peaks: Vec<Peak> = peaks.iter().map(|q| with_mirror_scores(q, &pairs)).collect();
     let mut order: Vec<&Peak> = peaks.iter().filter(|q| q.best().1.is_finite()).collect();
     order.sort_by(|a, b| b.best().1.total_cmp(&a.best().1));
     order.truncate(MAX_PEAKS);
@@ -578,6 +587,35 @@ mod tests {
         assert_eq!(o, one);
         assert!(!r.changed());
         assert!(resolve(&s, &m, &[], &robot_yaw(0.0, 0.05), &GeometryParams::default()).0.is_empty());
+    }
+
+    #[test]
+    fn heatmap_peaks_in_the_mirror_twins_maps_are_labelled_by_the_geometry() {
+        // A net trained swap-invariant puts each joint of a pair in either map of the pair,
+        // responding to the other map hardly at all: each peak here answers only its twin.
+        let (s, m, _) = setup();
+        let p = GeometryParams::default();
+        for pose in [Pose2::new(4.0, 0.4, 0.6), Pose2::new(3.0, -0.5, 2.5)] {
+            let truth = observe(&s, &m, &pose);
+            let peaks: Vec<Peak> = truth
+                .iter()
+                .map(|k| {
+                    let scores = (0..m.len()).map(|l| if l == (k.id ^ 1) { 0.9 } else { 0.05 }).collect();
+                    Peak { u: k.u, v: k.v, scores, reach: 0.0 }
+                })
+                .collect();
+            let view = View::picture([0.0, 0.0, 640.0, 480.0]);
+            let (kps, y, r) = resolve_peaks(&s, &m, &peaks, view, &robot_yaw(pose.theta + 0.02, 0.05), &p);
+            assert_eq!(kps.len(), truth.len(), "{pose:?}: {r:?}");
+            for k in &kps {
+                let t = truth.iter().find(|t| t.id == k.id).unwrap();
+                assert!((t.u - k.u).abs() < 1e-9 && (t.v - k.v).abs() < 1e-9, "{pose:?}: label {} misplaced", k.id);
+                assert!((k.conf - 0.9).abs() < 1e-5, "the twin's response is the joint's: {k:?}");
+            }
+            assert_eq!(r.moved.len(), truth.len(), "every peak changed label: {r:?}");
+            let e = locate(&s, &m, &kps, &y, &p).estimate.unwrap();
+            assert!((e.pose.x - pose.x).hypot(e.pose.y - pose.y) < 0.01, "{pose:?}: {:?}", e.pose);
+        }
     }
 
     /// Peaks as a net that cannot tell the wheels (nor the handle ends) apart gives them: one
