@@ -54,6 +54,10 @@ pub const MAX_PEAKS: usize = 8;
 /// What a joint costs that the labelling puts in view but no peak was given to: less than
 /// leaving out a peak, since people and the trolley's own body hide joints.
 pub const MISSING_COST: f64 = 0.25 * DROP_COST;
+/// What a joint in view behind the trolley's own deck ([`TrolleyModel::behind_deck`]) costs
+/// missing, as a share of [`MISSING_COST`]: such a joint is seen a third as often as one in the
+/// open (27 % of the rendered wheels behind the deck are visible, 83 % of the others).
+pub const DECK_SEEN: f64 = 0.33;
 /// Share of the detected box's longer side by which the box may reach beyond the body's
 /// projection at no cost: the rendered trolley overflows its body box by up to 4 % of it at
 /// the true pose (held-out sets), and the detector's boxes are a few pixels off.
@@ -263,17 +267,21 @@ impl Search<'_> {
     }
 
     /// [`MISSING_COST`] for every label not chosen whose joint, for the trolley at `centre`
-    /// with yaw θ, projects into the view region in front of the camera.
+    /// with yaw θ, projects into the view region in front of the camera; [`DECK_SEEN`] of it
+    /// for one behind the trolley's deck.
     fn missing(&self, centre: [f64; 2], theta: f64) -> f64 {
         let pose = Pose2::new(centre[0], centre[1], theta);
         let [u0, v0, u1, v1] = self.view.picture;
+        let camera = self.setup.mount.position();
         (0..self.model.len())
             .filter(|&l| !self.used[l])
-            .filter(|&l| {
-                let px = self.model.point_at(l, &pose).and_then(|x| self.setup.project_base(x));
-                px.is_some_and(|q| q.x >= u0 && q.x < u1 && q.y >= v0 && q.y < v1)
+            .filter_map(|l| {
+                let x = self.model.point_at(l, &pose)?;
+                let q = self.setup.project_base(x)?;
+                (q.x >= u0 && q.x < u1 && q.y >= v0 && q.y < v1)
+                    .then(|| if self.model.behind_deck(&pose, camera, x) { DECK_SEEN } else { 1.0 })
             })
-            .count() as f64
+            .sum::<f64>()
             * MISSING_COST
     }
 
@@ -587,6 +595,42 @@ mod tests {
         assert_eq!(o, one);
         assert!(!r.changed());
         assert!(resolve(&s, &m, &[], &robot_yaw(0.0, 0.05), &GeometryParams::default()).0.is_empty());
+    }
+
+    #[test]
+    fn a_joint_behind_the_trolleys_deck_costs_a_third_of_one_in_the_open() {
+        let (s, m, _) = setup();
+        // Close up and end on, front towards the camera: the rear wheels are behind the deck.
+        let pose = Pose2::new(1.3, 0.0, PI);
+        let search = |model: &TrolleyModel| {
+            let mut used = vec![false; model.len()];
+            for l in [0, 1, 4, 5] {
+                used[l] = true;
+            }
+            let search = Search {
+                setup: &s,
+                model,
+                view: View::picture(picture(&s)),
+                readings: vec![],
+                drop: vec![],
+                thetas: [pose.theta, 0.0],
+                flip_cost: 0.0,
+                used,
+                chosen: vec![],
+                best: None,
+                best_unboxed: None,
+            };
+            search.missing([pose.x, pose.y], pose.theta)
+        };
+        let camera = s.mount.position();
+        for l in [2, 3] {
+            let x = m.point_at(l, &pose).unwrap();
+            assert!(s.project_base(x).is_some_and(|q| q.x >= 0.0 && q.x < 640.0 && q.y >= 0.0 && q.y < 480.0));
+            assert!(m.behind_deck(&pose, camera, x), "rear wheel {l}");
+        }
+        assert!((search(&m) - 2.0 * DECK_SEEN * MISSING_COST).abs() < 1e-12);
+        let bare = TrolleyModel { deck: None, ..m.clone() };
+        assert!((search(&bare) - 2.0 * MISSING_COST).abs() < 1e-12);
     }
 
     #[test]

@@ -61,7 +61,24 @@ pub struct BodySize {
     pub height: f64,
 }
 
-/// The trolley prior model: body size and keypoints (index = keypoint id).
+/// The luggage deck: a plate over the chassis, `height` above the ground, spanning `x` (rear
+/// and front ends) along the trolley's x axis and ±`half_width` along y, metres. A joint below
+/// it that the camera sees through it is mostly hidden: on the rendered trolleys (40 % with a
+/// solid deck, 60 % a grille) 27 % of such wheels are visible, against 83 % of the others, one
+/// trolley per image.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Deck {
+    /// Height of the plate above the ground, metres.
+    pub height: f64,
+    /// Rear and front ends along the trolley's x axis, metres.
+    pub x: [f64; 2],
+    /// Half its width along y, metres.
+    pub half_width: f64,
+}
+
+/// The trolley prior model: body size and keypoints (index = keypoint id), and the deck if
+/// known.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrolleyModel {
@@ -69,6 +86,10 @@ pub struct TrolleyModel {
     pub body: BodySize,
     /// The keypoints; the index is the keypoint id (the network's channel order).
     pub keypoints: Vec<ModelKeypoint>,
+    /// The luggage deck, which hides the wheels beyond it close up; a model without one
+    /// (a TOML file without `[deck]`) counts every joint in view as seen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deck: Option<Deck>,
 }
 
 impl Default for TrolleyModel {
@@ -95,6 +116,9 @@ impl TrolleyModel {
                 ModelKeypoint::new("handle_left", -0.395, 0.2625, 1.01),
                 ModelKeypoint::new("handle_right", -0.395, -0.2625, 1.01),
             ],
+            // The rendered trolley's (hpps-sim `trolley_mesh`): from 3 cm ahead of the rear
+            // wheels to 3 cm short of the front, 1 cm inside the rear wheels' track.
+            deck: Some(Deck { height: 0.18, x: [-0.285, 0.365], half_width: 0.2225 }),
         }
     }
 
@@ -141,7 +165,41 @@ impl TrolleyModel {
                 ));
             }
         }
+        if let Some(d) = &self.deck {
+            for (f, v) in [("deck.height", d.height), ("deck.x[0]", d.x[0]), ("deck.x[1]", d.x[1])] {
+                check_finite(f, v)?;
+            }
+            check_finite("deck.half_width", d.half_width)?;
+            if d.height <= 0.0 || d.height >= self.body.height {
+                return Err(Error::invalid(
+                    "deck.height",
+                    format!("must be above the ground and below the body's top ({} m), got {}", self.body.height, d.height),
+                ));
+            }
+            if d.x[0] >= d.x[1] {
+                return Err(Error::invalid("deck.x", format!("the rear end must be behind the front, got {:?}", d.x)));
+            }
+            if d.half_width <= 0.0 {
+                return Err(Error::invalid("deck.half_width", format!("must be > 0 m, got {}", d.half_width)));
+            }
+        }
         Ok(())
+    }
+
+    /// Whether the deck of the trolley at `pose` lies between the camera at `camera` and
+    /// `point` (both in the pose's ground frame): the point is below the deck, the camera above
+    /// it, and the line between them crosses the deck's plane inside the deck.
+    pub fn behind_deck(&self, pose: &crate::pose::Pose2, camera: DVec3, point: DVec3) -> bool {
+        let Some(d) = &self.deck else { return false };
+        if !(point.z < d.height && camera.z > d.height) {
+            return false;
+        }
+        let t = (camera.z - d.height) / (camera.z - point.z);
+        let at = camera + (point - camera) * t;
+        let (s, c) = pose.theta.sin_cos();
+        let (dx, dy) = (at.x - pose.x, at.y - pose.y);
+        let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
+        x >= d.x[0] && x <= d.x[1] && y.abs() <= d.half_width
     }
 
     /// Keypoint `i` in the trolley frame.
@@ -208,5 +266,42 @@ mod tests {
         let bad = text.replacen("zeta = 1.01", "zeta = -1.0", 1);
         let err = TrolleyModel::from_toml_str(&bad, Path::new("t.toml")).unwrap_err().to_string();
         assert!(err.contains("keypoints[4].zeta"), "{err}");
+    }
+
+    #[test]
+    fn a_model_without_a_deck_reads_as_before_and_a_bad_deck_is_named() {
+        let m = TrolleyModel::default();
+        let text = m.to_toml_string();
+        let start = text.find("[deck]").expect("the default model writes its deck");
+        let old = TrolleyModel::from_toml_str(&text[..start], Path::new("t.toml")).unwrap();
+        assert_eq!(old.deck, None);
+        assert_eq!(old.keypoints, m.keypoints);
+        for (from, to, field) in [
+            ("height = 0.18", "height = 1.5", "deck.height"),
+            ("half_width = 0.2225", "half_width = 0.0", "deck.half_width"),
+            ("-0.285", "0.5", "deck.x"),
+        ] {
+            let bad = format!("{}{}", &text[..start], text[start..].replacen(from, to, 1));
+            let err = TrolleyModel::from_toml_str(&bad, Path::new("t.toml")).unwrap_err().to_string();
+            assert!(err.contains(field), "{field}: {err}");
+        }
+    }
+
+    #[test]
+    fn the_far_wheels_are_behind_the_deck_close_up_and_clear_from_afar() {
+        use crate::pose::Pose2;
+        let m = TrolleyModel::default();
+        let camera = DVec3::new(0.0, 0.0, 0.55);
+        // Seen along its axis, front towards the camera: the rear wheels are the far ones.
+        for (range, hidden) in [(1.2, true), (4.0, false)] {
+            let pose = Pose2::new(range, 0.0, std::f64::consts::PI);
+            let at = |i: usize| m.point_at(i, &pose).unwrap();
+            assert_eq!(m.behind_deck(&pose, camera, at(2)), hidden, "rear wheel at {range} m");
+            assert!(!m.behind_deck(&pose, camera, at(0)), "the near wheel at {range} m");
+            assert!(!m.behind_deck(&pose, camera, at(4)), "the handle is above the deck");
+        }
+        let bare = TrolleyModel { deck: None, ..m.clone() };
+        let pose = Pose2::new(1.2, 0.0, std::f64::consts::PI);
+        assert!(!bare.behind_deck(&pose, camera, bare.point_at(2, &pose).unwrap()));
     }
 }

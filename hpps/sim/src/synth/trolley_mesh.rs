@@ -62,6 +62,16 @@ fn kp(model: &TrolleyModel, name: &str, fallback: Vec3) -> Vec3 {
     model.keypoints.iter().find(|k| k.name == name).map(|k| k.position().as_vec3()).unwrap_or(fallback)
 }
 
+/// Height of the chassis rails; the deck plate lies 1 cm above them.
+const DECK_Z: f32 = 0.17;
+
+/// The chassis rails' half-track and rear and front ends, from the wheel contacts and the
+/// body's half-sizes; the deck plate spans the rails from 3 cm ahead of the rear end, 1 cm above
+/// them (`TrolleyModel::deck` of the default model is this plate).
+fn chassis(fl: Vec3, rl: Vec3, rr: Vec3, hy: f32, hx: f32) -> (f32, f32, f32) {
+    ((rl.y.abs().max(fl.y.abs()) - 0.01).min(hy - 0.02), rl.x.min(rr.x), hx - 0.03)
+}
+
 /// Builds the trolley mesh in its own frame.
 pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
     let hx = model.body.length as f32 / 2.0;
@@ -76,7 +86,7 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
 
     let mut m = Mesh::new();
     let f = style.frame;
-    let deck_z = 0.17f32;
+    let deck_z = DECK_Z;
     let tube = 0.014f32;
 
     // Wheels touch the ground at the wheel keypoints; forks hold them to the chassis.
@@ -96,9 +106,7 @@ pub fn trolley_mesh(model: &TrolleyModel, style: &TrolleyStyle) -> Mesh {
     }
 
     // Chassis: side rails and cross members at deck height.
-    let rail_y = (rl.y.abs().max(fl.y.abs()) - 0.01).min(hy - 0.02);
-    let x_rear = rl.x.min(rr.x);
-    let x_front = hx - 0.03;
+    let (rail_y, x_rear, x_front) = chassis(fl, rl, rr, hy, hx);
     for s in [-1.0f32, 1.0] {
         m.tube(Vec3::new(x_rear, s * rail_y, deck_z), Vec3::new(x_front, s * rail_y, deck_z), tube, 6, f);
     }
@@ -235,4 +243,24 @@ pub(crate) fn luggage_mesh(model: &TrolleyModel, rng: &mut Rng) -> Mesh {
         m.ellipsoid(Vec3::new(-hx + 0.25, 0.0, 0.95), Vec3::new(0.13, 0.17, 0.11), 10, c, Pattern::Solid);
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_models_deck_is_the_rendered_plate() {
+        let m = TrolleyModel::default();
+        let d = m.deck.expect("the default model has a deck");
+        let w = |name: &str| kp(&m, name, Vec3::ZERO);
+        let (hx, hy) = (m.body.length as f32 / 2.0, m.body.width as f32 / 2.0);
+        let (rail_y, x_rear, x_front) =
+            chassis(w("front_left_wheel"), w("rear_left_wheel"), w("rear_right_wheel"), hy, hx);
+        let plate = [DECK_Z + 0.01, x_rear + 0.03, x_front, rail_y];
+        let model = [d.height, d.x[0], d.x[1], d.half_width];
+        for (p, q) in plate.iter().zip(model) {
+            assert!((f64::from(*p) - q).abs() < 1e-6, "rendered plate {plate:?}, model's deck {model:?}");
+        }
+    }
 }
