@@ -278,8 +278,13 @@ impl Search<'_> {
             .filter_map(|l| {
                 let x = self.model.point_at(l, &pose)?;
                 let q = self.setup.project_base(x)?;
-                (q.x >= u0 && q.x < u1 && q.y >= v0 && q.y < v1)
-                    .then(|| if self.model.behind_deck(&pose, camera, x) { DECK_SEEN } else { 1.0 })
+                (q.x >= u0 && q.x < u1 && q.y >= v0 && q.y < v1).then(|| {
+                    if self.model.behind_deck(&pose, camera, x) {
+                        DECK_SEEN
+                    } else {
+                        1.0
+                    }
+                })
             })
             .sum::<f64>()
             * MISSING_COST

@@ -173,7 +173,10 @@ impl TrolleyModel {
             if d.height <= 0.0 || d.height >= self.body.height {
                 return Err(Error::invalid(
                     "deck.height",
-                    format!("must be above the ground and below the body's top ({} m), got {}", self.body.height, d.height),
+                    format!(
+                        "must be above the ground and below the body's top ({} m), got {}",
+                        self.body.height, d.height
+                    ),
                 ));
             }
             if d.x[0] >= d.x[1] {
