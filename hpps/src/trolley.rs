@@ -166,10 +166,14 @@ impl TrolleyModel {
             }
         }
         if let Some(d) = &self.deck {
-            for (f, v) in [("deck.height", d.height), ("deck.x[0]", d.x[0]), ("deck.x[1]", d.x[1])] {
+            for (f, v) in [
+                ("deck.height", d.height),
+                ("deck.x[0]", d.x[0]),
+                ("deck.x[1]", d.x[1]),
+                ("deck.half_width", d.half_width),
+            ] {
                 check_finite(f, v)?;
             }
-            check_finite("deck.half_width", d.half_width)?;
             if d.height <= 0.0 || d.height >= self.body.height {
                 return Err(Error::invalid(
                     "deck.height",
@@ -199,9 +203,7 @@ impl TrolleyModel {
         }
         let t = (camera.z - d.height) / (camera.z - point.z);
         let at = camera + (point - camera) * t;
-        let (s, c) = pose.theta.sin_cos();
-        let (dx, dy) = (at.x - pose.x, at.y - pose.y);
-        let (x, y) = (c * dx + s * dy, -s * dx + c * dy);
+        let [x, y] = pose.inverse_transform_point([at.x, at.y]);
         x >= d.x[0] && x <= d.x[1] && y.abs() <= d.half_width
     }
 
