@@ -73,6 +73,12 @@ def make_batch(imgs, labels, idx, rng, augment, size, randomise=False, zoom=None
     return x, t
 
 
+def has_hidden_trolley(ds, im):
+    """Whether the image has a labelled trolley under 40 % visible: the held-out recall there is
+    0.57 against 0.98 and above, so `--hard` shows such images more often."""
+    return any(a["bbox"] is not None and a["visibility_level"] == "lt40" for a in ds.anns[im["id"]])
+
+
 def lr_factor(frac, warm=0.03, final=0.05):
     """Warm-up, then cosine decay over the *time* budget (the step count is not known ahead)."""
     if frac < warm:
@@ -112,6 +118,8 @@ def main():
                     help="zoom half the images by 1 +- SCALE with --translate shifts (YOLOv5's scale/translate); 0: off")
     ap.add_argument("--translate", type=float, default=0.1, help="shift of --scale's zoom, share of the side")
     ap.add_argument("--curves", help="training curves PNG (default: beside --out)")
+    ap.add_argument("--hard", type=float, default=1.0,
+                    help="sampling weight of images with a trolley under 40 %% visible (where the recall is lost)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--resume", action="store_true")
@@ -148,17 +156,22 @@ def main():
         log(f"wrote {args.out}")
         return
 
-    imgs, labels = [], []
+    imgs, labels, hard = [], [], []
     for d in args.data:
         try:
-            i, lb = load_detection_set(SynthDataset(d, splits=("train",)), args.imgsz)
+            ds = SynthDataset(d, splits=("train",))
+            i, lb = load_detection_set(ds, args.imgsz)
         except DataError as e:
             raise SystemExit(f"error: {e}")
         imgs.append(i)
         labels += lb
+        hard += [has_hidden_trolley(ds, im) for im in ds.images]
     imgs = np.concatenate(imgs)
     n = len(imgs)
-    log(f"{n} training images, {sum(len(b) for b in labels)} boxes, imgsz {args.imgsz}")
+    log(f"{n} training images ({sum(hard)} with a trolley under 40 % visible), "
+        f"{sum(len(b) for b in labels)} boxes, imgsz {args.imgsz}")
+    weights = np.where(hard, args.hard, 1.0)
+    weights /= weights.sum()
     loss_fn = YoloLoss(model, args.imgsz)
     rng = np.random.default_rng(args.seed + 1000 * epoch)
     budget = Budget(args.minutes)
@@ -170,7 +183,7 @@ def main():
     run = None  # the running mean starts from the first step of this process, also on --resume
     model.train()
     while budget.left():
-        perm = rng.permutation(n)
+        perm = rng.permutation(n) if args.hard == 1.0 else rng.choice(n, n, p=weights)
         for s in range(0, n - args.batch + 1, args.batch):
             if not budget.left():
                 break
@@ -205,7 +218,8 @@ def main():
                                            "train_minutes": f"{spent / 60:.1f}", "seed": str(args.seed),
                                            "init_from": os.path.basename(args.init_from) if args.init_from else "scratch",
                                            "augment": "flip, HSV" + (", blur, noise, JPEG" if args.randomise else "")
-                                           + (f", zoom {args.scale} shift {args.translate}" if args.scale > 0 else "")})
+                                           + (f", zoom {args.scale} shift {args.translate}" if args.scale > 0 else "")
+                                           + (f", images with a hidden trolley x{args.hard}" if args.hard != 1.0 else "")})
     save_curves(logfile, curves, fields)
     log(f"done: {step} steps, {epoch} epochs, {spent / 60:.1f} min; wrote {args.out} and {args.ckpt}", logfile)
 

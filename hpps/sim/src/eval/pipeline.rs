@@ -200,6 +200,18 @@ impl OrientationErrors {
         }
         self.errors_deg.iter().filter(|e| **e <= deg).count() as f64 / self.errors_deg.len() as f64
     }
+
+    /// Front/rear flips: errors over 90°, nearer the reversed yaw than the true one. On the
+    /// nearly symmetric trolley a few of them (about 175° each) set most of the ADE.
+    pub fn flips(&self) -> usize {
+        self.errors_deg.iter().filter(|e| **e > 90.0).count()
+    }
+
+    /// Mean absolute error over the frames that are not flips (NaN when there are none).
+    pub fn ade_unflipped(&self) -> f64 {
+        let rest: Vec<f64> = self.errors_deg.iter().copied().filter(|e| *e <= 90.0).collect();
+        mean(&rest)
+    }
 }
 
 /// numpy's `interp(x, xp, fp)` for a non-decreasing `xp` that starts at or below `x`: the
@@ -473,32 +485,36 @@ impl PerceptionTally {
         let _ = writeln!(s, "Orientation of the evaluated idle trolleys (the network's viewing-ray yaw):");
         let _ = writeln!(
             s,
-            "{:<10} {:>6} {:>9} {:>7} {:>7} {:>7}",
-            "visibility", "n", "ADE deg", "Acc-5", "Acc-15", "Acc-30"
+            "{:<10} {:>6} {:>9} {:>7} {:>7} {:>7} {:>6} {:>13}",
+            "visibility", "n", "ADE deg", "Acc-5", "Acc-15", "Acc-30", "flips", "ADE w/o flips"
         );
         let mut all = OrientationErrors::default();
         for (o, name) in self.orientation.iter().zip(BUCKETS) {
             all.errors_deg.extend(&o.errors_deg);
             let _ = writeln!(
                 s,
-                "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3}",
+                "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3} {:>6} {:>13.2}",
                 name,
                 o.errors_deg.len(),
                 o.ade(),
                 o.acc(5.0),
                 o.acc(15.0),
-                o.acc(30.0)
+                o.acc(30.0),
+                o.flips(),
+                o.ade_unflipped()
             );
         }
         let _ = writeln!(
             s,
-            "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3}",
+            "{:<10} {:>6} {:>9.2} {:>7.3} {:>7.3} {:>7.3} {:>6} {:>13.2}",
             "all",
             all.errors_deg.len(),
             all.ade(),
             all.acc(5.0),
             all.acc(15.0),
-            all.acc(30.0)
+            all.acc(30.0),
+            all.flips(),
+            all.ade_unflipped()
         );
         let _ = writeln!(s);
         let _ = writeln!(
@@ -562,7 +578,8 @@ impl PerceptionTally {
             .map(|b| {
                 let o = &self.orientation[b];
                 serde_json::json!({"visibility": BUCKETS[b], "n": o.errors_deg.len(), "ade_deg": nan_null(o.ade()),
-                    "acc5": nan_null(o.acc(5.0)), "acc15": nan_null(o.acc(15.0)), "acc30": nan_null(o.acc(30.0))})
+                    "acc5": nan_null(o.acc(5.0)), "acc15": nan_null(o.acc(15.0)), "acc30": nan_null(o.acc(30.0)),
+                    "flips": o.flips(), "ade_unflipped_deg": nan_null(o.ade_unflipped())})
             })
             .collect();
         let located: Vec<serde_json::Value> = (0..3)
@@ -837,5 +854,14 @@ mod tests {
             },
         );
         assert_eq!(tally.keypoints[b].within_6px, 0, "4 + 4 px off fails it");
+    }
+
+    #[test]
+    fn flips_are_counted_apart_from_the_ade_of_the_rest() {
+        let o = OrientationErrors { errors_deg: vec![1.0, 3.0, 176.0, 2.0, 91.0, 90.0] };
+        assert_eq!(o.flips(), 2, "over 90 degrees only");
+        assert!((o.ade_unflipped() - 24.0).abs() < 1e-12, "{}", o.ade_unflipped());
+        assert!((o.ade() - 60.5).abs() < 1e-12);
+        assert!(OrientationErrors::default().ade_unflipped().is_nan());
     }
 }
