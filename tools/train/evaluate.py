@@ -329,13 +329,16 @@ def main():
              f"{tot[4] / max(tot[1], 1):.3f} | {tot[5] / max(tot[1], 1):.3f} | {tot[1]} | "
              f"{tot[2] / max(tot[3], 1):.3f} | {tot[3]} |")
     L += ["", "## Orientation (360 bins, argmax x 1 degree, viewing-ray yaw)", "",
-          "| visibility | trolleys | ADE (deg) | Acc-5 | Acc-15 | Acc-30 |", "|---|---|---|---|---|---|"]
+          "Flips: errors over 90 degrees (front read as rear); the last column is the ADE of the others.", "",
+          "| visibility | trolleys | ADE (deg) | Acc-5 | Acc-15 | Acc-30 | flips | ADE w/o flips |",
+          "|---|---|---|---|---|---|---|---|"]
     for lv in LEVELS + ["all"]:
         e = np.array(sum(errs.values(), []) if lv == "all" else errs[lv])
         if len(e) == 0:
             continue
         L.append(f"| {LEVEL_TEXT.get(lv, 'all')} | {len(e)} | {e.mean():.1f} | {(e <= 5).mean():.3f} | "
-                 f"{(e <= 15).mean():.3f} | {(e <= 30).mean():.3f} |")
+                 f"{(e <= 15).mean():.3f} | {(e <= 30).mean():.3f} | {int((e > 90).sum())} | "
+                 f"{e[e <= 90].mean() if (e <= 90).any() else float('nan'):.1f} |")
     L.append("")
     with open(args.out, "w") as f:
         f.write("\n".join(L))
