@@ -180,6 +180,10 @@ pub struct KeypointCounts {
     pub within_box_net: usize,
 }
 
+/// A yaw error over this many degrees is a front/rear flip: nearer the reversed yaw than the
+/// true one.
+pub const FLIP_DEG: f64 = 90.0;
+
 /// Orientation errors of one bucket (degrees).
 #[derive(Clone, Debug, Default)]
 pub struct OrientationErrors {
@@ -201,15 +205,15 @@ impl OrientationErrors {
         self.errors_deg.iter().filter(|e| **e <= deg).count() as f64 / self.errors_deg.len() as f64
     }
 
-    /// Front/rear flips: errors over 90°, nearer the reversed yaw than the true one. On the
-    /// nearly symmetric trolley a few of them (about 175° each) set most of the ADE.
+    /// Front/rear flips: errors over [`FLIP_DEG`]. On the nearly symmetric trolley a few of
+    /// them (about 175° each) set most of the ADE.
     pub fn flips(&self) -> usize {
-        self.errors_deg.iter().filter(|e| **e > 90.0).count()
+        self.errors_deg.iter().filter(|e| **e > FLIP_DEG).count()
     }
 
     /// Mean absolute error over the frames that are not flips (NaN when there are none).
     pub fn ade_unflipped(&self) -> f64 {
-        let rest: Vec<f64> = self.errors_deg.iter().copied().filter(|e| *e <= 90.0).collect();
+        let rest: Vec<f64> = self.errors_deg.iter().copied().filter(|e| *e <= FLIP_DEG).collect();
         mean(&rest)
     }
 }

@@ -3,6 +3,7 @@
 //! filtering. It shows from which range a set of weights can be trusted (what
 //! `--min-range` should be) without reading the docking table backwards.
 use super::report::quantile;
+use crate::eval::pipeline::FLIP_DEG;
 use hpps::pose::{angle_diff, Pose2};
 
 /// A located pose farther than this from the truth is another object, not the target.
@@ -67,7 +68,7 @@ pub fn by_range(views: &[ViewScore]) -> Vec<RangeRow> {
             let errs: Vec<(f64, f64)> = inside.iter().filter_map(|v| v.error).collect();
             let centre: Vec<f64> = errs.iter().map(|e| e.0).collect();
             let yaw: Vec<f64> = errs.iter().map(|e| e.1.to_degrees()).collect();
-            let flipped = yaw.iter().filter(|y| **y > 90.0).count();
+            let flipped = yaw.iter().filter(|y| **y > FLIP_DEG).count();
             Some(RangeRow {
                 from_m: b[0],
                 to_m: b[1],
